@@ -1,0 +1,58 @@
+"""Command-line interface: ``ocr SUBCOMMAND ...``.
+
+Every subcommand lives in a module of this package exposing ``register(subparsers)``; errors of
+the library (:class:`ocr.OcrError`) become a one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from ocr.exceptions import OcrError
+
+__all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``ocr`` argument parser with every subcommand registered."""
+    from ocr import __version__
+    from ocr.cli import robot_commands
+
+    parser = argparse.ArgumentParser(
+        prog="ocr",
+        description="On-line optimal control of robot arms for Cartesian tracking, "
+        "without inverse kinematics.",
+    )
+    parser.add_argument("--version", action="version", version=f"ocr {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    robot_commands.register(sub)
+    for module_name in ("experiment_commands", "viz_commands", "study_commands"):
+        try:
+            module = __import__(f"ocr.cli.{module_name}", fromlist=["register"])
+        except ModuleNotFoundError as exc:  # a subcommand module not yet present
+            if exc.name != f"ocr.cli.{module_name}":
+                raise
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 success, 1 a failed check, 2 bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except OcrError as exc:
+        print(f"ocr: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ocr: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,7 @@
+"""``python -m ocr.cli``."""
+
+import sys
+
+from ocr.cli import main
+
+sys.exit(main())

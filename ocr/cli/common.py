@@ -1,0 +1,57 @@
+"""Arguments shared by subcommands: which robot, which frame, which task axes."""
+
+from __future__ import annotations
+
+import argparse
+
+from ocr.exceptions import RobotError
+from ocr.robots import RobotModel, load_robot
+
+__all__ = ["add_robot_arguments", "parse_lock", "robot_from_args"]
+
+
+def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
+    """ROBOT positional plus --frame, --axes, --lock, --gravity."""
+    parser.add_argument("robot", metavar="ROBOT|URDF",
+                        help="built-in name (see `ocr robots`) or path to a URDF file")
+    parser.add_argument("--frame", help="end-effector frame (default: the robot's, or the "
+                        "frame at the end of the longest chain)")
+    parser.add_argument("--axes", help="task axes, a subset of xyz (e.g. xz)")
+    parser.add_argument("--lock", metavar="JOINT[=VALUE],...",
+                        help="joints to lock, comma-separated, at VALUE rad/m (default 0); "
+                        "'none' locks nothing")
+    parser.add_argument("--gravity", metavar="GX,GY,GZ", help="gravity [m/s^2], default 0,0,-9.81")
+
+
+def parse_lock(text: str | None) -> dict[str, float] | None:
+    """Parse ``--lock`` text into a joint-to-value mapping (None keeps the robot's default)."""
+    if text is None:
+        return None
+    if text.strip().lower() in ("", "none"):
+        return {}
+    locks: dict[str, float] = {}
+    for item in text.split(","):
+        name, _, value = item.strip().partition("=")
+        try:
+            locks[name] = float(value) if value else 0.0
+        except ValueError:
+            raise RobotError(f"--lock {item!r}: {value!r} is not a number; "
+                             "write JOINT=VALUE, e.g. --lock finger=0.01") from None
+    return locks
+
+
+def _floats(text: str, what: str, count: int) -> list[float]:
+    try:
+        values = [float(t) for t in text.replace(",", " ").split()]
+    except ValueError:
+        values = []
+    if len(values) != count:
+        raise RobotError(f"{what} {text!r} needs {count} numbers separated by commas")
+    return values
+
+
+def robot_from_args(args: argparse.Namespace) -> RobotModel:
+    """Load the robot the arguments name."""
+    gravity = _floats(args.gravity, "--gravity", 3) if args.gravity else None
+    return load_robot(args.robot, frame=args.frame, axes=args.axes, lock=parse_lock(args.lock),
+                      gravity=gravity)

@@ -1,0 +1,90 @@
+"""``ocr robots``, ``ocr inspect`` and ``ocr verify``: what arms there are and whether ocr's
+analytical derivatives hold on them."""
+
+from __future__ import annotations
+
+import argparse
+
+from ocr.cli.common import add_robot_arguments, robot_from_args
+from ocr.cli.table import format_table
+from ocr.robots import ROBOTS
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the robot subcommands."""
+    p = sub.add_parser("robots", help="list the built-in robots")
+    p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser("inspect", help="joints, limits, frames and masses of an arm")
+    add_robot_arguments(p)
+    p.set_defaults(func=cmd_inspect)
+
+    p = sub.add_parser("verify", help="check a URDF and every analytical derivative against "
+                       "finite differences (run this first on your own arm)")
+    add_robot_arguments(p)
+    p.add_argument("--samples", type=int, default=5, help="random states per check (default 5)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-closed-loop", action="store_true",
+                   help="skip the closed-loop sensitivity check (the slow one)")
+    p.set_defaults(func=cmd_verify)
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    rows = [(s.name, s.dof, s.frame, s.axes, s.source, s.description) for s in ROBOTS.values()]
+    print(format_table(("name", "dof", "frame", "axes", "source", "description"), rows))
+    return 0
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    robot = robot_from_args(args)
+    model = robot.model
+    print(f"robot {robot.name}: nq = {robot.nq}, nv = {robot.nv}, "
+          f"frame {robot.frame!r}, task axes {robot.axes!r}, "
+          f"locked: {', '.join(robot.locked) or 'none'}")
+    print(f"source: {robot.urdf_path}")
+    rows = []
+    for j in range(1, model.njoints):
+        iq, iv = model.idx_qs[j], model.idx_vs[j]
+        joint = model.joints[j]
+        bounded = joint.nq == joint.nv
+        rows.append((
+            model.names[j], joint.shortname().replace("JointModel", ""),
+            f"{model.lowerPositionLimit[iq]:.3f}" if bounded else "-",
+            f"{model.upperPositionLimit[iq]:.3f}" if bounded else "-",
+            f"{robot.effort_limit[iv]:g}", f"{model.velocityLimit[iv]:g}",
+            f"{model.inertias[j].mass:.4g}",
+        ))
+    print(format_table(("joint", "type", "lower", "upper", "effort [N m]", "vel [rad/s]",
+                        "body mass [kg]"), rows))
+    frames = [f.name for f in model.frames if f.name != "universe"]
+    print(f"frames ({len(frames)}): {', '.join(frames)}")
+    return 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    from ocr.kinematics.verify import verify_kinematics
+
+    robot = robot_from_args(args)  # loading runs the URDF sanity checks
+    print(f"{robot.name}: URDF sane; nq = {robot.nq}, nv = {robot.nv}, frame {robot.frame!r}, "
+          f"axes {robot.axes!r}; central finite differences at {args.samples} random states")
+    checks = verify_kinematics(robot, samples=args.samples, seed=args.seed)
+    if not args.no_closed_loop:
+        try:
+            from ocr.control.verify import verify_closed_loop
+        except ModuleNotFoundError:
+            pass
+        else:
+            checks += verify_closed_loop(robot, seed=args.seed)
+    rows = [(c.quantity, f"{c.abs_error:.2e}", f"{c.rel_error:.2e}", f"{c.tolerance:.0e}",
+             "ok" if c.ok else "FAIL") for c in checks]
+    print(format_table(("quantity", "max abs error", "max rel error", "tolerance", ""), rows))
+    failed = [c.quantity for c in checks if not c.ok]
+    if failed:
+        print(f"FAILED: {', '.join(failed)}")
+        return 1
+    print("all checks passed")
+    return 0
+
+

@@ -1,0 +1,17 @@
+"""Controllers behind one interface: the Cartesian PID, the paper's PID + on-line optimal
+control, and (in :mod:`ocr.control.baselines`) what users would pick instead."""
+
+from ocr.control.base import Controller, ControlSignals, Target
+from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.optimal import OnlineOptimalController
+from ocr.control.pid import CartesianPID
+
+__all__ = [
+    "CartesianPID",
+    "ControlSignals",
+    "Controller",
+    "OnlineOptimalController",
+    "OptimalGains",
+    "PIDGains",
+    "Target",
+]

@@ -1,0 +1,112 @@
+"""The controller interface: a discrete-time law from measured joint state and target to torque.
+
+A controller runs at its own sample period ``sample_time`` [s]. At each sample it sees only the
+measured ``q``, ``v`` and the Cartesian target, returns the torque to hold until the next
+sample (zero-order hold), and advances its internal states (integrals, optimiser, sensitivities)
+over that period. It never computes desired joint values from the target unless it is an
+explicit inverse-kinematics baseline.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import NamedTuple
+
+import numpy as np
+
+from ocr.exceptions import DivergenceError, GainError
+
+__all__ = ["ControlSignals", "Controller", "Target", "check_finite", "torque_bounds"]
+
+
+class Target(NamedTuple):
+    """Desired Cartesian motion on the task axes at one instant."""
+
+    x: np.ndarray
+    """Desired position [m], of shape (m,)."""
+    xd: np.ndarray
+    """Desired velocity [m/s], of shape (m,)."""
+    xdd: np.ndarray | None = None
+    """Desired acceleration [m/s^2], of shape (m,), for baselines that use it."""
+
+
+class ControlSignals(NamedTuple):
+    """Internal signals of the last control step, for logging."""
+
+    x: np.ndarray
+    """Measured task position [m], of shape (m,)."""
+    e: np.ndarray
+    """Position error ``x_d - x`` [m], of shape (m,)."""
+    edot: np.ndarray
+    """Velocity error ``xd_d - J v`` [m/s], of shape (m,)."""
+    force: np.ndarray
+    """Cartesian force of the feedback law (F_PID) [N], of shape (m,)."""
+    tau_task: np.ndarray
+    """Feedback torque (``J^T F_PID`` for the PID) [N m], of shape (n,)."""
+    tau_o: np.ndarray
+    """Optimal part of the torque [N m], of shape (n,); zero for other controllers."""
+    tau: np.ndarray
+    """Applied torque after saturation [N m], of shape (n,)."""
+    saturated: np.ndarray
+    """Joints whose torque hit the bound, boolean of shape (n,)."""
+    cost: float
+    """Instantaneous cost ``I = 1/2 w^T K_o w`` (0 for controllers without one)."""
+
+
+class Controller(abc.ABC):
+    """Base of every controller.
+
+    Attributes:
+        sample_time: Control period T_s [s].
+        n: Number of joints.
+        m: Number of task axes.
+    """
+
+    sample_time: float
+    n: int
+    m: int
+    name: str = "controller"
+
+    @abc.abstractmethod
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
+        """Zero the internal states; some controllers use the initial state (q, v)."""
+
+    @abc.abstractmethod
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+        """Torque [N m] of shape (n,) to hold over [t, t + sample_time), then advance.
+
+        Args:
+            t: Sample time [s].
+            q: Measured configuration, of shape (nq,).
+            v: Measured joint velocity [rad/s], of shape (n,).
+            target: Desired task motion at t.
+        """
+
+    @property
+    @abc.abstractmethod
+    def signals(self) -> ControlSignals:
+        """Signals of the last call to :meth:`step`."""
+
+
+def torque_bounds(limit: float | np.ndarray | None, effort: np.ndarray) -> np.ndarray:
+    """Per-joint torque bound [N m]: ``limit`` (scalar or (n,)) or else the model's effort limits.
+
+    Raises:
+        GainError: the bound has the wrong size or is not positive.
+    """
+    n = effort.shape[0]
+    bound = effort if limit is None else np.broadcast_to(np.asarray(limit, dtype=float), (n,))
+    bound = np.array(bound, dtype=float)
+    if bound.shape != (n,) or np.any(~(bound > 0)):
+        raise GainError(f"torque limit {limit!r} must be positive, one value or {n} values")
+    return bound
+
+
+def check_finite(t: float, **values: np.ndarray | float) -> None:
+    """Raise :class:`DivergenceError` naming the time and the first non-finite quantity."""
+    for name, value in values.items():
+        if not np.all(np.isfinite(value)):
+            raise DivergenceError(
+                f"{name} became non-finite at t = {t:.4f} s; the closed loop diverged: "
+                "lower the gains (gamma first) or shorten the sample time"
+            )

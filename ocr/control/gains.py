@@ -1,0 +1,111 @@
+"""Controller gains, validated at construction.
+
+Gains are diagonal and stored as vectors: per task axis (m,) for the Cartesian ones, per joint
+(n,) for the optimiser's step γ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ocr.exceptions import GainError
+
+__all__ = ["GAMMA_UNITS", "OptimalGains", "PIDGains", "as_vector"]
+
+GAMMA_UNITS = ("flow", "per-sample")
+
+
+def as_vector(value, size: int, name: str, *, sign: str | None = None) -> np.ndarray:
+    """A scalar or a sequence as a float vector of ``size`` entries.
+
+    Args:
+        value: Scalar (broadcast) or sequence of ``size`` numbers.
+        size: Expected length.
+        name: Gain name, for messages.
+        sign: ``"positive"``, ``"nonnegative"`` or None.
+
+    Raises:
+        GainError: wrong size, non-finite entries, or the wrong sign.
+    """
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(size, arr[0])
+    if arr.shape != (size,):
+        raise GainError(f"gain {name} has {arr.size} entries but needs 1 or {size}")
+    if not np.all(np.isfinite(arr)):
+        raise GainError(f"gain {name} has a non-finite entry: {arr.tolist()}")
+    if sign == "positive" and np.any(arr <= 0):
+        raise GainError(f"gain {name} must be positive, got {arr.tolist()}")
+    if sign == "nonnegative" and np.any(arr < 0):
+        raise GainError(f"gain {name} must be >= 0 (a negative value ascends the cost), "
+                        f"got {arr.tolist()}")
+    return arr
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Diagonal Cartesian PID gains, (6).
+
+    Attributes:
+        kp: Proportional gain [N/m], of shape (m,), positive.
+        kd: Derivative gain [N s/m], of shape (m,), non-negative.
+        ki: Integral gain [N/(m s)], of shape (m,); any sign (the paper's Table 3 is negative).
+        integral_limit: Anti-windup clamp on each integral state ``|z_i| <= limit`` [m s],
+            of shape (m,), or None (off, as in the paper).
+    """
+
+    kp: np.ndarray
+    kd: np.ndarray
+    ki: np.ndarray
+    integral_limit: np.ndarray | None = None
+
+    @classmethod
+    def create(cls, m: int, kp, kd, ki=0.0, integral_limit=None) -> PIDGains:
+        """Validated gains for an m-axis task (scalars broadcast to every axis)."""
+        limit = None
+        if integral_limit is not None:
+            limit = as_vector(integral_limit, m, "integral_limit", sign="positive")
+        return cls(as_vector(kp, m, "kp", sign="positive"),
+                   as_vector(kd, m, "kd", sign="nonnegative"), as_vector(ki, m, "ki"), limit)
+
+    @property
+    def m(self) -> int:
+        """Number of task axes."""
+        return self.kp.shape[0]
+
+
+@dataclass(frozen=True)
+class OptimalGains:
+    """Gains of the on-line optimal part, (9)-(11).
+
+    Attributes:
+        k_o: Cost weight K_o per task axis, of shape (m,), non-negative. The paper calls K_o a
+            scalar in (9) but lists one value per row in Table 4; a scalar broadcasts.
+        alpha: Weight α of the position error in ``w = α e + ė`` [1/s], of shape (m,).
+        gamma: Gradient step γ per joint, of shape (n,), non-negative; its unit depends on
+            ``gamma_units``.
+        gamma_units: ``"flow"``: τ̇_o = -γ ∂I/∂τ_o with γ in 1/s (per unit cost), integrated
+            over each sample period (τ_o += T_s γ g); ``"per-sample"``: τ_o += γ g each sample,
+            an effective flow gain of γ/T_s.
+    """
+
+    k_o: np.ndarray
+    alpha: np.ndarray
+    gamma: np.ndarray
+    gamma_units: str = "flow"
+
+    @classmethod
+    def create(cls, m: int, n: int, k_o, alpha, gamma, gamma_units: str = "flow"
+               ) -> OptimalGains:
+        """Validated gains for an m-axis task on an n-joint arm."""
+        if gamma_units not in GAMMA_UNITS:
+            raise GainError(f"gamma_units {gamma_units!r} is not one of {', '.join(GAMMA_UNITS)}")
+        return cls(as_vector(k_o, m, "k_o", sign="nonnegative"),
+                   as_vector(alpha, m, "alpha", sign="nonnegative"),
+                   as_vector(gamma, n, "gamma", sign="nonnegative"), gamma_units)
+
+    def step_scale(self, sample_time: float) -> np.ndarray:
+        """Per-sample multiplier of the descent direction, of shape (n,)."""
+        return self.gamma * sample_time if self.gamma_units == "flow" else self.gamma

@@ -1,0 +1,130 @@
+"""The paper's controller: Cartesian PID plus an on-line optimal part τ_o, (5) and (9)-(13).
+
+At each sample k, from the measured (q, v) and the target:
+
+1. task kinematics x, J, N = ∂(J q̇)/∂q and the Hessian (one kinematics pass);
+2. errors e, ė, the PID force F and τ = sat(Jᵀ F + τ_o);
+3. w = α e + ė, G = (α J + N) S_q + J S_v (so ∂w/∂τ_o = -G), the cost I = ½ wᵀ K_o w and its
+   gradient ∂I/∂τ_o = -wᵀ K_o G;
+4. the period's update: τ_o ← τ_o + s ⊙ (Gᵀ K_o w) with s = γ T_s (flow reading) or γ
+   (per-sample reading); z ← z + T_s e; S_z ← S_z - T_s J S_q; and (S_q, S_v) advanced by the
+   variational equation with D = Σ (I + T_q S_q + T_v S_v + Jᵀ K_i S_z), held over the period,
+   T_q = ∂(Jᵀ F)/∂q - Jᵀ (K_p J + K_d N), T_v = -Jᵀ K_d J, Σ the unsaturated-joint mask.
+
+No desired joint values are formed and no Jacobian is inverted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ocr.control.base import ControlSignals, Target, check_finite
+from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.pid import CartesianPID
+from ocr.control.sensitivity import SensitivityPropagator
+from ocr.exceptions import DivergenceError, GainError
+from ocr.robots.model import RobotModel
+
+__all__ = ["SENSITIVITY_MODELS", "OnlineOptimalController"]
+
+SENSITIVITY_MODELS = ("closed-loop", "reduced")
+
+
+class OnlineOptimalController(CartesianPID):
+    """PID + on-line gradient-flow optimal control with closed-loop sensitivities.
+
+    Args:
+        robot: The arm and its task.
+        pid: Cartesian PID gains.
+        optimal: Gains K_o, α, γ of the optimal part.
+        sample_time: Control period T_s [s].
+        torque_limit: Per-joint bound [N m]; default the model's effort limits.
+        model: The controller's own Pinocchio model (default ``robot.model``).
+        sensitivity: ``"closed-loop"`` (D includes the PID feedback, as (13) requires) or
+            ``"reduced"`` (D = Σ, the bare robot's sensitivity; an ablation).
+        scheme: ``"rk4"`` (analytic) or ``"finite-difference"`` (reference, slow).
+        substeps: RK4 steps of the sensitivity integration per period.
+        freeze: Keep τ_o constant (γ ignored) while still integrating sensitivities; with
+            ``tau_o0`` this is the finite-difference check of S.
+        tau_o0: Initial τ_o [N m], of shape (n,); default zero.
+        max_tau_o: Runaway bound on |τ_o| [N m]: exceeding it stops the run with an error.
+    """
+
+    name = "pid+oc"
+
+    def __init__(self, robot: RobotModel, pid: PIDGains, optimal: OptimalGains,
+                 sample_time: float = 1e-3, torque_limit=None, model=None,
+                 sensitivity: str = "closed-loop", scheme: str = "rk4", substeps: int = 1,
+                 freeze: bool = False, tau_o0: np.ndarray | None = None,
+                 max_tau_o: float = 1e4) -> None:
+        if optimal.k_o.shape != (robot.m,) or optimal.gamma.shape != (robot.nv,):
+            raise GainError(f"optimal gains are sized for m = {optimal.k_o.size}, "
+                            f"n = {optimal.gamma.size}; the arm has m = {robot.m}, "
+                            f"n = {robot.nv}")
+        if sensitivity not in SENSITIVITY_MODELS:
+            raise GainError(f"sensitivity {sensitivity!r} is not one of "
+                            f"{', '.join(SENSITIVITY_MODELS)}")
+        self.optimal = optimal
+        self.sensitivity = sensitivity
+        self.freeze = freeze
+        self.max_tau_o = float(max_tau_o)
+        self._tau_o0 = None if tau_o0 is None else np.asarray(tau_o0, dtype=float).copy()
+        super().__init__(robot, pid, sample_time, torque_limit, model)
+        self.propagator = SensitivityPropagator(self.model, scheme, substeps)
+        self._eye = np.eye(self.n)
+
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
+        super().reset(q, v)
+        n, m = self.n, self.m
+        self._tau_o = np.zeros(n) if self._tau_o0 is None else self._tau_o0.copy()
+        self.s_q = np.zeros((n, n))
+        self.s_v = np.zeros((n, n))
+        self.s_z = np.zeros((m, n))
+        self.gradient = np.zeros(n)
+        self.sample_sensitivities = (self.s_q, self.s_v, self.s_z)
+        """(S_q, S_v, S_z) at the last sample, before the period's update."""
+
+    @property
+    def tau_o(self) -> np.ndarray:
+        """Current optimal torque τ_o [N m], of shape (n,)."""
+        return self._tau_o
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+        state, e, edot, force, tau_pid = self._feedback(q, v, target)
+        tau, saturated = self._saturate(tau_pid + self._tau_o)
+        check_finite(t, tau=tau, tau_o=self._tau_o, S_q=self.s_q, S_v=self.s_v)
+        self.sample_sensitivities = (self.s_q, self.s_v, self.s_z)
+
+        g, gains = self.optimal, self.gains
+        J, N = state.J, state.N
+        w = g.alpha * e + edot
+        kw = g.k_o * w
+        dw = (g.alpha[:, None] * J + N) @ self.s_q + J @ self.s_v  # = -∂w/∂τ_o, (m, n)
+        self.gradient = -(dw.T @ kw)  # ∂I/∂τ_o
+        cost = 0.5 * float(w @ kw)
+        self._signals = ControlSignals(state.x, e, edot, force, tau_pid, self._tau_o.copy(),
+                                       tau, saturated, cost)
+
+        # D = ∂τ/∂τ_o at this sample, held over the period.
+        if self.sensitivity == "closed-loop":
+            t_q = state.dJtF_dq(force) - J.T @ (gains.kp[:, None] * J + gains.kd[:, None] * N)
+            t_v = -J.T @ (gains.kd[:, None] * J)
+            d = self._eye + t_q @ self.s_q + t_v @ self.s_v + J.T @ (gains.ki[:, None] * self.s_z)
+        else:
+            d = self._eye.copy()
+        d[saturated] = 0.0
+
+        # Advance the period: integral, its sensitivity, τ_o, then S_q and S_v.
+        free = self._advance_integral(e)
+        self.s_z = self.s_z - self.sample_time * (J @ self.s_q)
+        self.s_z[~free] = 0.0
+        if not self.freeze:
+            self._tau_o = self._tau_o - g.step_scale(self.sample_time) * self.gradient
+            if np.max(np.abs(self._tau_o)) > self.max_tau_o:
+                raise DivergenceError(
+                    f"tau_o exceeded {self.max_tau_o:g} N m at t = {t:.4f} s: the gradient "
+                    "flow ran away; lower gamma (or check its units)"
+                )
+        self.s_q, self.s_v = self.propagator.step(q, v, tau, self.s_q, self.s_v, d,
+                                                  self.sample_time)
+        return tau

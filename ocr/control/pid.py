@@ -1,0 +1,98 @@
+"""Cartesian PID mapped to joint torques through Jᵀ, (5)-(8): the paper's stabilising part."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ocr.control.base import Controller, ControlSignals, Target, check_finite, torque_bounds
+from ocr.control.gains import PIDGains
+from ocr.exceptions import GainError
+from ocr.kinematics import TaskKinematics, TaskState
+from ocr.robots.model import RobotModel
+
+__all__ = ["CartesianPID"]
+
+
+class CartesianPID(Controller):
+    """τ = sat(Jᵀ F_PID), F_PID = K_p e + K_d ė + K_i z, ż = e (forward Euler per sample).
+
+    Args:
+        robot: The arm and its task; the controller keeps its own kinematics.
+        gains: Cartesian PID gains for the robot's m task axes.
+        sample_time: Control period T_s [s].
+        torque_limit: Per-joint bound [N m] (scalar or (n,)); default the model's effort limits.
+        model: The controller's own Pinocchio model (default ``robot.model``), which may differ
+            from the simulated plant's.
+        gravity_compensation: Add the model's g(q) to the torque (a baseline, not the paper's).
+    """
+
+    name = "pid"
+
+    def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = 1e-3,
+                 torque_limit: float | np.ndarray | None = None, model=None,
+                 gravity_compensation: bool = False) -> None:
+        if gains.m != robot.m:
+            raise GainError(f"PID gains are for {gains.m} axes but the task has {robot.m} "
+                            f"({robot.axes})")
+        if not (sample_time > 0 and np.isfinite(sample_time)):
+            raise GainError(f"sample_time must be a positive number of seconds, "
+                            f"got {sample_time!r}")
+        self.robot = robot
+        self.gains = gains
+        self.sample_time = float(sample_time)
+        self.n, self.m = robot.nv, robot.m
+        self.kin = TaskKinematics(robot, model)
+        self.model = self.kin.model
+        self.tau_max = torque_bounds(torque_limit, robot.effort_limit)
+        self.gravity_compensation = gravity_compensation
+        if gravity_compensation:
+            self.name = "pid+g"
+        self.reset()
+
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
+        self.z = np.zeros(self.m)
+        self._tau_o = np.zeros(self.n)
+        self._signals: ControlSignals | None = None
+
+    @property
+    def signals(self) -> ControlSignals:
+        if self._signals is None:
+            raise RuntimeError("no control step yet")
+        return self._signals
+
+    def _feedback(self, q: np.ndarray, v: np.ndarray, target: Target):
+        """Task state, errors, PID force and the unsaturated torque at one sample."""
+        state: TaskState = self.kin.compute(q, v)
+        e = target.x - state.x
+        edot = target.xd - state.xdot
+        g = self.gains
+        force = g.kp * e + g.kd * edot + g.ki * self.z
+        tau_task = state.J.T @ force
+        if self.gravity_compensation:
+            import pinocchio as pin
+
+            tau_task = tau_task + pin.computeGeneralizedGravity(self.model, self.kin.data, q)
+        return state, e, edot, force, tau_task
+
+    def _saturate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        saturated = np.abs(tau) >= self.tau_max
+        return np.clip(tau, -self.tau_max, self.tau_max), saturated
+
+    def _advance_integral(self, e: np.ndarray) -> np.ndarray:
+        """z ← z + T_s e, clamped when anti-windup is on; returns the mask of free axes."""
+        self.z = self.z + self.sample_time * e
+        limit = self.gains.integral_limit
+        if limit is None:
+            return np.ones(self.m, dtype=bool)
+        free = np.abs(self.z) < limit
+        self.z = np.clip(self.z, -limit, limit)
+        return free
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+        state, e, edot, force, tau_task = self._feedback(q, v, target)
+        tau, saturated = self._saturate(tau_task)
+        check_finite(t, tau=tau)
+        self._signals = ControlSignals(state.x, e, edot, force, tau_task, self._tau_o, tau,
+                                       saturated, 0.0)
+        self._advance_integral(e)
+        return tau

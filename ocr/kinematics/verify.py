@@ -1,0 +1,68 @@
+"""Check every analytical task derivative against central finite differences.
+
+Used by ``ocr verify`` on arms users bring; the tests use the same references.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ocr.kinematics.finite_diff import fd_task_derivatives
+from ocr.kinematics.task import TaskKinematics
+from ocr.robots.model import RobotModel
+
+__all__ = ["Check", "relative_error", "verify_kinematics"]
+
+
+class Check(NamedTuple):
+    """The worst discrepancy of one analytical quantity over the sampled states."""
+
+    quantity: str
+    """What was checked, e.g. ``"N = d(J qdot)/dq"``."""
+    abs_error: float
+    """Largest absolute difference to the finite-difference reference."""
+    rel_error: float
+    """Largest difference relative to the reference's largest entry."""
+    tolerance: float
+    """Relative tolerance the check must meet."""
+
+    @property
+    def ok(self) -> bool:
+        """Whether the check passed."""
+        return bool(np.isfinite(self.rel_error) and self.rel_error <= self.tolerance)
+
+
+def relative_error(value: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """Absolute and relative (to the reference's max-norm, floored at 1) max discrepancy."""
+    err = float(np.max(np.abs(np.asarray(value) - np.asarray(reference)), initial=0.0))
+    return err, err / max(1.0, float(np.max(np.abs(reference), initial=0.0)))
+
+
+def verify_kinematics(
+    robot: RobotModel, samples: int = 5, seed: int = 0, tolerance: float = 1e-6
+) -> list[Check]:
+    """Compare J, N and ∂(JᵀF)/∂q with central differences at random states.
+
+    Args:
+        robot: Arm and task.
+        samples: Number of random states (q near home, v and F standard normal).
+        seed: Random seed.
+        tolerance: Relative tolerance of each check.
+    """
+    rng = np.random.default_rng(seed)
+    kin = TaskKinematics(robot)
+    worst = {"J": (0.0, 0.0), "N": (0.0, 0.0), "dJtF_dq": (0.0, 0.0)}
+    for _ in range(samples):
+        q = robot.random_configuration(rng)
+        v = rng.standard_normal(robot.nv)
+        force = rng.standard_normal(robot.m)
+        state = kin.compute(q, v)
+        ref = fd_task_derivatives(kin, q, v, force)
+        mine = {"J": state.J, "N": state.N, "dJtF_dq": state.dJtF_dq(force)}
+        for key, value in mine.items():
+            err = relative_error(value, ref[key])
+            worst[key] = (max(worst[key][0], err[0]), max(worst[key][1], err[1]))
+    labels = {"J": "J = dx/dq", "N": "N = d(J qdot)/dq", "dJtF_dq": "d(J^T F)/dq"}
+    return [Check(labels[k], a, r, tolerance) for k, (a, r) in worst.items()]

@@ -1,0 +1,103 @@
+"""The simulated robot: Pinocchio forward dynamics (ABA) integrated with fixed-step RK4.
+
+The controller's torque is held over each control period (zero-order hold) and the plant takes
+``substeps`` RK4 steps per period. Friction acts inside the integration; measurement effects
+(encoder quantisation, noise) act on what the controller is shown, never on the true state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ocr.exceptions import ConfigError
+from ocr.robots.dynamics import rk4_step
+
+__all__ = ["Encoder", "Friction", "Plant"]
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Joint friction τ_f = -viscous ⊙ v - coulomb ⊙ tanh(v / v_eps).
+
+    Attributes:
+        viscous: Viscous coefficient [N m s/rad], scalar or (n,).
+        coulomb: Coulomb level [N m], scalar or (n,); smoothed by tanh below ``v_eps``.
+        v_eps: Smoothing velocity of the Coulomb term [rad/s].
+    """
+
+    viscous: float | tuple[float, ...] = 0.0
+    coulomb: float | tuple[float, ...] = 0.0
+    v_eps: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if np.any(np.asarray(self.viscous) < 0) or np.any(np.asarray(self.coulomb) < 0):
+            raise ConfigError("friction coefficients must be >= 0")
+        if not self.v_eps > 0:
+            raise ConfigError("friction v_eps must be > 0")
+
+    @property
+    def active(self) -> bool:
+        """Whether any coefficient is non-zero."""
+        return bool(np.any(np.asarray(self.viscous)) or np.any(np.asarray(self.coulomb)))
+
+    def torque(self, v: np.ndarray) -> np.ndarray:
+        """Friction torque [N m] at joint velocity v."""
+        return -np.asarray(self.viscous) * v - np.asarray(self.coulomb) * np.tanh(v / self.v_eps)
+
+
+@dataclass(frozen=True)
+class Encoder:
+    """What the controller measures.
+
+    Attributes:
+        counts_per_rev: Encoder counts per joint revolution (0: exact). The paper's
+            500-pulse encoders behind 159:1 gears give 500 x 4 (quadrature) x 159 per joint turn.
+        position_noise: Std of white noise on q [rad].
+        velocity_noise: Std of white noise on v [rad/s].
+        velocity_from_positions: Estimate v by differencing measured positions over one period
+            (as a real drive does) instead of measuring it.
+    """
+
+    counts_per_rev: float = 0.0
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+    velocity_from_positions: bool = False
+
+    @property
+    def exact(self) -> bool:
+        """Whether measurements equal the true state."""
+        return not (self.counts_per_rev or self.position_noise or self.velocity_noise
+                    or self.velocity_from_positions)
+
+
+class Plant:
+    """The true robot.
+
+    Args:
+        model: Plant model (may differ from the controller's).
+        substeps: RK4 steps per control period.
+        friction: Joint friction, or None.
+    """
+
+    def __init__(self, model: pin.Model, substeps: int = 4, friction: Friction | None = None
+                 ) -> None:
+        if substeps < 1:
+            raise ConfigError(f"plant substeps must be >= 1, got {substeps}")
+        self.model = model
+        self.data = model.createData()
+        self.substeps = int(substeps)
+        self.friction = friction if friction is not None and friction.active else None
+
+    def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """State after ``dt`` with τ held [N m]."""
+        extra = None if self.friction is None else (lambda _q, vv: self.friction.torque(vv))
+        return rk4_step(self.model, self.data, q, v, tau, dt, self.substeps, extra)
+
+    def energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Kinetic plus potential energy [J]."""
+        kinetic = pin.computeKineticEnergy(self.model, self.data, q, v)
+        return float(kinetic + pin.computePotentialEnergy(self.model, self.data, q))

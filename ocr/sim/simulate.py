@@ -1,0 +1,187 @@
+"""The closed loop: a controller at its sample period, a plant in between, and a log.
+
+Data flow per sample k: true state (q, v) → measurement (encoder) → controller (torque, held)
+→ plant over one period. Everything is logged at the samples.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ocr.control.base import Controller, Target
+from ocr.exceptions import DivergenceError
+from ocr.sim.plant import Encoder, Plant
+
+__all__ = ["SimResult", "Trajectory", "simulate"]
+
+Trajectory = Callable[[float], Target]
+"""A desired task motion: time [s] → :class:`~ocr.control.base.Target`."""
+
+_SERIES = ("q", "v", "x", "x_d", "xd_d", "e", "edot", "tau", "tau_task", "tau_o", "saturated",
+           "cost")
+
+
+@dataclass
+class SimResult:
+    """Time series of one closed-loop run, sampled at the control period.
+
+    Attributes:
+        controller: Controller name.
+        t: Sample times [s], of shape (K,).
+        q: True configurations, of shape (K, nq).
+        v: True joint velocities [rad/s], of shape (K, n).
+        x: True task positions [m], of shape (K, m).
+        x_d: Desired task positions [m], of shape (K, m).
+        xd_d: Desired task velocities [m/s], of shape (K, m).
+        e: Position errors as the controller saw them [m], of shape (K, m).
+        edot: Velocity errors as the controller saw them [m/s], of shape (K, m).
+        tau: Applied torques [N m], of shape (K, n).
+        tau_task: Feedback torque (``J^T F_PID``) [N m], of shape (K, n).
+        tau_o: Optimal torque [N m], of shape (K, n).
+        saturated: Saturated joints, boolean of shape (K, n).
+        cost: Instantaneous cost I, of shape (K,).
+        wall_time: Wall-clock duration of the run [s].
+        status: ``"completed"``, ``"interrupted"`` or ``"diverged"``.
+        message: Why the run stopped early, or empty.
+        meta: Free-form run metadata (robot, axes, frame, gains, ...).
+    """
+
+    controller: str
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    xd_d: np.ndarray
+    e: np.ndarray
+    edot: np.ndarray
+    tau: np.ndarray
+    tau_task: np.ndarray
+    tau_o: np.ndarray
+    saturated: np.ndarray
+    cost: np.ndarray
+    wall_time: float = 0.0
+    status: str = "completed"
+    message: str = ""
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def true_error(self) -> np.ndarray:
+        """``x_d - x`` from the true state [m], of shape (K, m)."""
+        return self.x_d - self.x
+
+
+def _measure(model: pin.Model, encoder: Encoder, q: np.ndarray, v: np.ndarray,
+             q_prev_meas: np.ndarray | None, dt: float, rng: np.random.Generator):
+    if encoder.exact:
+        return q, v
+    angles = pin.difference(model, pin.neutral(model), q)
+    if encoder.counts_per_rev:
+        step = 2.0 * np.pi / encoder.counts_per_rev
+        angles = np.round(angles / step) * step
+    if encoder.position_noise:
+        angles = angles + rng.normal(0.0, encoder.position_noise, angles.shape)
+    q_meas = pin.integrate(model, pin.neutral(model), angles)
+    if encoder.velocity_from_positions:
+        v_meas = (np.zeros_like(v) if q_prev_meas is None
+                  else pin.difference(model, q_prev_meas, q_meas) / dt)
+    else:
+        v_meas = v.copy()
+    if encoder.velocity_noise:
+        v_meas = v_meas + rng.normal(0.0, encoder.velocity_noise, v.shape)
+    return q_meas, v_meas
+
+
+def simulate(
+    plant: Plant,
+    controller: Controller,
+    trajectory: Trajectory,
+    duration: float,
+    q0: np.ndarray,
+    v0: np.ndarray | None = None,
+    *,
+    task_position: Callable[[np.ndarray], np.ndarray],
+    encoder: Encoder | None = None,
+    seed: int = 0,
+    on_divergence: str = "raise",
+    max_velocity: float = 1e3,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimResult:
+    """Run the closed loop for ``duration`` seconds.
+
+    Args:
+        plant: The simulated robot.
+        controller: The controller (reset here).
+        trajectory: Desired task motion.
+        duration: Simulated time [s].
+        q0: Initial configuration, of shape (nq,).
+        v0: Initial velocity [rad/s], default zero.
+        task_position: True task position of a configuration (for the log), e.g.
+            ``TaskKinematics(robot, plant.model).position``.
+        encoder: Measurement model; default exact.
+        seed: Seed of the measurement noise.
+        on_divergence: ``"raise"`` a :class:`DivergenceError`, or ``"stop"`` and return the
+            samples so far with status ``"diverged"``.
+        max_velocity: Joint speed [rad/s] above which the run is declared runaway.
+        progress: Called as ``progress(k, K)`` every few hundred samples.
+
+    Ctrl-C stops the run and returns what was computed with status ``"interrupted"``.
+    """
+    dt = controller.sample_time
+    steps = int(round(duration / dt)) + 1
+    n, m, nq = controller.n, controller.m, plant.model.nq
+    log = {
+        "t": np.zeros(steps), "q": np.zeros((steps, nq)), "v": np.zeros((steps, n)),
+        "x": np.zeros((steps, m)), "x_d": np.zeros((steps, m)), "xd_d": np.zeros((steps, m)),
+        "e": np.zeros((steps, m)), "edot": np.zeros((steps, m)), "tau": np.zeros((steps, n)),
+        "tau_task": np.zeros((steps, n)), "tau_o": np.zeros((steps, n)),
+        "saturated": np.zeros((steps, n), dtype=bool), "cost": np.zeros(steps),
+    }
+    encoder = encoder or Encoder()
+    rng = np.random.default_rng(seed)
+    q = np.array(q0, dtype=float)
+    v = np.zeros(n) if v0 is None else np.array(v0, dtype=float)
+    controller.reset(q, v)
+    status, message, done = "completed", "", 0
+    q_meas_prev = None
+    start = time.perf_counter()
+    try:
+        for k in range(steps):
+            t = k * dt
+            target = trajectory(t)
+            q_meas, v_meas = _measure(plant.model, encoder, q, v, q_meas_prev, dt, rng)
+            q_meas_prev = q_meas
+            tau = controller.step(t, q_meas, v_meas, target)
+            sig = controller.signals
+            log["t"][k] = t
+            log["q"][k], log["v"][k] = q, v
+            log["x"][k] = task_position(q)
+            log["x_d"][k], log["xd_d"][k] = target.x, target.xd
+            log["e"][k], log["edot"][k] = sig.e, sig.edot
+            log["tau"][k], log["tau_task"][k], log["tau_o"][k] = tau, sig.tau_task, sig.tau_o
+            log["saturated"][k], log["cost"][k] = sig.saturated, sig.cost
+            done = k + 1
+            if k + 1 < steps:
+                q, v = plant.step(q, v, tau, dt)
+                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))
+                        and np.max(np.abs(v)) < max_velocity):
+                    raise DivergenceError(
+                        f"joint velocity ran away (|v| > {max_velocity:g} rad/s or non-finite) "
+                        f"at t = {t + dt:.4f} s; lower the gains or the sample time"
+                    )
+            if progress is not None and (k % 500 == 0 or k + 1 == steps):
+                progress(k + 1, steps)
+    except DivergenceError as exc:
+        if on_divergence == "raise":
+            raise
+        status, message = "diverged", str(exc)
+    except KeyboardInterrupt:
+        status, message = "interrupted", "interrupted by the user (Ctrl-C)"
+    wall = time.perf_counter() - start
+    return SimResult(controller=controller.name, wall_time=wall, status=status, message=message,
+                     **{key: value[:done] for key, value in log.items()})
