@@ -72,7 +72,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     checks = verify_kinematics(robot, samples=args.samples, seed=args.seed)
     if not args.no_closed_loop:
         try:
-            from ocr.control.verify import verify_closed_loop
+            from ocr.sim.sensitivity_check import verify_closed_loop
         except ModuleNotFoundError:
             pass
         else:

@@ -23,6 +23,7 @@ import math
 import os
 import re
 import xml.etree.ElementTree as ET
+from collections.abc import Container
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,8 +48,6 @@ _NUMERIC: dict[str, dict[str, int]] = {  # element tag -> {numeric attribute: nu
     "cylinder": {"radius": 1, "length": 1}, "sphere": {"radius": 1}}
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _NONFINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
-_TOL = 1e-9
-_ENDS = ("parent", "child")
 
 
 @dataclass(frozen=True)
@@ -111,17 +110,15 @@ def _vals(el: ET.Element | None, attr: str, default: tuple[float, ...]) -> tuple
     return default if el is None or (t := el.get(attr)) is None else tuple(map(float, t.split()))
 
 
-def _pose(origin: ET.Element | None) -> tuple[np.ndarray, np.ndarray]:
+def _pose(o: ET.Element | None) -> tuple[np.ndarray, np.ndarray]:
     """Rotation and translation of an ``<origin>`` (URDF rpy: R = Rz(yaw) Ry(pitch) Rx(roll))."""
-    rot = pin.rpy.rpyToMatrix(*_vals(origin, "rpy", (0.0,) * 3))
-    return rot, np.array(_vals(origin, "xyz", (0.0,) * 3))
+    return pin.rpy.rpyToMatrix(*_vals(o, "rpy", (0.0,) * 3)), np.array(_vals(o, "xyz", (0.0,) * 3))
 
 
-def _named(el: ET.Element, kind: str, index: int, seen: set[str], src: str) -> str:
+def _named(el: ET.Element, kind: str, index: int, seen: Container[str], src: str) -> str:
     name = el.get("name", "")
     _require(name, src, f"<{kind}> number {index} has no name; add name=\"...\" to it")
     _require(name not in seen, src, f"two <{kind}>s are named {name!r}; rename one of them")
-    seen.add(name)
     return name
 
 
@@ -136,8 +133,7 @@ def _parse(data: str | bytes, src: str) -> ET.Element:
         (line, col), reason = getattr(exc, "position", (1, 0)), str(exc).split(":")[0]
         raise _err(src, f"is not well-formed XML ({reason} at line {line}, column {col}); it may "
                         "be truncated or not a URDF: check the file is a complete URDF") from None
-    _require(root.tag == "robot", src, f"root element is <{root.tag}>, not <robot>; check the "
-                                       "file is a URDF")
+    _require(root.tag == "robot", src, f"root is <{root.tag}>, not <robot>; check it is a URDF")
     _require(not any(str(e.tag).startswith("{") and "xacro" in str(e.tag) for e in root.iter()),
              src, "contains xacro elements; expand it first: xacro in.xacro > out.urdf")
     return root
@@ -146,7 +142,7 @@ def _parse(data: str | bytes, src: str) -> ET.Element:
 def _links(root: ET.Element, src: str) -> dict[str, tuple[UrdfLink, ET.Element | None]]:
     links: dict[str, tuple[UrdfLink, ET.Element | None]] = {}
     for i, el in enumerate(root.findall("link"), 1):
-        name = _named(el, "link", i, set(links), src)
+        name = _named(el, "link", i, links, src)
         _scan(el, owner := f"link {name!r}", src)
         inertial, mass, inertia = el.find("inertial"), None, None
         if inertial is not None:
@@ -163,15 +159,15 @@ def _links(root: ET.Element, src: str) -> dict[str, tuple[UrdfLink, ET.Element |
 
 
 def _joint(el: ET.Element, i: int, seen: set[str], links: dict, src: str) -> UrdfJoint:
-    name = _named(el, "joint", i, seen, src)
+    seen.add(name := _named(el, "joint", i, seen, src))
     owner, jtype = f"joint {name!r}", el.get("type")
     _require(jtype not in ("floating", "planar"), src, f"{owner} is {jtype}, which a fixed-base "
              "arm does not support; lock the joint (type=\"fixed\") or remove it")
     _require(jtype in (*MOVABLE_TYPES, "fixed"), src, f"{owner} has type {jtype!r}; use revolute, "
              "continuous, prismatic or fixed")
     _scan(el, owner, src)
-    ends = [None if (ref := el.find(end)) is None else ref.get("link") for end in _ENDS]
-    for end, link in zip(_ENDS, ends, strict=True):
+    ends = [None if (ref := el.find(e)) is None else ref.get("link") for e in ("parent", "child")]
+    for end, link in zip(("parent", "child"), ends, strict=True):
         _require(link in links, src, f"{owner} names {end} link {link!r}, which does not exist; "
                                      f"fix the <{end} link=...> of that joint")
     axis = _vals(el.find("axis"), "xyz", (1.0, 0.0, 0.0))
@@ -233,7 +229,7 @@ def _check_body(joint: UrdfJoint, members: list, links: dict, src: str) -> None:
             continue
         inertia = np.array(link.inertia)[[[0, 1, 2], [1, 3, 4], [2, 4, 5]]]  # symmetric 3x3
         eig = np.linalg.eigvalsh(inertia)
-        _require(eig[0] >= -_TOL * np.abs(eig).max(), src, f"link {name!r} has an inertia matrix "
+        _require(eig[0] >= -1e-9 * np.abs(eig).max(), src, f"link {name!r} has an inertia matrix "
                  f"that is not positive semi-definite (eigenvalues {eig.tolist()}); fix its "
                  "<inertia ixx=... izz=...> (check signs and units)")
         r_i, p_i = _pose(links[name][1].find("origin"))
@@ -245,7 +241,7 @@ def _check_body(joint: UrdfJoint, members: list, links: dict, src: str) -> None:
     body = sum(i + m * (np.dot(c - com, c - com) * np.eye(3) - np.outer(c - com, c - com))
                for m, i, c in parts)
     eig = np.linalg.eigvalsh(body)
-    _require(eig[-1] > 0 and eig[0] > _TOL * eig[-1], src, f"the body moved by joint "
+    _require(eig[-1] > 0 and eig[0] > 1e-9 * eig[-1], src, f"the body moved by joint "
              f"{joint.name!r} (links {names}) has mass {total:g} but an inertia that is not "
              f"positive definite (eigenvalues {eig.tolist()}); give link {joint.child!r} a "
              "positive definite <inertia>")

@@ -1,0 +1,153 @@
+"""Operational-space control (Khatib): task-space computed torque on the controller's model.
+
+At each sample, from the measured (q, v), on the controller's own model:
+
+- ``M = crba(q)`` (symmetrised), its Cholesky factor ``M = L Lᵀ`` and ``Y = L⁻¹ Jᵀ``, so that
+  ``Λ⁻¹ = J M⁻¹ Jᵀ = Yᵀ Y`` and ``M⁻¹ Jᵀ = L⁻ᵀ Y`` come without an explicit inverse;
+- the task inertia ``Λ = U diag(μ / (μ² + ε²)) Uᵀ`` from the eigen-decomposition
+  ``Λ⁻¹ = U diag(μ) Uᵀ``: equal to ``(Λ⁻¹)⁻¹`` when every μ ≫ ε, and bounded by ``1/(2ε)``
+  (going to zero along the lost direction) at a singular configuration;
+- ``F = Λ (ẍ_d + K_d ė + K_p e - J̇ q̇)`` with ``J̇ q̇ = N q̇`` (:class:`TaskState`);
+- ``τ = sat(Jᵀ F + C q̇ + g + (I - Jᵀ J̄ᵀ)(k_p,null (q_home ⊖ q) - k_d,null q̇))`` with the
+  dynamically consistent inverse ``J̄ = M⁻¹ Jᵀ Λ``.
+
+The controller has no internal state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ocr.control.base import Controller, ControlSignals, Target, check_finite, torque_bounds
+from ocr.control.gains import as_vector
+from ocr.exceptions import GainError
+from ocr.kinematics import TaskKinematics
+from ocr.robots.model import RobotModel
+
+__all__ = ["OSCGains", "OperationalSpaceController", "regularised_task_inertia"]
+
+
+@dataclass(frozen=True)
+class OSCGains:
+    """Gains of the operational-space controller.
+
+    Attributes:
+        kp: Task stiffness per axis [1/s^2], of shape (m,), positive.
+        kd: Task damping per axis [1/s], of shape (m,), non-negative.
+        null_kp: Null-space posture stiffness [N m/rad], of shape (n,), non-negative.
+        null_kd: Null-space joint damping [N m s/rad], of shape (n,), non-negative.
+        regularisation: ε of the task inertia [1/kg] (the units of ``J M⁻¹ Jᵀ``), positive.
+    """
+
+    kp: np.ndarray
+    kd: np.ndarray
+    null_kp: np.ndarray
+    null_kd: np.ndarray
+    regularisation: float
+
+    @classmethod
+    def create(cls, m: int, n: int, kp=400.0, kd=40.0, null_kp=0.0, null_kd=0.0,
+               regularisation=1e-3) -> OSCGains:
+        """Validated gains for an m-axis task on an n-joint arm (scalars broadcast)."""
+        return cls(as_vector(kp, m, "kp", sign="positive"),
+                   as_vector(kd, m, "kd", sign="nonnegative"),
+                   as_vector(null_kp, n, "null_kp", sign="nonnegative"),
+                   as_vector(null_kd, n, "null_kd", sign="nonnegative"),
+                   float(as_vector(regularisation, 1, "regularisation", sign="positive")[0]))
+
+    @property
+    def m(self) -> int:
+        """Number of task axes."""
+        return self.kp.shape[0]
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.null_kp.shape[0]
+
+
+def regularised_task_inertia(lambda_inv: np.ndarray, eps: float) -> np.ndarray:
+    """``U diag(μ / (μ² + ε²)) Uᵀ`` for the symmetric ``Λ⁻¹ = U diag(μ) Uᵀ`` [kg], (m, m)."""
+    mu, u = np.linalg.eigh(0.5 * (lambda_inv + lambda_inv.T))
+    mu = np.maximum(mu, 0.0)
+    return (u * (mu / (mu * mu + eps * eps))) @ u.T
+
+
+class OperationalSpaceController(Controller):
+    """Task-space inverse dynamics with a dynamically consistent null-space posture torque.
+
+    Args:
+        robot: The arm and its task.
+        gains: Task and null-space gains for the robot's m axes and n joints.
+        sample_time: Control period T_s [s].
+        torque_limit: Per-joint bound [N m] (scalar or (n,)); default the model's effort limits.
+        model: The controller's own Pinocchio model (default ``robot.model``).
+        q_home: Posture of the null-space term, of shape (nq,); default ``robot.q_home``.
+    """
+
+    name = "osc"
+
+    def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = 1e-3,
+                 torque_limit: float | np.ndarray | None = None, model=None,
+                 q_home: np.ndarray | None = None) -> None:
+        if gains.m != robot.m or gains.n != robot.nv:
+            raise GainError(f"OSC gains are sized for m = {gains.m}, n = {gains.n}; the arm "
+                            f"has m = {robot.m} ({robot.axes}), n = {robot.nv}")
+        if not (sample_time > 0 and np.isfinite(sample_time)):
+            raise GainError(f"sample_time must be a positive number of seconds, "
+                            f"got {sample_time!r}")
+        self.robot = robot
+        self.gains = gains
+        self.sample_time = float(sample_time)
+        self.n, self.m = robot.nv, robot.m
+        self.kin = TaskKinematics(robot, model)
+        self.model = self.kin.model
+        self.data = self.model.createData()
+        self.tau_max = torque_bounds(torque_limit, robot.effort_limit)
+        home = robot.q_home if q_home is None else np.asarray(q_home, dtype=float)
+        if home.shape != (self.model.nq,) or not np.all(np.isfinite(home)):
+            raise GainError(f"q_home needs {self.model.nq} finite numbers, got shape "
+                            f"{home.shape}")
+        self.q_home = home.copy()
+        self.reset()
+
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
+        self._signals: ControlSignals | None = None
+
+    @property
+    def signals(self) -> ControlSignals:
+        if self._signals is None:
+            raise RuntimeError("no control step yet")
+        return self._signals
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia M(q) [kg m^2], symmetric, of shape (n, n)."""
+        upper = np.triu(pin.crba(self.model, self.data, q))
+        return upper + np.triu(upper, 1).T
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+        g = self.gains
+        state = self.kin.compute(q, v)
+        J = state.J
+        e = target.x - state.x
+        edot = target.xd - state.xdot
+        chol = np.linalg.cholesky(self.mass_matrix(q))
+        y = np.linalg.solve(chol, J.T)  # L⁻¹ Jᵀ, (n, m)
+        minv_jt = np.linalg.solve(chol.T, y)  # M⁻¹ Jᵀ, (n, m)
+        lam = regularised_task_inertia(y.T @ y, g.regularisation)
+        xdd = np.zeros(self.m) if target.xdd is None else target.xdd
+        force = lam @ (xdd + g.kd * edot + g.kp * e - state.N @ v)
+        tau_fb = J.T @ force + pin.nonLinearEffects(self.model, self.data, q, v)
+        if np.any(g.null_kp) or np.any(g.null_kd):
+            tau0 = g.null_kp * pin.difference(self.model, q, self.q_home) - g.null_kd * v
+            jbar_t = lam @ minv_jt.T  # J̄ᵀ = Λ J M⁻¹, (m, n)
+            tau_fb = tau_fb + tau0 - J.T @ (jbar_t @ tau0)
+        saturated = np.abs(tau_fb) >= self.tau_max
+        tau = np.clip(tau_fb, -self.tau_max, self.tau_max)
+        check_finite(t, tau=tau)
+        self._signals = ControlSignals(state.x, e, edot, force, tau_fb, np.zeros(self.n), tau,
+                                       saturated, 0.0)
+        return tau

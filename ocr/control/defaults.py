@@ -1,0 +1,52 @@
+"""Default gains for an arm that comes without any: scaled by its task-space inertia at home.
+
+The Cartesian PID is tuned per axis as a mass-spring-damper: with Λ = (J M⁻¹ Jᵀ)⁻¹ the
+task-space inertia at the home configuration (a gain-design quantity, computed once; the
+controller itself never inverts a Jacobian), K_p = Λ_ii ω², K_d = 2 ζ Λ_ii ω, K_i = K_p / T_i.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ocr.control.gains import OptimalGains, PIDGains
+from ocr.kinematics import TaskKinematics
+from ocr.robots.model import RobotModel
+
+__all__ = ["default_optimal_gains", "default_pid_gains", "task_inertia"]
+
+
+def task_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
+    """Diagonal of the task-space inertia Λ [kg] at q (default home), of shape (m,)."""
+    q = robot.q_home if q is None else q
+    data = robot.model.createData()
+    mass = pin.crba(robot.model, data, q)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    jac = TaskKinematics(robot).jacobian(q)
+    inv_lambda = jac @ np.linalg.solve(mass, jac.T)
+    lam = np.linalg.inv(inv_lambda + 1e-9 * np.eye(robot.m))
+    return np.clip(np.diag(lam), 1e-3, None)
+
+
+def default_pid_gains(robot: RobotModel, bandwidth: float = 25.0, damping: float = 1.0,
+                      integral_time: float = 1.0) -> PIDGains:
+    """PID gains giving each task axis a natural frequency ``bandwidth`` [rad/s].
+
+    The integral gain is K_p / integral_time [1/s], which removes the gravity sag of an arm
+    without gravity compensation in about ``integral_time`` seconds.
+    """
+    lam = task_inertia(robot)
+    kp = lam * bandwidth**2
+    return PIDGains.create(robot.m, kp, 2.0 * damping * lam * bandwidth, kp / integral_time)
+
+
+def default_optimal_gains(robot: RobotModel, gamma: float = 0.3) -> OptimalGains:
+    """Optimal-part gains in the spirit of Table 4: K_o = α = 10 per axis, γ per joint.
+
+    γ is scaled by the arm's inertia so that the gradient step is comparable across arms.
+    """
+    data = robot.model.createData()
+    mass = pin.crba(robot.model, data, robot.q_home)
+    scale = float(np.mean(np.diag(mass))) / 0.05
+    return OptimalGains.create(robot.m, robot.nv, 10.0, 10.0, gamma * scale)

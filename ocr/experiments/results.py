@@ -1,0 +1,286 @@
+"""Results folders: every run's series, a summary and the configuration, written atomically.
+
+Layout of a results folder::
+
+    summary.json     {"format", "axes", "joints", "files": {name: {"npz", "csv"}},
+                      "controllers": {name: summarize(...)}, "extra_files": [...]}
+    <file>.npz       every series of one run, plus controller, status, message, wall_time
+                     and meta (a JSON string): the exact record, read back by read_results
+    <file>.csv       t, q, v, x, x_d, e, tau, tau_task, tau_o, saturated, cost for other tools
+    config.toml      the configuration of the experiment, if given
+
+``<file>`` is a safe file name derived from the controller name (``"pid+oc"`` → ``pid_oc``);
+``summary.json`` maps names to files. The folder is built in a hidden temporary sibling
+(``.ocr-*`` in the same parent) and renamed into place, so a failed or interrupted write never
+leaves a half-written results folder, and an existing folder is never silently replaced.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import shutil
+import tempfile
+import zipfile
+from dataclasses import fields
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+from ocr.exceptions import ResultsError
+from ocr.experiments.summary import summarize
+from ocr.sim.simulate import SimResult
+
+__all__ = ["FORMAT", "read_results", "read_summary", "safe_names", "write_results"]
+
+FORMAT = 1
+"""Version of the results-folder layout, stored in ``summary.json``."""
+
+_SERIES = tuple(f.name for f in fields(SimResult)
+                if f.name not in ("controller", "wall_time", "status", "message", "meta"))
+_RESERVED = {"summary", "config"}
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def safe_names(names: list[str]) -> dict[str, str]:
+    """Distinct, portable file stems for controller names (``"pid+oc"`` → ``"pid_oc"``).
+
+    Characters other than letters, digits, ``-`` and ``_`` become ``_``; stems that collide
+    (ignoring case) or are reserved (``summary``, ``config``) get a numeric suffix.
+    """
+    out: dict[str, str] = {}
+    used = set(_RESERVED)
+    for name in names:
+        stem = re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_") or "controller"
+        candidate, k = stem, 2
+        while candidate.lower() in used:
+            candidate, k = f"{stem}-{k}", k + 1
+        used.add(candidate.lower())
+        out[name] = candidate
+    return out
+
+
+def _json_default(value: object) -> object:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (set, frozenset, tuple)):
+        return list(value)
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
+
+
+def _check(results: dict[str, SimResult], axes: str, joint_names: list[str]) -> None:
+    if not results:
+        raise ResultsError("no results to write; run at least one controller")
+    for name, res in results.items():
+        k = len(res.t)
+        for key in _SERIES:
+            if len(getattr(res, key)) != k:
+                raise ResultsError(f"result {name!r}: series {key!r} has {len(getattr(res, key))}"
+                                   f" samples but t has {k}; the result is inconsistent")
+        if res.x.ndim != 2 or res.x.shape[1] != len(axes):
+            raise ResultsError(f"result {name!r} has {res.x.shape[-1]} task columns but axes "
+                               f"{axes!r} name {len(axes)}; pass the axes of the run")
+        if res.tau.ndim != 2 or res.tau.shape[1] != len(joint_names):
+            raise ResultsError(f"result {name!r} has {res.tau.shape[-1]} joints but "
+                               f"{len(joint_names)} joint names were given; pass the robot's")
+
+
+def _write_npz(path: Path, res: SimResult) -> None:
+    try:
+        meta = json.dumps(res.meta, default=_json_default)
+    except (TypeError, ValueError) as exc:
+        raise ResultsError(f"meta of result {res.controller!r} cannot be stored as JSON "
+                           f"({_one_line(exc)}); keep plain numbers, strings, lists and dicts"
+                           ) from exc
+    arrays = {key: np.asarray(getattr(res, key)) for key in _SERIES}
+    np.savez(str(path), **arrays, controller=np.array(str(res.controller)),
+             status=np.array(str(res.status)), message=np.array(str(res.message)),
+             wall_time=np.array(float(res.wall_time)), meta=np.array(meta))
+
+
+def _csv_columns(res: SimResult, axes: str, joints: list[str]) -> tuple[list[str], np.ndarray]:
+    nq = res.q.shape[1] if res.q.ndim == 2 else 0
+    q_names = joints if nq == len(joints) else [str(i) for i in range(nq)]
+    header = ["t"] + [f"q_{j}" for j in q_names] + [f"v_{j}" for j in joints]
+    header += [f"{p}_{a}" for p in ("x", "x_d", "e") for a in axes]
+    header += [f"{p}_{j}" for p in ("tau", "tau_task", "tau_o", "saturated") for j in joints]
+    header.append("cost")
+    k = len(res.t)
+    cols = [res.t.reshape(k, 1), res.q.reshape(k, nq), res.v, res.x, res.x_d, res.true_error,
+            res.tau, res.tau_task, res.tau_o, res.saturated.astype(float), res.cost.reshape(k, 1)]
+    return header, np.hstack([np.asarray(c, dtype=float).reshape(k, -1) for c in cols])
+
+
+def _write_csv(path: Path, res: SimResult, axes: str, joints: list[str]) -> None:
+    header, data = _csv_columns(res, axes, joints)
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerow(header)
+        np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+
+
+def _extra_path(stage: Path, rel: str, taken: set[str]) -> Path:
+    parts = PurePosixPath(rel).parts
+    if (not parts or PurePosixPath(rel).is_absolute() or "\\" in rel
+            or any(p in ("..", ".") or p.startswith(".") for p in parts)):
+        raise ResultsError(f"extra file name {rel!r} must be a plain relative path inside the "
+                           "results folder (no '..', no leading '.')")
+    if rel.lower() in taken:
+        raise ResultsError(f"extra file {rel!r} would replace a results file; rename it")
+    return stage.joinpath(*parts)
+
+
+def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[str],
+          config_text: str | None, extra_files: dict[str, bytes]) -> None:
+    stems = safe_names(list(results))
+    files = {name: {"npz": f"{stem}.npz", "csv": f"{stem}.csv"} for name, stem in stems.items()}
+    for name, res in results.items():
+        _write_npz(stage / files[name]["npz"], res)
+        _write_csv(stage / files[name]["csv"], res, axes, joints)
+    taken = {f.lower() for pair in files.values() for f in pair.values()}
+    taken |= {"summary.json", "config.toml"}
+    for rel, payload in extra_files.items():
+        target = _extra_path(stage, rel, taken)
+        taken.add(rel.lower())
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(bytes(payload))
+    if config_text is not None:
+        (stage / "config.toml").write_text(config_text, encoding="utf-8")
+    summary = {"format": FORMAT, "axes": axes, "joints": list(joints), "files": files,
+               "controllers": {name: summarize(res, axes) for name, res in results.items()},
+               "extra_files": sorted(extra_files)}
+    (stage / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n",
+                                        encoding="utf-8")
+
+
+def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, axes: str,
+                  joint_names: list[str], config_text: str | None = None,
+                  extra_files: dict[str, bytes] | None = None, overwrite: bool = False) -> Path:
+    """Write a results folder atomically (see the module docstring for the layout).
+
+    Args:
+        out_dir: The folder to create; its parent is created if needed.
+        results: Controller name → run, in display order (the first is the reference).
+        axes: Task axes of the runs, e.g. ``"xz"``.
+        joint_names: Names of the n joints, for the CSV headers and the summary.
+        config_text: Text of the experiment configuration, saved as ``config.toml``.
+        extra_files: Relative path → bytes of further files (e.g. figures).
+        overwrite: Replace an existing non-empty folder; the old one is deleted only once the
+            new one is in place.
+
+    Returns:
+        The results folder.
+
+    Raises:
+        ResultsError: the folder exists (and ``overwrite`` is false) or is a file, the results
+            are inconsistent with ``axes``/``joint_names``, or the disk refused the write.
+    """
+    out = Path(out_dir).absolute()
+    joints = [str(j) for j in joint_names]
+    _check(results, axes, joints)
+    if out.is_file() or (out.is_symlink() and not out.exists()):
+        raise ResultsError(f"{out} exists and is not a folder; choose another --out")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ResultsError(f"{out} exists; pass --overwrite to replace it or choose another --out")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(dir=out.parent, prefix=".ocr-"))
+    except OSError as exc:
+        raise ResultsError(f"cannot create results in {out.parent} ({_one_line(exc)}); "
+                           "choose another --out") from exc
+    aside = scratch / "old"
+    moved_aside = False
+    try:
+        stage = scratch / "new"
+        stage.mkdir()  # made by mkdir, not mkdtemp: honours the umask like any other folder
+        _fill(stage, results, axes, joints, config_text, dict(extra_files or {}))
+        if out.exists():
+            os.replace(out, aside)
+            moved_aside = True
+        os.replace(stage, out)
+        moved_aside = False
+    except OSError as exc:
+        if moved_aside:
+            try:
+                os.replace(aside, out)
+            except OSError:
+                raise ResultsError(f"writing {out} failed ({_one_line(exc)}) and the old results "
+                                   f"could not be put back; they are in {aside}") from exc
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise ResultsError(f"cannot write results to {out} ({_one_line(exc)}); "
+                           "check the disk and permissions or choose another --out") from exc
+    except BaseException:
+        if moved_aside:
+            os.replace(aside, out)
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    shutil.rmtree(scratch, ignore_errors=True)
+    return out
+
+
+def read_summary(out_dir: str | os.PathLike) -> dict:
+    """The parsed ``summary.json`` of a results folder.
+
+    Raises:
+        ResultsError: the folder does not exist or has no readable summary.
+    """
+    out = Path(out_dir)
+    if not out.is_dir():
+        raise ResultsError(f"results folder {out} does not exist; check --out or run the "
+                           "experiment first")
+    try:
+        summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ResultsError(f"{out} has no readable summary.json ({_one_line(exc)}); is it an "
+                           "ocr results folder?") from exc
+    if (not isinstance(summary, dict) or not isinstance(summary.get("files"), dict)
+            or summary.get("format") != FORMAT):
+        raise ResultsError(f"{out / 'summary.json'} is not an ocr results summary of format "
+                           f"{FORMAT}; rerun the experiment")
+    return summary
+
+
+def _read_npz(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as data:
+        return {key: data[key] for key in data.files}
+
+
+def read_results(out_dir: str | os.PathLike) -> dict[str, SimResult]:
+    """Read back the runs of a results folder, exactly as written (arrays, dtypes, meta).
+
+    Returns:
+        Controller name → run, in the order they were written.
+
+    Raises:
+        ResultsError: the folder is missing, incomplete or corrupt.
+    """
+    out = Path(out_dir)
+    summary = read_summary(out)
+    results: dict[str, SimResult] = {}
+    for name, entry in summary["files"].items():
+        path = out / str(entry.get("npz", "")) if isinstance(entry, dict) else out / "?"
+        try:
+            data = _read_npz(path)
+            series = {key: data[key] for key in _SERIES}
+            meta = json.loads(str(data["meta"][()]))
+            res = SimResult(controller=str(data["controller"][()]),
+                            wall_time=float(data["wall_time"][()]),
+                            status=str(data["status"][()]), message=str(data["message"][()]),
+                            meta=meta, **series)
+        except (OSError, ValueError, KeyError, IndexError, zipfile.BadZipFile) as exc:
+            raise ResultsError(f"cannot read the {name!r} run from {path} ({_one_line(exc)}); "
+                               "the results folder is corrupt: rerun the experiment") from exc
+        lengths = {key: len(value) for key, value in series.items()}
+        if len(set(lengths.values())) > 1:
+            raise ResultsError(f"{path}: series have different lengths {lengths}; the results "
+                               "folder is corrupt: rerun the experiment")
+        results[name] = res
+    return results
