@@ -14,7 +14,7 @@ from ocr.control.gains import OptimalGains, PIDGains
 from ocr.kinematics import TaskKinematics
 from ocr.robots.model import RobotModel
 
-__all__ = ["default_optimal_gains", "default_pid_gains", "task_inertia"]
+__all__ = ["default_joint_damping", "default_optimal_gains", "default_pid_gains", "task_inertia"]
 
 
 def task_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
@@ -41,12 +41,24 @@ def default_pid_gains(robot: RobotModel, bandwidth: float = 25.0, damping: float
     return PIDGains.create(robot.m, kp, 2.0 * damping * lam * bandwidth, kp / integral_time)
 
 
-def default_optimal_gains(robot: RobotModel, gamma: float = 0.3) -> OptimalGains:
+def default_optimal_gains(robot: RobotModel, gamma: float = 0.1) -> OptimalGains:
     """Optimal-part gains in the spirit of Table 4: K_o = α = 10 per axis, γ per joint.
 
-    γ is scaled by the arm's inertia so that the gradient step is comparable across arms.
+    γ_i = gamma · M_ii(q_home) / (0.05 kg m²): the sensitivities scale like M⁻¹, so scaling
+    the step by the joint's inertia gives light wrist joints and heavy shoulders comparable
+    steps (0.05 kg m² is the paper arm's shoulder inertia at its home).
     """
-    data = robot.model.createData()
-    mass = pin.crba(robot.model, data, robot.q_home)
-    scale = float(np.mean(np.diag(mass))) / 0.05
-    return OptimalGains.create(robot.m, robot.nv, 10.0, 10.0, gamma * scale)
+    mass = pin.crba(robot.model, robot.model.createData(), robot.q_home)
+    return OptimalGains.create(robot.m, robot.nv, 10.0, 10.0,
+                               gamma * np.diag(mass) / 0.05)
+
+
+def default_joint_damping(robot: RobotModel, rate: float = 10.0) -> np.ndarray:
+    """Joint damping B = 2 rate diag(M(q_home)) [N m s/rad], of shape (n,).
+
+    Zero on arms with as many joints as task axes, where the Cartesian PD damps every direction.
+    """
+    if robot.nv == robot.m:
+        return np.zeros(robot.nv)
+    mass = pin.crba(robot.model, robot.model.createData(), robot.q_home)
+    return 2.0 * rate * np.diag(mass).copy()

@@ -9,7 +9,7 @@ At each sample k, from the measured (q, v) and the target:
 4. the period's update: τ_o ← τ_o + s ⊙ (Gᵀ K_o w) with s = γ T_s (flow reading) or γ
    (per-sample reading); z ← z + T_s e; S_z ← S_z - T_s J S_q; and (S_q, S_v) advanced by the
    variational equation with D = Σ (I + T_q S_q + T_v S_v + Jᵀ K_i S_z), held over the period,
-   T_q = ∂(Jᵀ F)/∂q - Jᵀ (K_p J + K_d N), T_v = -Jᵀ K_d J, Σ the unsaturated-joint mask.
+   T_q = ∂(Jᵀ F)/∂q - Jᵀ (K_p J + K_d N), T_v = -Jᵀ K_d J (- B with joint damping), Σ the unsaturated-joint mask.
 
 No desired joint values are formed and no Jacobian is inverted.
 """
@@ -37,6 +37,7 @@ class OnlineOptimalController(CartesianPID):
         robot: The arm and its task.
         pid: Cartesian PID gains.
         optimal: Gains K_o, α, γ of the optimal part.
+        joint_damping: Joint damping B [N m s/rad] of the stabilising part (see CartesianPID).
         sample_time: Control period T_s [s].
         torque_limit: Per-joint bound [N m]; default the model's effort limits.
         model: The controller's own Pinocchio model (default ``robot.model``).
@@ -48,6 +49,9 @@ class OnlineOptimalController(CartesianPID):
             ``tau_o0`` this is the finite-difference check of S.
         tau_o0: Initial τ_o [N m], of shape (n,); default zero.
         max_tau_o: Runaway bound on |τ_o| [N m]: exceeding it stops the run with an error.
+        clamp_tau_o: Keep each τ_o within the joint's torque bound (the part beyond it could
+            never be applied, and would wind up while the joint saturates). The paper's τ_o
+            stays far inside its 3.5 N m bound, so this does not change its experiment.
     """
 
     name = "pid+oc"
@@ -56,7 +60,7 @@ class OnlineOptimalController(CartesianPID):
                  sample_time: float = 1e-3, torque_limit=None, model=None,
                  sensitivity: str = "closed-loop", scheme: str = "rk4", substeps: int = 1,
                  freeze: bool = False, tau_o0: np.ndarray | None = None,
-                 max_tau_o: float = 1e4) -> None:
+                 max_tau_o: float = 1e4, clamp_tau_o: bool = True, joint_damping=0.0) -> None:
         if optimal.k_o.shape != (robot.m,) or optimal.gamma.shape != (robot.nv,):
             raise GainError(f"optimal gains are sized for m = {optimal.k_o.size}, "
                             f"n = {optimal.gamma.size}; the arm has m = {robot.m}, "
@@ -68,8 +72,10 @@ class OnlineOptimalController(CartesianPID):
         self.sensitivity = sensitivity
         self.freeze = freeze
         self.max_tau_o = float(max_tau_o)
+        self.clamp_tau_o = clamp_tau_o
         self._tau_o0 = None if tau_o0 is None else np.asarray(tau_o0, dtype=float).copy()
-        super().__init__(robot, pid, sample_time, torque_limit, model)
+        super().__init__(robot, pid, sample_time, torque_limit, model,
+                         joint_damping=joint_damping)
         self.propagator = SensitivityPropagator(self.model, scheme, substeps)
         self._eye = np.eye(self.n)
 
@@ -109,6 +115,8 @@ class OnlineOptimalController(CartesianPID):
         if self.sensitivity == "closed-loop":
             t_q = state.dJtF_dq(force) - J.T @ (gains.kp[:, None] * J + gains.kd[:, None] * N)
             t_v = -J.T @ (gains.kd[:, None] * J)
+            if self._damped:
+                t_v -= np.diag(self.joint_damping)
             d = self._eye + t_q @ self.s_q + t_v @ self.s_v + J.T @ (gains.ki[:, None] * self.s_z)
         else:
             d = self._eye.copy()
@@ -120,6 +128,8 @@ class OnlineOptimalController(CartesianPID):
         self.s_z[~free] = 0.0
         if not self.freeze:
             self._tau_o = self._tau_o - g.step_scale(self.sample_time) * self.gradient
+            if self.clamp_tau_o:
+                self._tau_o = np.clip(self._tau_o, -self.tau_max, self.tau_max)
             if np.max(np.abs(self._tau_o)) > self.max_tau_o:
                 raise DivergenceError(
                     f"tau_o exceeded {self.max_tau_o:g} N m at t = {t:.4f} s: the gradient "

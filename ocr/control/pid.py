@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ocr.control.base import Controller, ControlSignals, Target, check_finite, torque_bounds
-from ocr.control.gains import PIDGains
+from ocr.control.gains import PIDGains, as_vector
 from ocr.exceptions import GainError
 from ocr.kinematics import TaskKinematics, TaskState
 from ocr.robots.model import RobotModel
@@ -24,13 +24,17 @@ class CartesianPID(Controller):
         model: The controller's own Pinocchio model (default ``robot.model``), which may differ
             from the simulated plant's.
         gravity_compensation: Add the model's g(q) to the torque (a baseline, not the paper's).
+        joint_damping: Joint viscous damping ``-B q̇`` added to the feedback [N m s/rad],
+            scalar or (n,), default 0 as in the paper. On arms with more joints than task axes
+            the Cartesian PID leaves the null space undamped; a little damping keeps the
+            self-motion bounded without any joint reference.
     """
 
     name = "pid"
 
     def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = 1e-3,
                  torque_limit: float | np.ndarray | None = None, model=None,
-                 gravity_compensation: bool = False) -> None:
+                 gravity_compensation: bool = False, joint_damping=0.0) -> None:
         if gains.m != robot.m:
             raise GainError(f"PID gains are for {gains.m} axes but the task has {robot.m} "
                             f"({robot.axes})")
@@ -45,6 +49,9 @@ class CartesianPID(Controller):
         self.model = self.kin.model
         self.tau_max = torque_bounds(torque_limit, robot.effort_limit)
         self.gravity_compensation = gravity_compensation
+        self.joint_damping = as_vector(joint_damping, robot.nv, "joint_damping",
+                                       sign="nonnegative")
+        self._damped = bool(np.any(self.joint_damping))
         if gravity_compensation:
             self.name = "pid+g"
         self.reset()
@@ -68,6 +75,8 @@ class CartesianPID(Controller):
         g = self.gains
         force = g.kp * e + g.kd * edot + g.ki * self.z
         tau_task = state.J.T @ force
+        if self._damped:
+            tau_task = tau_task - self.joint_damping * v
         if self.gravity_compensation:
             import pinocchio as pin
 

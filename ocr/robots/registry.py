@@ -93,7 +93,7 @@ _SPECS = (
          "gripper_left_base_link", "xyz", (0.4, 0.3, -1.2, 0.0, 0.0, 0.0),
          lock=(("gripper_left_joint", 0.0),)),
     _erd("double_pendulum", "example-robot-data double pendulum, 2 dof, y-z plane",
-         "double_pendulum", "tip", "yz", (0.4, 0.8), effort=2.0,
+         "double_pendulum", "tip", "yz", (2.6, 0.6), effort=2.0,
          tip=("tip", "link2", (0.0, 0.0, 0.2)), limits=(-math.pi, math.pi)),
 )
 

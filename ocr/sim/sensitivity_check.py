@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control import OnlineOptimalController, OptimalGains, PIDGains, Target
-from ocr.control.defaults import default_pid_gains
+from ocr.control.defaults import default_joint_damping, default_pid_gains
 from ocr.kinematics import TaskKinematics
 from ocr.kinematics.verify import Check
 from ocr.robots.model import RobotModel
@@ -57,7 +57,7 @@ def compare_sensitivities(
     robot: RobotModel, *, pid: PIDGains | None = None, optimal: OptimalGains | None = None,
     duration: float = 0.5, torque_limit=None, q0: np.ndarray | None = None,
     amplitude: float = 0.03, h: float = 1e-5, sensitivity: str = "closed-loop",
-    scheme: str = "rk4", substeps: int = 1, plant_substeps: int = 1,
+    scheme: str = "rk4", substeps: int = 1, plant_substeps: int = 1, joint_damping=None,
 ) -> SensitivityComparison:
     """Run the frozen closed loop nominally and at τ_o = ±h e_j; compare at the last sample."""
     pid = pid or default_pid_gains(robot)
@@ -65,11 +65,13 @@ def compare_sensitivities(
     kin = TaskKinematics(robot)
     trajectory = _wiggle(robot, amplitude)
     q0 = robot.q_home if q0 is None else q0
+    damping = default_joint_damping(robot) if joint_damping is None else joint_damping
 
     def run(tau_o0):
         ctrl = OnlineOptimalController(robot, pid, optimal, torque_limit=torque_limit,
                                        sensitivity=sensitivity, scheme=scheme,
-                                       substeps=substeps, freeze=True, tau_o0=tau_o0)
+                                       substeps=substeps, freeze=True, tau_o0=tau_o0,
+                                       joint_damping=damping)
         res = simulate(Plant(robot.model, substeps=plant_substeps), ctrl, trajectory,
                        duration, q0, task_position=kin.position)
         return res, ctrl

@@ -58,6 +58,23 @@ class IKPDGains:
                    as_vector(kd, n, "kd", sign="nonnegative"),
                    as_vector(null_gain, n, "null_gain", sign="nonnegative"))
 
+    @classmethod
+    def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 30.0, damping_ratio: float = 1.0,
+                       ik_gain=20.0, damping=0.01, null_gain=1.0) -> IKPDGains:
+        """Joint gains scaled by the inertia at home: ``K_p = ω² M_ii``, ``K_d = 2 ζ ω M_ii``.
+
+        Args:
+            robot: The arm; the diagonal of M(q_home) [kg m^2] sets the joint scales.
+            bandwidth: Joint natural frequency ω [rad/s], positive.
+            damping_ratio: ζ, non-negative.
+            ik_gain, damping, null_gain: As in :meth:`create`.
+        """
+        w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
+        zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
+        diag = np.diag(pin.crba(robot.model, robot.model.createData(), robot.q_home)).copy()
+        return cls.create(robot.m, robot.nv, w * w * diag, 2.0 * zeta * w * diag, ik_gain,
+                          damping, null_gain)
+
     @property
     def m(self) -> int:
         """Number of task axes."""
@@ -79,7 +96,7 @@ def dls_and_null_projector(J: np.ndarray, damping: float, rcond: float = 1e-8
         rcond: Singular values below ``rcond · σ_max`` are treated as zero.
 
     Returns:
-        ``(Jᵀ (J Jᵀ + λ² I)⁻¹`` of shape (n, m), ``I - J⁺ J`` of shape (n, n)``)``.
+        ``Jᵀ (J Jᵀ + λ² I)⁻¹`` of shape (n, m), and ``I - J⁺ J`` of shape (n, n).
     """
     u, s, vt = np.linalg.svd(J, full_matrices=False)
     tol = rcond * (s[0] if s.size else 0.0)

@@ -58,6 +58,27 @@ class OSCGains:
                    as_vector(null_kd, n, "null_kd", sign="nonnegative"),
                    float(as_vector(regularisation, 1, "regularisation", sign="positive")[0]))
 
+    @classmethod
+    def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 20.0,
+                       damping_ratio: float = 1.0, null_bandwidth: float = 5.0,
+                       regularisation=1e-3) -> OSCGains:
+        """Task gains ``K_p = ω²``, ``K_d = 2 ζ ω``; null-space gains scaled by the inertia at
+        home, ``k_p,null = ω_n² M_ii``, ``k_d,null = 2 ζ ω_n M_ii``.
+
+        Args:
+            robot: The arm; the diagonal of M(q_home) [kg m^2] sets the joint scales.
+            bandwidth: Task natural frequency ω [rad/s], positive.
+            damping_ratio: ζ of the task and null-space loops, non-negative.
+            null_bandwidth: Null-space natural frequency ω_n [rad/s], non-negative.
+            regularisation: As in :meth:`create`.
+        """
+        w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
+        zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
+        wn = float(as_vector(null_bandwidth, 1, "null_bandwidth", sign="nonnegative")[0])
+        diag = np.diag(pin.crba(robot.model, robot.model.createData(), robot.q_home)).copy()
+        return cls.create(robot.m, robot.nv, w * w, 2.0 * zeta * w, wn * wn * diag,
+                          2.0 * zeta * wn * diag, regularisation)
+
     @property
     def m(self) -> int:
         """Number of task axes."""
