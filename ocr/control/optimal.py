@@ -9,7 +9,8 @@ At each sample k, from the measured (q, v) and the target:
 4. the period's update: τ_o ← τ_o + s ⊙ (Gᵀ K_o w) with s = γ T_s (flow reading) or γ
    (per-sample reading); z ← z + T_s e; S_z ← S_z - T_s J S_q; and (S_q, S_v) advanced by the
    variational equation with D = Σ (I + T_q S_q + T_v S_v + Jᵀ K_i S_z), held over the period,
-   T_q = ∂(Jᵀ F)/∂q - Jᵀ (K_p J + K_d N), T_v = -Jᵀ K_d J (- B with joint damping), Σ the unsaturated-joint mask.
+   T_q = ∂(Jᵀ F)/∂q - Jᵀ (K_p J + K_d N), T_v = -Jᵀ K_d J - B (B the optional joint damping),
+   Σ the unsaturated-joint mask.
 
 No desired joint values are formed and no Jacobian is inverted.
 """
