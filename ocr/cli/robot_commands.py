@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 
 from ocr.cli.common import add_robot_arguments, robot_from_args
-from ocr.cli.table import format_table
 from ocr.robots import ROBOTS
+from ocr.tables import format_table
 
 __all__ = ["register"]
 

@@ -33,7 +33,8 @@ from ocr.exceptions import ResultsError
 from ocr.experiments.summary import summarize
 from ocr.sim.simulate import SimResult
 
-__all__ = ["FORMAT", "read_results", "read_summary", "safe_names", "write_results"]
+__all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "safe_names",
+           "write_results"]
 
 FORMAT = 1
 """Version of the results-folder layout, stored in ``summary.json``."""
@@ -115,16 +116,18 @@ def _csv_columns(res: SimResult, axes: str, joints: list[str]) -> tuple[list[str
     header += [f"{p}_{j}" for p in ("tau", "tau_task", "tau_o", "saturated") for j in joints]
     header.append("cost")
     k = len(res.t)
-    cols = [res.t.reshape(k, 1), res.q.reshape(k, nq), res.v, res.x, res.x_d, res.true_error,
-            res.tau, res.tau_task, res.tau_o, res.saturated.astype(float), res.cost.reshape(k, 1)]
-    return header, np.hstack([np.asarray(c, dtype=float).reshape(k, -1) for c in cols])
+    cols = [res.t, res.q, res.v, res.x, res.x_d, res.e,
+            res.tau, res.tau_task, res.tau_o, res.saturated, res.cost]
+    cols = [np.asarray(c, dtype=float) for c in cols]
+    return header, np.hstack([c.reshape(k, c.shape[1] if c.ndim == 2 else 1) for c in cols])
 
 
 def _write_csv(path: Path, res: SimResult, axes: str, joints: list[str]) -> None:
     header, data = _csv_columns(res, axes, joints)
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        csv.writer(fh).writerow(header)
-        np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        writer.writerows([repr(v) for v in row] for row in data.tolist())  # shortest exact
 
 
 def _extra_path(stage: Path, rel: str, taken: set[str]) -> Path:
@@ -161,6 +164,34 @@ def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[st
                                         encoding="utf-8")
 
 
+def _is_results_folder(folder: Path) -> bool:
+    try:
+        read_summary(folder)
+    except ResultsError:
+        return False
+    return True
+
+
+def check_writable(out_dir: str | os.PathLike, *, overwrite: bool = False) -> Path:
+    """The absolute results folder, if results may be written there; check before a long run.
+
+    Raises:
+        ResultsError: the path is a file, or a non-empty folder and ``overwrite`` is false, or a
+            non-empty folder that is not an ocr results folder.
+    """
+    out = Path(out_dir).absolute()
+    if out.is_file() or (out.is_symlink() and not out.exists()):
+        raise ResultsError(f"{out} exists and is not a folder; choose another --out")
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise ResultsError(f"{out} exists; pass --overwrite to replace it or choose another "
+                               "--out")
+        if not _is_results_folder(out):
+            raise ResultsError(f"{out} is not an ocr results folder (no valid summary.json); "
+                               "refusing to replace it: choose another --out")
+    return out
+
+
 def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, axes: str,
                   joint_names: list[str], config_text: str | None = None,
                   extra_files: dict[str, bytes] | None = None, overwrite: bool = False) -> Path:
@@ -173,7 +204,8 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
         joint_names: Names of the n joints, for the CSV headers and the summary.
         config_text: Text of the experiment configuration, saved as ``config.toml``.
         extra_files: Relative path → bytes of further files (e.g. figures).
-        overwrite: Replace an existing non-empty folder; the old one is deleted only once the
+        overwrite: Replace an existing non-empty results folder (one with a valid
+            ``summary.json``; any other folder is refused); the old one is deleted only once the
             new one is in place.
 
     Returns:
@@ -183,13 +215,9 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
         ResultsError: the folder exists (and ``overwrite`` is false) or is a file, the results
             are inconsistent with ``axes``/``joint_names``, or the disk refused the write.
     """
-    out = Path(out_dir).absolute()
     joints = [str(j) for j in joint_names]
     _check(results, axes, joints)
-    if out.is_file() or (out.is_symlink() and not out.exists()):
-        raise ResultsError(f"{out} exists and is not a folder; choose another --out")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise ResultsError(f"{out} exists; pass --overwrite to replace it or choose another --out")
+    out = check_writable(out_dir, overwrite=overwrite)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         scratch = Path(tempfile.mkdtemp(dir=out.parent, prefix=".ocr-"))

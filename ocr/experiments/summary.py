@@ -8,12 +8,12 @@ the error the controller saw through its encoders. "Second half" means the sampl
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
 
 import numpy as np
 
 from ocr.exceptions import ResultsError
 from ocr.sim.simulate import SimResult
+from ocr.tables import format_table
 
 __all__ = ["comparison_table", "second_half", "summarize"]
 
@@ -113,17 +113,6 @@ def summarize(result: SimResult, axes: str) -> dict:
     }
 
 
-def _format_table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> str:
-    """Columns aligned with two spaces, a rule under the header."""
-    text_rows = [[str(c) for c in row] for row in rows]
-    widths = [max([len(h)] + [len(r[i]) for r in text_rows]) for i, h in enumerate(header)]
-    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)).rstrip(),
-             "  ".join("-" * w for w in widths)]
-    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
-              for r in text_rows]
-    return "\n".join(lines)
-
-
 def _mm(value: float | None) -> str:
     return "-" if value is None else f"{1e3 * value:.3f}"
 
@@ -180,8 +169,8 @@ def comparison_table(summaries: dict[str, dict], axes: str) -> str:
             e, r = s["error"][a], ref["error"][a]
             row += [_ratio(r["rms"], e["rms"]), _ratio(r["rms_second_half"], e["rms_second_half"])]
         rows.append(row)
-    main = _format_table(header, [r[:len(header)] for r in rows])
-    ratios = _format_table(["controller"] + ratio_header,
+    main = format_table(header, [r[:len(header)] for r in rows])
+    ratios = format_table(["controller"] + ratio_header,
                            [[r[0]] + r[len(header):] for r in rows])
     return (f"{main}\n\nImprovement over {ref_name} (ratio of RMS true errors, above 1 is "
             f"better):\n{ratios}")

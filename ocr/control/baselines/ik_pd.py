@@ -110,6 +110,9 @@ def dls_and_null_projector(J: np.ndarray, damping: float, rcond: float = 1e-8
 class DifferentialIKPD(Controller):
     """Closed-loop differential IK (damped least squares) feeding a joint PD + g(q).
 
+    Its signals carry ``force = 0`` (no Cartesian force is formed) and ``tau_task`` = the
+    unsaturated joint PD + gravity torque.
+
     Args:
         robot: The arm and its task.
         gains: IK and joint PD gains for the robot's m axes and n joints.
@@ -160,7 +163,10 @@ class DifferentialIKPD(Controller):
 
     @property
     def q_ref(self) -> np.ndarray | None:
-        """Joint reference q_r used by the last step, of shape (nq,) (None before any)."""
+        """Joint reference q_r used by the last step, of shape (nq,).
+
+        Before the first step: the configuration given to :meth:`reset`, or None.
+        """
         return None if self._q_ref is None else self._q_ref.copy()
 
     @property

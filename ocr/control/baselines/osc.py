@@ -23,7 +23,7 @@ import pinocchio as pin
 
 from ocr.control.base import Controller, ControlSignals, Target, check_finite, torque_bounds
 from ocr.control.gains import as_vector
-from ocr.exceptions import GainError
+from ocr.exceptions import GainError, RobotError
 from ocr.kinematics import TaskKinematics
 from ocr.robots.model import RobotModel
 
@@ -155,7 +155,12 @@ class OperationalSpaceController(Controller):
         J = state.J
         e = target.x - state.x
         edot = target.xd - state.xdot
-        chol = np.linalg.cholesky(self.mass_matrix(q))
+        try:
+            chol = np.linalg.cholesky(self.mass_matrix(q))
+        except np.linalg.LinAlgError:
+            raise RobotError(f"{self.robot.name}: the joint inertia matrix is not positive "
+                             f"definite at t = {t:.4f} s; give every moving link a mass and "
+                             "an inertia") from None
         y = np.linalg.solve(chol, J.T)  # L⁻¹ Jᵀ, (n, m)
         minv_jt = np.linalg.solve(chol.T, y)  # M⁻¹ Jᵀ, (n, m)
         lam = regularised_task_inertia(y.T @ y, g.regularisation)

@@ -1,4 +1,4 @@
-"""Plain-text tables for terminal output."""
+"""Plain-text tables for terminal output (shared by the CLI and the experiment summaries)."""
 
 from __future__ import annotations
 

@@ -1,0 +1,264 @@
+"""A standalone HTML recording of a run: meshcat's viewer, the scene and an animation, no server.
+
+meshcat 0.3.2 makes static HTML by asking its server for the scene (``Visualizer.static_html``),
+so it needs a running server, and its HTML replays commands through ``fetch`` promises whose
+order is not guaranteed (the animation may be loaded before the objects it moves). Here the
+commands go to a recording "window" instead of a server, and the page decodes and runs them in
+order with meshcat's own viewer bundle (``meshcat/viewer/dist/main.min.js``) inlined.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ocr.exceptions import ResultsError, VisualizationError
+from ocr.robots.model import RobotModel
+from ocr.sim.simulate import SimResult
+from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
+
+__all__ = ["RecordingWindow", "build_html", "record_animation", "write_html"]
+
+_MAX_TRAIL_CHUNKS = 120
+_PAGE = """<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>body {{ margin: 0; }} #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<script>
+{bundle}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+(function () {{
+  var commands = {commands};
+  for (var i = 0; i < commands.length; i++) {{
+    var text = atob(commands[i]);
+    var bytes = new Uint8Array(text.length);
+    for (var j = 0; j < text.length; j++) {{ bytes[j] = text.charCodeAt(j); }}
+    viewer.handle_command_bytearray(bytes);
+  }}
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+class _Node:
+    __slots__ = ("children", "object", "properties", "transform")
+
+    def __init__(self) -> None:
+        self.children: dict[str, _Node] = {}
+        self.object: bytes | None = None
+        self.properties: list[bytes] = []
+        self.transform: bytes | None = None
+
+
+class RecordingWindow:
+    """A meshcat window that keeps the scene (as the server would) instead of sending it.
+
+    Use as ``meshcat.Visualizer(window=RecordingWindow())``. Later commands replace earlier ones
+    on the same node, like the meshcat server's scene tree.
+    """
+
+    web_url = None
+
+    def __init__(self) -> None:
+        import umsgpack
+
+        self._pack = umsgpack.packb
+        self.root = _Node()
+        self.animation: bytes | None = None
+
+    def _node(self, path: str, create: bool = True) -> _Node | None:
+        node = self.root
+        for name in filter(None, path.split("/")):
+            if name not in node.children:
+                if not create:
+                    return None
+                node.children[name] = _Node()
+            node = node.children[name]
+        return node
+
+    def send(self, command) -> None:
+        """Record one meshcat command (SetObject, SetTransform, SetProperty, ...)."""
+        data = command.lower()
+        packed = self._pack(data)
+        kind, path = data["type"], data["path"]
+        if kind == "set_animation":
+            self.animation = packed
+        elif kind == "delete":
+            names = [n for n in path.split("/") if n]
+            if not names:
+                self.root = _Node()
+            elif (parent := self._node("/".join(names[:-1]), create=False)) is not None:
+                parent.children.pop(names[-1], None)
+        else:
+            node = self._node(path)
+            if kind == "set_object":
+                node.object, node.properties = packed, []
+            elif kind == "set_transform":
+                node.transform = packed
+            elif kind == "set_property":
+                node.properties.append(packed)
+            else:
+                raise VisualizationError(f"meshcat command {kind!r} cannot be recorded")
+
+    def commands(self) -> list[bytes]:
+        """The scene as msgpack commands: objects, properties, transforms, then the animation."""
+        out: list[bytes] = []
+        stack = [self.root]
+        while stack:
+            node = stack.pop()
+            if node.object is not None:
+                out.append(node.object)
+            out += node.properties
+            if node.transform is not None:
+                out.append(node.transform)
+            stack.extend(reversed(list(node.children.values())))
+        if self.animation is not None:
+            out.append(self.animation)
+        return out
+
+
+def build_html(window: RecordingWindow, title: str = "ocr") -> str:
+    """A self-contained HTML page replaying a recorded scene with meshcat's viewer bundle."""
+    mc = require_meshcat()
+    bundle_path = Path(mc.__file__).parent / "viewer" / "dist" / "main.min.js"
+    try:
+        bundle = bundle_path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise VisualizationError(f"meshcat's viewer bundle {bundle_path} cannot be read "
+                                 f"({exc.strerror}); reinstall meshcat") from None
+    commands = json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()])
+    safe_title = title.replace("&", "&amp;").replace("<", "&lt;")
+    return _PAGE.format(title=safe_title, bundle=bundle, commands=commands)
+
+
+def _frame_indices(t: np.ndarray, fps: float, speed: float) -> np.ndarray:
+    """Sample index shown at each animation frame (real time scaled by speed)."""
+    duration = (t[-1] - t[0]) / speed
+    frames = int(np.floor(duration * fps + 1e-9)) + 1
+    times = t[0] + np.arange(frames) * speed / fps
+    return np.clip(np.searchsorted(t, times - 1e-12), 0, len(t) - 1)
+
+
+def _check_result(robot: RobotModel, result: SimResult, fps: float, speed: float) -> None:
+    if not (np.isfinite(speed) and speed > 0):
+        raise VisualizationError(f"playback speed {speed!r} must be a positive number; "
+                                 "give e.g. --speed 0.5")
+    if not (np.isfinite(fps) and fps > 0):
+        raise VisualizationError(f"frame rate {fps!r} must be a positive number, e.g. 30")
+    if len(result.t) < 1:
+        raise VisualizationError("the result has no samples to show; run a longer simulation")
+    if result.q.shape[1:] != (robot.nq,) or result.x_d.shape[1:] != (robot.m,):
+        raise VisualizationError(
+            f"the result has q of shape {result.q.shape} and x_d of {result.x_d.shape}, not "
+            f"(K, {robot.nq}) and (K, {robot.m}) for {robot.name}; pass the robot the run used")
+
+
+def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, speed: float = 1.0
+                     ) -> None:
+    """Draw the path and send a meshcat Animation of the run (arm, target, growing trail).
+
+    Args:
+        scene: The arm's scene, built on the visualizer that receives the animation.
+        result: The run; ``q`` (K, nq), ``x_d`` (K, m), ``t`` (K,).
+        fps: Animation frames per second of wall time.
+        speed: Playback speed (2 plays twice as fast as real time).
+    """
+    mc = require_meshcat()
+    robot = scene.robot
+    _check_result(robot, result, fps, speed)
+    index = _frame_indices(np.asarray(result.t, dtype=float), fps, speed)
+    home = home_position(robot)
+    path = task_to_world(robot, result.x_d, home)
+    scene.set_path(path[:: max(1, len(path) // 2000)])
+    targets = path[index]
+    trail = np.array([scene.end_effector(result.q[k]) for k in index])
+    stride = max(1, len(index) // 40)
+    scene.frame(np.vstack([path, trail] + [scene.key_points(result.q[k])
+                                           for k in index[::stride]]))
+    scene.set_target(targets[0])
+
+    anim = mc.animation.Animation(default_framerate=fps)
+    for i, k in enumerate(index):
+        with anim.at_frame(scene.viewer, i) as frame:
+            base = frame[scene.prefix]
+            for node, matrix in scene.transforms(result.q[k]):
+                base[node].set_transform(matrix)
+            target = np.eye(4)
+            target[:3, 3] = targets[i]
+            base["target"].set_transform(target)
+    # The trail grows in chunks, each revealed when the end-effector has drawn it.
+    chunks = min(_MAX_TRAIL_CHUNKS, len(index) - 1)
+    bounds = np.linspace(0, len(index) - 1, chunks + 1).round().astype(int) if chunks else []
+    for c in range(chunks):
+        a, b = bounds[c], bounds[c + 1]
+        node = f"trail_rec/{c:03d}"
+        scene.set_line(node, trail[a:b + 1], 0x00C853)
+        with anim.at_frame(scene.viewer, 0) as frame:
+            frame[scene.prefix][node].set_property("visible", "boolean", False)
+        with anim.at_frame(scene.viewer, int(b)) as frame:
+            frame[scene.prefix][node].set_property("visible", "boolean", True)
+    scene.set_configuration(result.q[index[0]])
+    scene.viewer.set_animation(anim, play=True, repetitions=1)
+
+
+def write_html(robot: RobotModel, result: SimResult, path: str | os.PathLike[str], *,
+               fps: float = 30.0, speed: float = 1.0, overwrite: bool = False,
+               meshes: bool = True) -> Path:
+    """Write a standalone HTML recording of a run, playable in a browser with no server.
+
+    Args:
+        robot: The arm the run used.
+        result: The run.
+        path: Output file (``.html``).
+        fps: Animation frames per second.
+        speed: Playback speed relative to real time.
+        overwrite: Replace an existing file.
+        meshes: Draw the URDF meshes (False: a stick figure).
+
+    Returns:
+        The path written.
+
+    Raises:
+        ResultsError: the file exists and overwrite is False, or it cannot be written.
+        VisualizationError: bad speed or fps, or a result that does not fit the robot.
+    """
+    mc = require_meshcat()
+    out = Path(path).expanduser()
+    if out.exists() and not overwrite:
+        raise ResultsError(f"{out} already exists; pass --overwrite (overwrite=True) to replace "
+                           "it or choose another file")
+    if out.exists() and out.is_dir():
+        raise ResultsError(f"{out} is a folder; give a file name such as {out / 'run.html'}")
+    _check_result(robot, result, fps, speed)
+    window = RecordingWindow()
+    viewer = mc.Visualizer(window=window)
+    scene = ArmScene(robot, viewer, meshes=meshes)
+    record_animation(scene, result, fps=fps, speed=speed)
+    html = build_html(window, title=f"ocr: {robot.name}, {result.controller}")
+    if not out.parent.is_dir():
+        raise ResultsError(f"folder {out.parent} does not exist; create it or write elsewhere")
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(html)
+        os.replace(tmp, out)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise ResultsError(f"cannot write {out} ({exc.strerror}); check the folder's "
+                           "permissions and free space") from None
+    return out

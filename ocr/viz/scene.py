@@ -1,0 +1,363 @@
+"""An arm in a meshcat scene: its visual geometry, the desired path, the target and a trail.
+
+Geometry comes from the URDF through :meth:`ocr.robots.RobotModel.visual_model`: meshes (STL,
+OBJ, DAE) are sent as files, boxes, cylinders and spheres as meshcat primitives, coloured by
+``meshColor``. When meshes are missing the arm is still drawn: the visuals that load plus a stick
+figure (cylinders between joint origins), with one warning. Per-frame poses come from
+``pinocchio.updateGeometryPlacements``.
+
+meshcat 0.3.2's orbit controls always look at the viewer's world origin, so :meth:`ArmScene.frame`
+translates the scene (and the grid) to put the centre of what must be seen there.
+"""
+
+from __future__ import annotations
+
+import warnings
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from urllib.parse import unquote, urlparse
+
+import defusedxml.ElementTree as SafeET
+import numpy as np
+import pinocchio as pin
+
+from ocr.exceptions import RobotError, VisualizationError
+from ocr.robots.model import RobotModel
+
+__all__ = ["ArmScene", "home_position", "require_meshcat", "task_to_world"]
+
+_MESH_TYPES = {".stl": "StlMeshGeometry", ".obj": "ObjMeshGeometry", ".dae": "DaeMeshGeometry"}
+_Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # Rx(pi/2)
+_PATH_COLOUR, _TRAIL_COLOUR, _TARGET_COLOUR, _STICK_COLOUR = 0xFF8C00, 0x00C853, 0xE53935, 0xFFB300
+_VFOV = np.deg2rad(75.0)  # meshcat's default camera
+_MIN_ASPECT = 1.2  # framing holds for windows at least this wide (width / height)
+
+
+def require_meshcat():
+    """Import meshcat (lazily), or raise an error that says how to install it.
+
+    Raises:
+        VisualizationError: meshcat is not installed.
+    """
+    try:
+        import meshcat
+        import meshcat.animation
+        import meshcat.geometry
+        import meshcat.transformations  # noqa: F401
+    except ImportError as exc:
+        raise VisualizationError(
+            f"meshcat cannot be imported ({exc}); install it with `pip install meshcat>=0.3.2`"
+        ) from None
+    return meshcat
+
+
+def home_position(robot: RobotModel) -> np.ndarray:
+    """World position of the end-effector frame at the home configuration [m], shape (3,)."""
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, robot.q_home)
+    return data.oMf[robot.frame_id].translation.copy()
+
+
+def task_to_world(robot: RobotModel, x_task: np.ndarray, x_home_world: np.ndarray) -> np.ndarray:
+    """Lift task positions to world points: the axes not in the task keep their home value.
+
+    Args:
+        robot: The arm (its ``axis_index`` says where the task coordinates go).
+        x_task: Task positions [m], of shape (m,) or (K, m).
+        x_home_world: World end-effector position at home [m], of shape (3,).
+
+    Returns:
+        World points [m], of shape (3,) or (K, 3).
+    """
+    x = np.asarray(x_task, dtype=float)
+    if x.shape[-1:] != (robot.m,):
+        raise VisualizationError(f"task positions have {x.shape[-1:]} coordinates but the task "
+                                 f"{robot.axes!r} has {robot.m}; pass the robot the run used")
+    world = np.broadcast_to(np.asarray(x_home_world, dtype=float), x.shape[:-1] + (3,)).copy()
+    world[..., robot.axis_index] = x
+    return world
+
+
+def _colour(rgba) -> tuple[int, float]:
+    """A 0xRRGGBB integer and an opacity from an RGBA array in [0, 1]."""
+    c = np.clip(np.asarray(rgba, dtype=float).reshape(-1), 0.0, 1.0)
+    r, g, b = (int(v) for v in np.round(c[:3] * 255))
+    return (r << 16) | (g << 8) | b, float(c[3]) if c.size > 3 else 1.0
+
+
+def _material(mg, rgba):
+    colour, alpha = _colour(rgba)
+    return mg.MeshPhongMaterial(color=colour, opacity=alpha, transparent=alpha < 1.0)
+
+
+def _shape(mg, obj) -> tuple[object, np.ndarray] | None:
+    """A meshcat geometry and its intrinsic transform (4, 4) for a pinocchio GeometryObject."""
+    shape = obj.geometry
+    kind = type(shape).__name__
+    if kind == "Box":
+        return mg.Box((2.0 * np.asarray(shape.halfSide)).tolist()), np.eye(4)
+    if kind == "Sphere":
+        return mg.Sphere(float(shape.radius)), np.eye(4)
+    if kind == "Ellipsoid":
+        return mg.Ellipsoid(np.asarray(shape.radii).tolist()), np.eye(4)
+    if kind in ("Cylinder", "Capsule"):  # meshcat's cylinder is along y, coal's along z
+        height = 2.0 * shape.halfLength + (2.0 * shape.radius if kind == "Capsule" else 0.0)
+        return mg.Cylinder(float(height), float(shape.radius)), _Y_TO_Z
+    path = Path(obj.meshPath) if obj.meshPath else None
+    if path is None or path.suffix.lower() not in _MESH_TYPES or not path.is_file():
+        return None
+    geometry = getattr(mg, _MESH_TYPES[path.suffix.lower()]).from_file(str(path))
+    return geometry, np.diag(np.append(np.asarray(obj.meshScale, dtype=float), 1.0))
+
+
+def _resolve_mesh(uri: str, robot: RobotModel) -> bool:
+    """Whether a URDF mesh filename points at an existing file."""
+    if uri.startswith("package://"):
+        rest = uri[len("package://"):]
+        return any(Path(d, rest).is_file() for d in robot.package_dirs)
+    if uri.startswith("file://"):
+        return Path(unquote(urlparse(uri).path)).is_file()
+    path = Path(uri)
+    if path.is_absolute():
+        return path.is_file()
+    bases = ([robot.urdf_path.parent] if robot.urdf_path else []) + list(robot.package_dirs)
+    return any((Path(b) / path).is_file() for b in bases)
+
+
+def _geometry_without_missing_meshes(robot: RobotModel) -> pin.GeometryModel | None:
+    """Visual geometry from the URDF with the visuals whose mesh files are missing removed."""
+    root = SafeET.fromstring(robot.urdf_text)
+    for drop_all in (False, True):
+        for link in root.findall("link"):
+            for visual in link.findall("visual"):
+                mesh = visual.find("geometry/mesh")
+                if mesh is not None and (drop_all or not _resolve_mesh(mesh.get("filename", ""),
+                                                                       robot)):
+                    link.remove(visual)
+        try:
+            return pin.buildGeomFromUrdfString(robot.model, ET.tostring(root, encoding="unicode"),
+                                               pin.GeometryType.VISUAL,
+                                               package_dirs=list(robot.package_dirs))
+        except (RuntimeError, ValueError):
+            continue
+    return None
+
+
+class ArmScene:
+    """The arm and its task drawn under ``viewer[prefix]``.
+
+    Nodes (relative to the prefix): ``arm/<geometry>`` (posed by :meth:`set_configuration`),
+    ``path`` (desired path), ``trail`` (end-effector trail), ``target`` (marker sphere).
+
+    Args:
+        robot: The arm.
+        viewer: A ``meshcat.Visualizer`` (or anything with its ``__getitem__``/``set_object``/
+            ``set_transform``/``set_property``/``delete`` interface).
+        meshes: Draw the URDF's visual geometry; False draws a stick figure only.
+        prefix: Node under which everything is drawn.
+
+    Attributes:
+        nodes: Arm node names (relative to the prefix) in :meth:`transforms` order.
+        size: Characteristic length of the arm [m] (sum of joint offsets).
+        fallback: Why the stick figure is drawn (missing meshes, ``meshes=False``), or "".
+    """
+
+    def __init__(self, robot: RobotModel, viewer, meshes: bool = True, prefix: str = "ocr"
+                 ) -> None:
+        self._mc = require_meshcat()
+        self.robot = robot
+        self.viewer = viewer
+        self.prefix = prefix.strip("/") or "ocr"
+        self.root = viewer[self.prefix]
+        model = robot.model
+        self._data = model.createData()
+        lengths = [np.linalg.norm(model.jointPlacements[j].translation)
+                   for j in range(1, model.njoints)]
+        tip = model.frames[robot.frame_id].placement.translation
+        self.size = float(max(sum(lengths) + np.linalg.norm(tip), 0.1))
+        self.fallback = ""
+        self._geom, self._geom_data = None, None
+        self._geom_nodes: list[tuple[int, str]] = []  # (geometry index, node)
+        self._stick_nodes: list[tuple[int, str]] = []  # (joint index, node)
+        geom = None
+        if meshes:
+            try:
+                geom = robot.visual_model()
+            except RobotError as exc:
+                self.fallback = str(exc)
+                geom = _geometry_without_missing_meshes(robot)
+                warnings.warn(f"{exc}; drawing the geometry that loads and a stick figure",
+                              stacklevel=2)
+        else:
+            self.fallback = "meshes=False"
+        self.nodes: list[str] = []
+        if geom is not None:
+            self._add_geometry(geom)
+        if self.fallback or not self.nodes:
+            self._add_stick_figure()
+        self.set_configuration(robot.q_home)
+
+    # -- building ---------------------------------------------------------------------------
+
+    def _add_geometry(self, geom: pin.GeometryModel) -> None:
+        mg = self._mc.geometry
+        skipped = []
+        for i, obj in enumerate(geom.geometryObjects):
+            converted = _shape(mg, obj)
+            if converted is None:
+                skipped.append(obj.name)
+                continue
+            shape, intrinsic = converted
+            node = "arm/" + obj.name.replace("/", "_")
+            self.root[node]["shape"].set_object(shape, _material(mg, obj.meshColor))
+            self.root[node]["shape"].set_transform(intrinsic)
+            self.nodes.append(node)
+            self._geom_nodes.append((i, node))
+        if skipped:
+            warnings.warn(f"{self.robot.name}: {len(skipped)} visual geometries of unsupported "
+                          f"type not drawn ({', '.join(skipped[:3])}...)", stacklevel=3)
+        self._geom, self._geom_data = geom, geom.createData()
+
+    def _add_stick_figure(self) -> None:
+        """Cylinders between consecutive joint origins (and to the end-effector), joint balls."""
+        mg = self._mc.geometry
+        model = self.robot.model
+        radius = float(np.clip(0.03 * self.size, 0.004, 0.04))
+        material = mg.MeshPhongMaterial(color=_STICK_COLOUR)
+        segments = [(model.parents[j], model.jointPlacements[j].translation, f"link{j}")
+                    for j in range(1, model.njoints)]
+        frame = model.frames[self.robot.frame_id]
+        segments.append((frame.parentJoint, frame.placement.translation, "tip"))
+        for joint, offset, name in segments:
+            length = float(np.linalg.norm(offset))
+            if length > 1e-6:
+                axis = pin.Quaternion.FromTwoVectors(np.array([0.0, 1.0, 0.0]), offset / length)
+                local = np.eye(4)
+                local[:3, :3], local[:3, 3] = axis.matrix(), 0.5 * np.asarray(offset)
+                node = f"arm/stick_{name}"
+                self.root[node]["shape"].set_object(mg.Cylinder(length, radius), material)
+                self.root[node]["shape"].set_transform(local)
+                self.nodes.append(node)
+                self._stick_nodes.append((joint, node))
+        for j in range(1, model.njoints):
+            node = f"arm/stick_joint{j}"
+            self.root[node]["shape"].set_object(mg.Sphere(1.4 * radius), material)
+            self.nodes.append(node)
+            self._stick_nodes.append((j, node))
+
+    # -- per-frame state --------------------------------------------------------------------
+
+    def transforms(self, q: np.ndarray) -> list[tuple[str, np.ndarray]]:
+        """World poses of the arm nodes at configuration q (nq,): ``(node, (4, 4) matrix)``."""
+        model, data = self.robot.model, self._data
+        q = np.asarray(q, dtype=float)
+        if q.shape != (model.nq,):
+            raise VisualizationError(f"configuration of shape {q.shape} for {self.robot.name}, "
+                                     f"which has nq = {model.nq}; pass the robot the run used")
+        out = []
+        if self._geom is not None:
+            pin.updateGeometryPlacements(model, data, self._geom, self._geom_data, q)
+            out += [(node, self._geom_data.oMg[i].homogeneous) for i, node in self._geom_nodes]
+        else:
+            pin.forwardKinematics(model, data, q)
+        for joint, node in self._stick_nodes:
+            out.append((node, data.oMi[joint].homogeneous))
+        return out
+
+    def end_effector(self, q: np.ndarray) -> np.ndarray:
+        """World position of the end-effector frame at q [m], shape (3,)."""
+        pin.framesForwardKinematics(self.robot.model, self._data, np.asarray(q, dtype=float))
+        return self._data.oMf[self.robot.frame_id].translation.copy()
+
+    def key_points(self, q: np.ndarray) -> np.ndarray:
+        """Points the camera must see at q: joint and geometry origins, end-effector (P, 3)."""
+        points = [m[:3, 3] for _, m in self.transforms(q)]
+        points += [self._data.oMi[j].translation for j in range(self.robot.model.njoints)]
+        points.append(self.end_effector(q))
+        return np.array(points)
+
+    def set_configuration(self, q: np.ndarray) -> None:
+        """Pose the arm at configuration q, of shape (nq,)."""
+        for node, matrix in self.transforms(q):
+            self.root[node].set_transform(matrix)
+
+    def set_target(self, x3: np.ndarray) -> None:
+        """Put the target marker at world point x3 [m], shape (3,)."""
+        if not hasattr(self, "_target"):
+            self._target = True
+            radius = float(np.clip(0.04 * self.size, 0.004, 0.03))
+            self.root["target"].set_object(
+                self._mc.geometry.Sphere(radius),
+                self._mc.geometry.MeshPhongMaterial(color=_TARGET_COLOUR))
+        matrix = np.eye(4)
+        matrix[:3, 3] = np.asarray(x3, dtype=float).reshape(3)
+        self.root["target"].set_transform(matrix)
+
+    def set_line(self, node: str, points: np.ndarray, colour: int) -> None:
+        """Draw a polyline through world points (K, 3) [m] at ``node``; fewer than 2: delete."""
+        pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(pts) < 2:
+            self.root[node].delete()
+            return
+        mg = self._mc.geometry
+        self.root[node].set_object(mg.Line(mg.PointsGeometry(np.ascontiguousarray(pts.T)),
+                                           mg.LineBasicMaterial(color=colour)))
+
+    def set_path(self, points: np.ndarray) -> None:
+        """Draw the desired path through world points (K, 3) [m]."""
+        self.set_line("path", points, _PATH_COLOUR)
+
+    def set_trail(self, points: np.ndarray) -> None:
+        """Draw the end-effector trail through world points (K, 3) [m]."""
+        self.set_line("trail", points, _TRAIL_COLOUR)
+
+    # -- camera -----------------------------------------------------------------------------
+
+    def view_direction(self) -> np.ndarray:
+        """Unit vector from the scene centre toward the camera, shape (3,).
+
+        Two task axes are seen face-on (first axis to the right, second up, slight elevation);
+        otherwise an oblique view from the front right.
+        """
+        if self.robot.m == 2:
+            a, b = np.eye(3)[self.robot.axis_index]
+            d = np.cross(a, b)
+            d = d + (np.array([0.0, -0.8, 0.0]) if abs(d[2]) > 0.9 else np.array([0, 0, 0.3]))
+        else:
+            d = np.array([1.4, -1.0, 0.8])
+        return d / np.linalg.norm(d)
+
+    def frame(self, points: np.ndarray, direction: np.ndarray | None = None) -> np.ndarray:
+        """Point the default camera so that every world point (P, 3) [m] is in view.
+
+        Translates the scene root, ``/Grid`` and ``/Axes`` so that the centre of the points is at
+        the orbit target (the viewer's origin), and places ``/Cameras/default``'s camera.
+
+        Returns:
+            The world point at the centre of the view [m], shape (3,).
+        """
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        pad = 0.06 * self.size + 0.02
+        lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+        centre = 0.5 * (lo + hi)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                            for z in (lo[2], hi[2])]) - centre
+        d = self.view_direction() if direction is None else np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        right = np.cross(-d, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        up = np.cross(right, -d)
+        tan_v = np.tan(0.5 * _VFOV)
+        need = corners @ d + np.maximum(np.abs(corners @ right) / (_MIN_ASPECT * tan_v),
+                                        np.abs(corners @ up) / tan_v)
+        distance = float(max(need.max() * 1.05, 0.2))
+        shift = np.eye(4)
+        shift[:3, 3] = -centre
+        for node in (self.root, self.viewer["/Grid"], self.viewer["/Axes"]):
+            node.set_transform(shift)
+        eye = distance * d  # world offset from the centre; the camera node is rotated by Rx(pi/2)
+        camera = self.viewer["/Cameras/default/rotated/<object>"]
+        camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
+        return centre
