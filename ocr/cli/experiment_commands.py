@@ -173,4 +173,6 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
         print("interrupted: the results hold what was computed", file=sys.stderr)
         return 130
     diverged = [n for n, r in run.results.items() if r.status == "diverged"]
+    for name in diverged:
+        print(f"{name}: {run.results[name].message}", file=sys.stderr)
     return 1 if diverged else 0

@@ -42,7 +42,7 @@ _SCHEMA: dict[str, set[str]] = {
     "controllers": None,
 }
 _NESTED = {
-    ("plant", "mismatch"): {"mass", "inertia", "com", "seed"},
+    ("plant", "mismatch"): {"mass", "inertia", "com", "seed", "distribution"},
     ("plant", "friction"): {"viscous", "coulomb", "v_eps"},
     ("plant", "encoder"): {"counts_per_rev", "position_noise", "velocity_noise",
                            "velocity_from_positions"},

@@ -72,7 +72,8 @@ def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
 
 
 def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
-                   progress: bool = False, strict: bool | None = None) -> ExperimentRun:
+                   progress: bool = False, strict: bool | None = None,
+                   on_divergence: str = "stop") -> ExperimentRun:
     """Simulate every controller of the configuration.
 
     Args:
@@ -81,6 +82,9 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         progress: Show a progress bar per controller (tqdm).
         strict: Refuse an unreachable trajectory instead of warning (default: the
             configuration's ``plant.strict``, else False).
+        on_divergence: ``"stop"``: a controller whose loop diverges keeps its samples so far
+            with status ``"diverged"`` and the others still run; ``"raise"``: raise
+            :class:`~ocr.exceptions.DivergenceError`.
 
     Ctrl-C stops the current controller's run; what was computed is kept and the remaining
     controllers are skipped.
@@ -105,6 +109,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         try:
             res = simulate(plant, ctrl, trajectory, duration, q0, task_position=plant_kin.position,
                            encoder=encoder, seed=int(config.plant.get("seed", 0)),
+                           on_divergence=on_divergence,
                            progress=None if bar is None else bar.update_to)
         finally:
             if bar is not None:

@@ -1,6 +1,26 @@
-"""Simulation: the plant, measurement models, trajectories and the closed loop."""
+"""Simulation: the plant, measurement models, trajectories, reachability, plant-model mismatch
+and the closed loop."""
 
+from ocr.sim.mismatch import Mismatch, perturb_model, scale_masses
 from ocr.sim.plant import Encoder, Friction, Plant
+from ocr.sim.reach import ReachabilityWarning, check_reachable, ensure_reachable
 from ocr.sim.simulate import SimResult, Trajectory, simulate
+from ocr.sim.trajectories import TRAJECTORY_TYPES, TaskTrajectory, make_trajectory
 
-__all__ = ["Encoder", "Friction", "Plant", "SimResult", "Trajectory", "simulate"]
+__all__ = [
+    "TRAJECTORY_TYPES",
+    "Encoder",
+    "Friction",
+    "Mismatch",
+    "Plant",
+    "ReachabilityWarning",
+    "SimResult",
+    "TaskTrajectory",
+    "Trajectory",
+    "check_reachable",
+    "ensure_reachable",
+    "make_trajectory",
+    "perturb_model",
+    "scale_masses",
+    "simulate",
+]

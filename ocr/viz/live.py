@@ -23,7 +23,14 @@ import numpy as np
 from ocr.exceptions import VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
-from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
+from ocr.viz.scene import (
+    ArmScene,
+    check_playback,
+    frame_run,
+    home_position,
+    require_meshcat,
+    task_to_world,
+)
 
 __all__ = ["DEFAULT_PORT", "HOST", "LiveViewer", "serve"]
 
@@ -202,7 +209,8 @@ class LiveViewer:
                     k = int(min(np.searchsorted(t, now), len(t) - 1))
                     scene.set_configuration(result.q[k])
                     scene.set_target(targets[k])
-                    scene.set_trail(ee[: k + 1: max(1, (k + 1) // _MAX_TRAIL)])
+                    trail = ee[: k + 1: max(1, (k + 1) // _MAX_TRAIL)]
+                    scene.set_trail(np.vstack([trail, ee[k]]))
                     if now >= t[-1]:
                         break
                     self._stop.wait(1.0 / fps)
@@ -305,22 +313,17 @@ def serve(robot: RobotModel, result: SimResult, *, port: int | None = None, spee
     Raises:
         VisualizationError: bad port or speed, or the server cannot start.
     """
-    from ocr.viz.recording import _check_result
-
     mc = require_meshcat()
     first = DEFAULT_PORT if port is None else int(port)
     if not 1 <= first <= 65535:
         raise VisualizationError(f"port {port} is not in 1..65535; give e.g. --port 7000")
-    _check_result(robot, result, fps, speed)
+    check_playback(robot, result, fps, speed)
     proc, urls = _start_server(first)
     window = None
     try:
         window = _LiveWindow(urls["zmq_url"], urls["web_url"])
         scene = ArmScene(robot, mc.Visualizer(window=window), meshes=meshes)
-        targets = task_to_world(robot, result.x_d, home_position(robot))
-        scene.set_path(targets[:: max(1, len(targets) // 2000)])
-        stride = max(1, len(result.q) // 40)
-        scene.frame(np.vstack([targets] + [scene.key_points(q) for q in result.q[::stride]]))
+        targets = frame_run(scene, result)
         scene.set_configuration(result.q[0])
         scene.set_target(targets[0])
     except BaseException:

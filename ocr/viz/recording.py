@@ -20,7 +20,7 @@ import numpy as np
 from ocr.exceptions import ResultsError, VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
-from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
+from ocr.viz.scene import ArmScene, check_playback, frame_run, require_meshcat
 
 __all__ = ["RecordingWindow", "build_html", "record_animation", "write_html"]
 
@@ -154,20 +154,6 @@ def _frame_indices(t: np.ndarray, fps: float, speed: float) -> np.ndarray:
     return np.clip(np.searchsorted(t, times - 1e-12), 0, len(t) - 1)
 
 
-def _check_result(robot: RobotModel, result: SimResult, fps: float, speed: float) -> None:
-    if not (np.isfinite(speed) and speed > 0):
-        raise VisualizationError(f"playback speed {speed!r} must be a positive number; "
-                                 "give e.g. --speed 0.5")
-    if not (np.isfinite(fps) and fps > 0):
-        raise VisualizationError(f"frame rate {fps!r} must be a positive number, e.g. 30")
-    if len(result.t) < 1:
-        raise VisualizationError("the result has no samples to show; run a longer simulation")
-    if result.q.shape[1:] != (robot.nq,) or result.x_d.shape[1:] != (robot.m,):
-        raise VisualizationError(
-            f"the result has q of shape {result.q.shape} and x_d of {result.x_d.shape}, not "
-            f"(K, {robot.nq}) and (K, {robot.m}) for {robot.name}; pass the robot the run used")
-
-
 def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, speed: float = 1.0
                      ) -> None:
     """Draw the path and send a meshcat Animation of the run (arm, target, growing trail).
@@ -180,16 +166,10 @@ def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, spee
     """
     mc = require_meshcat()
     robot = scene.robot
-    _check_result(robot, result, fps, speed)
+    check_playback(robot, result, fps, speed)
     index = _frame_indices(np.asarray(result.t, dtype=float), fps, speed)
-    home = home_position(robot)
-    path = task_to_world(robot, result.x_d, home)
-    scene.set_path(path[:: max(1, len(path) // 2000)])
-    targets = path[index]
+    targets = frame_run(scene, result)[index]
     trail = np.array([scene.end_effector(result.q[k]) for k in index])
-    stride = max(1, len(index) // 40)
-    scene.frame(np.vstack([path, trail] + [scene.key_points(result.q[k])
-                                           for k in index[::stride]]))
     scene.set_target(targets[0])
 
     anim = mc.animation.Animation(default_framerate=fps)
@@ -244,7 +224,7 @@ def write_html(robot: RobotModel, result: SimResult, path: str | os.PathLike[str
                            "it or choose another file")
     if out.exists() and out.is_dir():
         raise ResultsError(f"{out} is a folder; give a file name such as {out / 'run.html'}")
-    _check_result(robot, result, fps, speed)
+    check_playback(robot, result, fps, speed)
     window = RecordingWindow()
     viewer = mc.Visualizer(window=window)
     scene = ArmScene(robot, viewer, meshes=meshes)

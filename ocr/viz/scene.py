@@ -24,12 +24,13 @@ import pinocchio as pin
 from ocr.exceptions import RobotError, VisualizationError
 from ocr.robots.model import RobotModel
 
-__all__ = ["ArmScene", "home_position", "require_meshcat", "task_to_world"]
+__all__ = ["ArmScene", "check_playback", "frame_run", "home_position", "require_meshcat",
+           "task_to_world"]
 
 _MESH_TYPES = {".stl": "StlMeshGeometry", ".obj": "ObjMeshGeometry", ".dae": "DaeMeshGeometry"}
 _Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # Rx(pi/2)
 _PATH_COLOUR, _TRAIL_COLOUR, _TARGET_COLOUR, _STICK_COLOUR = 0xFF8C00, 0x00C853, 0xE53935, 0xFFB300
-_VFOV = np.deg2rad(75.0)  # meshcat's default camera
+_FOV = 45.0  # vertical field of view of the camera [deg] (meshcat's default, 75, distorts more)
 _MIN_ASPECT = 1.2  # framing holds for windows at least this wide (width / height)
 
 
@@ -76,6 +77,44 @@ def task_to_world(robot: RobotModel, x_task: np.ndarray, x_home_world: np.ndarra
     world = np.broadcast_to(np.asarray(x_home_world, dtype=float), x.shape[:-1] + (3,)).copy()
     world[..., robot.axis_index] = x
     return world
+
+
+def check_playback(robot: RobotModel, result, fps: float, speed: float) -> None:
+    """Validate playback settings and that a :class:`~ocr.sim.SimResult` fits the robot.
+
+    Raises:
+        VisualizationError: speed or fps not positive, no samples, or shapes that do not fit.
+    """
+    if not (np.isfinite(speed) and speed > 0):
+        raise VisualizationError(f"playback speed {speed!r} must be a positive number; "
+                                 "give e.g. --speed 0.5")
+    if not (np.isfinite(fps) and fps > 0):
+        raise VisualizationError(f"frame rate {fps!r} must be a positive number, e.g. 30")
+    if len(result.t) < 1:
+        raise VisualizationError("the result has no samples to show; run a longer simulation")
+    if result.q.shape[1:] != (robot.nq,) or result.x_d.shape[1:] != (robot.m,):
+        raise VisualizationError(
+            f"the result has q of shape {result.q.shape} and x_d of {result.x_d.shape}, not "
+            f"(K, {robot.nq}) and (K, {robot.m}) for {robot.name}; pass the robot the run used")
+
+
+def frame_run(scene: ArmScene, result) -> np.ndarray:
+    """Draw a run's desired path and frame the camera on it and on the arm along the run.
+
+    Args:
+        scene: The arm's scene.
+        result: A :class:`~ocr.sim.SimResult` with ``q`` (K, nq) and ``x_d`` (K, m).
+
+    Returns:
+        The desired positions lifted to world points [m], of shape (K, 3).
+    """
+    targets = task_to_world(scene.robot, result.x_d, home_position(scene.robot))
+    scene.set_path(targets[:: max(1, len(targets) // 2000)])
+    stride = max(1, len(result.q) // 40)
+    samples = list(result.q[::stride]) + [result.q[-1]]
+    trail = np.array([scene.end_effector(q) for q in samples])
+    scene.frame(np.vstack([targets, trail] + [scene.key_points(q) for q in samples]))
+    return targets
 
 
 def _colour(rgba) -> tuple[int, float]:
@@ -349,7 +388,7 @@ class ArmScene:
         right = np.cross(-d, [0.0, 0.0, 1.0])
         right /= np.linalg.norm(right)
         up = np.cross(right, -d)
-        tan_v = np.tan(0.5 * _VFOV)
+        tan_v = np.tan(0.5 * np.deg2rad(_FOV))
         need = corners @ d + np.maximum(np.abs(corners @ right) / (_MIN_ASPECT * tan_v),
                                         np.abs(corners @ up) / tan_v)
         distance = float(max(need.max() * 1.05, 0.2))
@@ -360,4 +399,5 @@ class ArmScene:
         eye = distance * d  # world offset from the centre; the camera node is rotated by Rx(pi/2)
         camera = self.viewer["/Cameras/default/rotated/<object>"]
         camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
+        camera.set_property("fov", _FOV)
         return centre

@@ -1,0 +1,174 @@
+"""The command line through ``main(argv)``: subcommands, and bad input as one-line errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import DATA, REPO
+
+from ocr.cli import main
+
+PAPER_URDF = (REPO / "robots" / "paper_arm.urdf").read_text()
+
+
+def _error(capsys) -> str:
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if line.strip()]
+    assert len(lines) == 1, captured.err  # one line, no traceback
+    assert lines[0].startswith("ocr: error: ")
+    assert "Traceback" not in captured.err + captured.out
+    return lines[0]
+
+
+def test_robots_lists_every_builtin(capsys):
+    assert main(["robots"]) == 0
+    out = capsys.readouterr().out
+    for name in ("paper-arm", "planar-3dof", "panda", "kinova", "ur5", "double_pendulum"):
+        assert name in out
+    assert "panda_hand_tcp" in out  # default frame shown
+
+
+def test_inspect_shows_joints_frames_and_masses(capsys):
+    assert main(["inspect", "kinova"]) == 0
+    out = capsys.readouterr().out
+    assert "nq = 9, nv = 6" in out and "j2s6s200_joint_1" in out and "RUBZ" in out
+    assert "frames (" in out and "j2s6s200_end_effector" in out
+
+
+@pytest.mark.parametrize("robot", ["paper-arm", "kinova", str(DATA / "mixed_joints.urdf")])
+def test_verify_passes_on_sound_arms(robot, capsys):
+    assert main(["verify", robot, "--samples", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "closed-loop S_q" in out and "all checks passed" in out
+
+
+def test_verify_fails_when_a_derivative_is_wrong(monkeypatch, capsys):
+    """Break N on purpose: verify must notice and exit 1."""
+    from ocr.kinematics import task
+
+    original = task.TaskKinematics.compute
+
+    def broken(self, q, v):
+        state = original(self, q, v)
+        return state._replace(N=state.N * 1.01)
+
+    monkeypatch.setattr(task.TaskKinematics, "compute", broken)
+    assert main(["verify", "paper-arm", "--samples", "2", "--no-closed-loop"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL" in out and "FAILED: N = d(J qdot)/dq" in out
+
+
+def _write(tmp_path: Path, text: str, name: str = "arm.urdf") -> str:
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+BAD_URDFS = {
+    "empty": ("", "empty"),
+    "not-xml": ("this is not a robot", "XML"),
+    "truncated": (PAPER_URDF[: len(PAPER_URDF) // 2], "line"),
+    "dangling-parent": (PAPER_URDF.replace('<parent link="link1" />', '<parent link="lnk1" />'),
+                        "lnk1"),
+    "no-movable-joint": (PAPER_URDF.replace('type="revolute"', 'type="fixed"'), "movable"),
+    "negative-mass": (PAPER_URDF.replace('<mass value="0.6" />', '<mass value="-0.6" />'), "mass"),
+    "zero-axis": (PAPER_URDF.replace('<axis xyz="0 -1 0" />', '<axis xyz="0 0 0" />', 1), "axis"),
+    "nan": (PAPER_URDF.replace('<mass value="0.7" />', '<mass value="nan" />'), "nan"),
+    "bomb": ('<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaaaa">'
+             '<!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">]><robot name="r">&b;</robot>',
+             "entit"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_URDFS))
+def test_bad_urdf_is_a_one_line_error_with_exit_code_2(case, tmp_path, capsys):
+    text, word = BAD_URDFS[case]
+    assert text != PAPER_URDF  # the mutation really applied
+    assert main(["inspect", _write(tmp_path, text)]) == 2
+    assert word.lower() in _error(capsys).lower()
+
+
+def test_non_positive_definite_inertia(tmp_path, capsys):
+    text = PAPER_URDF.replace('iyy="0.01684"', 'iyy="-0.01684"', 1)
+    assert text != PAPER_URDF
+    assert main(["verify", _write(tmp_path, text)]) == 2
+    assert "inertia" in _error(capsys).lower()
+
+
+def test_missing_file(capsys):
+    assert main(["inspect", "/nonexistent/arm.urdf"]) == 2
+    assert "arm.urdf" in _error(capsys)
+
+
+def test_unknown_robot_lists_close_names(capsys):
+    assert main(["inspect", "pandaa"]) == 2
+    assert "panda" in _error(capsys)
+
+
+def test_unknown_frame_lists_frames(capsys):
+    assert main(["inspect", "paper-arm", "--frame", "tool"]) == 2
+    message = _error(capsys)
+    assert "'tool'" in message and "tip" in message and "link2" in message
+
+
+@pytest.mark.parametrize(("axes", "word"), [("xw", "subset"), ("xyz", "at most 2"),
+                                            ("xx", "subset")])
+def test_bad_task_axes(axes, word, capsys):
+    assert main(["inspect", "paper-arm", "--axes", axes]) == 2
+    assert word in _error(capsys)
+
+
+def test_bad_lock_joint(capsys):
+    assert main(["inspect", "panda", "--lock", "elbow"]) == 2
+    assert "elbow" in _error(capsys)
+
+
+def test_run_robot_end_to_end(tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["run", "paper-arm", "--duration", "0.5", "--out", str(out), "--quiet",
+                 "--no-plots"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["controllers"]) == {"pid", "pid+oc"}
+    # Never overwritten silently: the second run refuses before simulating.
+    assert main(["run", "paper-arm", "--duration", "0.5", "--out", str(out), "--quiet"]) == 2
+    assert "--overwrite" in _error(capsys)
+
+
+def test_run_raw_urdf_and_config_file(tmp_path, capsys):
+    out = tmp_path / "raw"
+    assert main(["run", str(DATA / "mixed_joints.urdf"), "--duration", "0.3", "--out",
+                 str(out), "--quiet", "--no-plots", "--controller", "pid+g"]) == 0
+    config = out / "config.toml"
+    assert config.exists()
+    again = tmp_path / "again"
+    assert main(["run", str(config), "--out", str(again), "--quiet", "--no-plots",
+                 "--duration", "0.3"]) == 0
+    assert (again / "pid+g.csv").exists() or (again / "pid_g.csv").exists()
+
+
+def test_run_config_with_unknown_key_is_refused(tmp_path, capsys):
+    from ocr.cli.experiment_commands import paper_config
+
+    bad = paper_config().text.replace("sample_time = 0.001", "sample_tim = 0.001")
+    path = tmp_path / "bad.toml"
+    path.write_text(bad)
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "did you mean 'sample_time'" in _error(capsys)
+
+
+def test_reproduce_end_to_end_on_a_short_horizon(tmp_path, capsys):
+    out = tmp_path / "paper"
+    assert main(["reproduce", "--out", str(out), "--duration", "1.0", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "pid+oc" in text and "Improvement over pid" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controllers"]["pid+oc"]["status"] == "completed"
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    assert {"path.png", "errors.png", "torques.png"} <= set(figures)
+
+
+def test_unknown_controller_type(capsys):
+    assert main(["run", "paper-arm", "--controller", "lqr", "--out", "/tmp/never"]) == 2
+    assert "lqr" in _error(capsys)
