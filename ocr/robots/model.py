@@ -17,7 +17,7 @@ import pinocchio as pin
 from ocr.exceptions import AxesError, FrameError, RobotError, URDFError
 from ocr.robots.registry import ROBOTS, RobotSpec, get_spec, resolve_urdf_path
 from ocr.robots.urdf_check import check_urdf_file
-from ocr.robots.urdf_edit import lock_joints, package_dirs_for
+from ocr.robots.urdf_edit import absolute_mesh_paths, lock_joints, package_dirs_for
 
 __all__ = ["AXES", "RobotModel", "load_robot", "parse_axes"]
 
@@ -230,6 +230,7 @@ def load_robot(
     else:
         locks = {str(k): 0.0 for k in lock}
     urdf_text = lock_joints(urdf_text, locks, source)
+    urdf_text = absolute_mesh_paths(urdf_text, path.resolve().parent)
     try:
         model = pin.buildModelFromXML(urdf_text)
     except (RuntimeError, ValueError) as exc:

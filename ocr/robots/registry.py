@@ -30,7 +30,7 @@ class RobotSpec:
         name: Registry name, as typed on the command line.
         description: One line for ``ocr robots``.
         source: ``"bundled"`` (a file in ``robots/``) or ``"example-robot-data"``.
-        urdf: Bundled file name, or the example-robot-data robot name.
+        urdf: Bundled file name, or the example-robot-data robot name (or loader class name).
         frame: Default end-effector frame.
         axes: Default task axes, a subset of ``"xyz"``.
         home: Home joint coordinates in the tangent space after locking [rad or m], one per
@@ -75,7 +75,8 @@ _SPECS = (
     _erd("panda", "Franka Emika Panda, 7 dof, fingers locked", "panda", "panda_hand_tcp", "xyz",
          (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785),
          lock=(("panda_finger_joint1", 0.0), ("panda_finger_joint2", 0.0))),
-    _erd("ur3", "Universal Robots UR3, 6 dof", "ur3", "tool0", "xyz",
+    # example-robot-data 5.0 maps "ur3" to its UR5 loader; name the UR3 loader directly.
+    _erd("ur3", "Universal Robots UR3, 6 dof", "UR3Loader", "tool0", "xyz",
          (0.0, -1.2, 1.5, -1.9, -1.57, 0.0)),
     _erd("ur5", "Universal Robots UR5, 6 dof", "ur5", "tool0", "xyz",
          (0.0, -1.2, 1.5, -1.9, -1.57, 0.0)),
@@ -130,7 +131,8 @@ def _erd_paths(name: str) -> tuple[str, tuple[str, ...]]:
     """URDF path of an example-robot-data robot, from its loader's registry (no model built)."""
     import example_robot_data as erd
 
-    loader = erd.robots_loader.ROBOTS[name]
+    loader = (getattr(erd.robots_loader, name) if name.endswith("Loader")
+              else erd.robots_loader.ROBOTS[name])
     relative = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
     model_path = loader.model_path or erd.getModelPath(relative)
     urdf = Path(model_path, relative).resolve()

@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from ocr.exceptions import URDFError
 
-__all__ = ["lock_joints", "package_dirs_for"]
+__all__ = ["absolute_mesh_paths", "lock_joints", "package_dirs_for"]
 
 
 def _floats(text: str | None, default: str) -> np.ndarray:
@@ -85,3 +85,20 @@ def package_dirs_for(urdf_path: Path) -> tuple[str, ...]:
     """
     path = urdf_path.resolve()
     return tuple(str(p) for p in path.parents)
+
+
+def absolute_mesh_paths(urdf_text: str, base_dir: Path) -> str:
+    """Return URDF text whose relative mesh file names are made absolute against ``base_dir``.
+
+    Pinocchio parses the (edited) text from a string, so a relative ``meshes/link.stl`` would
+    otherwise resolve against the working directory. ``package://`` and ``file://`` URIs and
+    absolute paths are left alone.
+    """
+    root = SafeET.fromstring(urdf_text)
+    changed = False
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename", "")
+        if name and "://" not in name and not Path(name).is_absolute():
+            mesh.set("filename", str((base_dir / name).resolve()))
+            changed = True
+    return ET.tostring(root, encoding="unicode") if changed else urdf_text
