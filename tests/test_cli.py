@@ -172,3 +172,35 @@ def test_reproduce_end_to_end_on_a_short_horizon(tmp_path, capsys):
 def test_unknown_controller_type(capsys):
     assert main(["run", "paper-arm", "--controller", "lqr", "--out", "/tmp/never"]) == 2
     assert "lqr" in _error(capsys)
+
+
+def test_run_panda_end_to_end(tmp_path):
+    out = tmp_path / "panda"
+    assert main(["run", "panda", "--duration", "0.3", "--out", str(out), "--quiet",
+                 "--no-plots", "--controller", "pid+oc,osc"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["axes"] == "xyz" and len(summary["joints"]) == 7
+    assert summary["controllers"]["osc"]["status"] == "completed"
+
+
+def test_ctrl_c_keeps_what_was_computed(tmp_path, monkeypatch, capsys):
+    """Interrupt the first controller's run: its samples so far are saved, exit code 130."""
+    from ocr.experiments.results import read_results
+    from ocr.sim.plant import Plant
+
+    original, calls = Plant.step, {"n": 0}
+
+    def interrupted(self, q, v, tau, dt):
+        calls["n"] += 1
+        if calls["n"] == 300:
+            raise KeyboardInterrupt
+        return original(self, q, v, tau, dt)
+
+    monkeypatch.setattr(Plant, "step", interrupted)
+    out = tmp_path / "partial"
+    assert main(["reproduce", "--out", str(out), "--duration", "2.0", "--quiet",
+                 "--no-plots"]) == 130
+    results = read_results(out)
+    assert list(results) == ["pid"]  # the second controller was not started
+    assert results["pid"].status == "interrupted" and len(results["pid"].t) == 300
+    assert "interrupted" in capsys.readouterr().err
