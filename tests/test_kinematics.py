@@ -86,3 +86,15 @@ def test_paper_arm_closed_form_jacobian(rng):
                                    atol=1e-14)
         expected = [[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]]
         np.testing.assert_allclose(kin.jacobian(q), expected, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", BUILTINS + [str(DATA / "mixed_joints.urdf")])
+def test_second_parser_agrees_on_the_frame_position(name):
+    """yourdfpy's forward kinematics of the same (locked) URDF text matches Pinocchio's."""
+    from ocr.kinematics.crosscheck import crosscheck_forward_kinematics
+
+    check = crosscheck_forward_kinematics(robot(name), samples=3)
+    if name == "double_pendulum":  # its tip is a frame the registry adds, not a URDF link
+        assert check is None
+        return
+    assert check is not None and check.ok, check

@@ -64,12 +64,16 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
+    from ocr.kinematics.crosscheck import crosscheck_forward_kinematics
     from ocr.kinematics.verify import verify_kinematics
 
     robot = robot_from_args(args)  # loading runs the URDF sanity checks
     print(f"{robot.name}: URDF sane; nq = {robot.nq}, nv = {robot.nv}, frame {robot.frame!r}, "
           f"axes {robot.axes!r}; central finite differences at {args.samples} random states")
     checks = verify_kinematics(robot, samples=args.samples, seed=args.seed)
+    second = crosscheck_forward_kinematics(robot, samples=args.samples, seed=args.seed)
+    if second is not None:
+        checks.append(second)
     if not args.no_closed_loop:
         try:
             from ocr.sim.sensitivity_check import verify_closed_loop

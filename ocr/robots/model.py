@@ -139,9 +139,10 @@ def _find_frame(model: pin.Model, name: str, source: str) -> int:
         raise FrameError(
             f"{source}: no frame named {name!r}; frames are {', '.join(names)}"
         )
-    # Prefer a body or operational frame when a joint has the same name.
-    preferred = [i for i in matches if model.frames[i].type != pin.FrameType.JOINT]
-    return (preferred or matches)[-1]
+    # Names can repeat across kinds (so100 has a link and a joint named "gripper"): prefer the
+    # link, then an operational frame, then a fixed joint, then a joint.
+    rank = {pin.FrameType.BODY: 0, pin.FrameType.OP_FRAME: 1, pin.FrameType.FIXED_JOINT: 2}
+    return min(matches, key=lambda i: rank.get(model.frames[i].type, 3))
 
 
 def default_frame(model: pin.Model) -> str:
