@@ -125,12 +125,26 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
 def _meta(config: ExperimentConfig, robot: RobotModel, q0, spec, sample_time) -> dict:
     return {
         "experiment": config.name, "robot": config.robot_ref, "frame": robot.frame,
-        "axes": robot.axes, "lock": dict(config.robot.get("lock") or {}),
+        "axes": robot.axes, "lock": _applied_locks(config),
         "locked": list(robot.locked), "q0": np.asarray(q0).tolist(),
         "controller": {k: (np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray))
                            else v) for k, v in spec.items()},
         "sample_time": sample_time, "torque_limit": config.control.get("torque_limit"),
     }
+
+
+def _applied_locks(config: ExperimentConfig) -> dict[str, float]:
+    """The locks the robot was loaded with: the configuration's, else the built-in's."""
+    lock = config.robot.get("lock")
+    if lock is not None:
+        return {str(k): float(v) for k, v in dict(lock).items()} if isinstance(lock, dict) \
+            else dict.fromkeys(map(str, lock), 0.0)
+    if config.robot.get("path"):
+        return {}
+    from ocr.robots.registry import ROBOTS
+
+    spec = ROBOTS.get(str(config.robot.get("name")))
+    return dict(spec.lock) if spec else {}
 
 
 def _progress_bar(name: str, duration: float, sample_time: float):

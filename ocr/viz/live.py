@@ -23,14 +23,8 @@ import numpy as np
 from ocr.exceptions import VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
-from ocr.viz.scene import (
-    ArmScene,
-    check_playback,
-    frame_run,
-    home_position,
-    require_meshcat,
-    task_to_world,
-)
+from ocr.viz.recording import check_playback, frame_run
+from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
 
 __all__ = ["DEFAULT_PORT", "HOST", "LiveViewer", "serve"]
 
@@ -73,6 +67,15 @@ def _server_main(argv: list[str] | None = None) -> None:
             self.fileserver_port = candidate
             self.web_url = f"http://{HOST}:{candidate}/static/"
             self.tree = zmqserver.SceneTree()
+
+        def wait_for_websockets(self) -> None:
+            # The base class replies on the raw socket from a timer, outside the stream's
+            # handler; with pyzmq's edge-triggered events the stream then misses every later
+            # request. Replying through the stream keeps it consistent.
+            if self.websocket_pool:
+                self.zmq_stream.send(b"ok")
+            else:
+                self.ioloop.call_later(0.1, self.wait_for_websockets)
 
     bridge = LoopbackBridge(args.port)
     print(f"zmq_url={bridge.zmq_url}")
@@ -248,6 +251,9 @@ class LiveViewer:
         try:
             while self.process.poll() is None:
                 time.sleep(0.2)
+            if self.error is None:
+                self.error = VisualizationError(
+                    f"the meshcat server exited with code {self.process.returncode}")
         except KeyboardInterrupt:
             pass
         finally:

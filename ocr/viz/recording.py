@@ -20,9 +20,10 @@ import numpy as np
 from ocr.exceptions import ResultsError, VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
-from ocr.viz.scene import ArmScene, check_playback, frame_run, require_meshcat
+from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
 
-__all__ = ["RecordingWindow", "build_html", "record_animation", "write_html"]
+__all__ = ["RecordingWindow", "build_html", "check_playback", "frame_run", "record_animation",
+           "write_html"]
 
 _MAX_TRAIL_CHUNKS = 120
 _PAGE = """<!DOCTYPE html>
@@ -144,6 +145,45 @@ def build_html(window: RecordingWindow, title: str = "ocr") -> str:
     commands = json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()])
     safe_title = title.replace("&", "&amp;").replace("<", "&lt;")
     return _PAGE.format(title=safe_title, bundle=bundle, commands=commands)
+
+
+def check_playback(robot: RobotModel, result: SimResult, fps: float, speed: float) -> None:
+    """Validate playback settings and that a :class:`~ocr.sim.SimResult` fits the robot.
+
+    Raises:
+        VisualizationError: speed or fps not positive, no samples, or shapes that do not fit.
+    """
+    if not (np.isfinite(speed) and speed > 0):
+        raise VisualizationError(f"playback speed {speed!r} must be a positive number; "
+                                 "give e.g. --speed 0.5")
+    if not (np.isfinite(fps) and fps > 0):
+        raise VisualizationError(f"frame rate {fps!r} must be a positive number, e.g. 30")
+    if len(result.t) < 1:
+        raise VisualizationError("the result has no samples to show; run a longer simulation")
+    if result.q.shape[1:] != (robot.nq,) or result.x_d.shape[1:] != (robot.m,):
+        raise VisualizationError(
+            f"the result has q of shape {result.q.shape} and x_d of {result.x_d.shape}, not "
+            f"(K, {robot.nq}) and (K, {robot.m}) for {robot.name}; pass the robot the run used")
+
+
+def frame_run(scene: ArmScene, result: SimResult) -> np.ndarray:
+    """Draw a run's desired path and frame the camera on it and on the arm along the run.
+
+    Args:
+        scene: The arm's scene.
+        result: A :class:`~ocr.sim.SimResult` with ``q`` (K, nq) and ``x_d`` (K, m).
+
+    Returns:
+        The desired positions lifted to world points [m], of shape (K, 3).
+    """
+    targets = task_to_world(scene.robot, result.x_d, home_position(scene.robot))
+    scene.set_path(targets[:: max(1, len(targets) // 2000)])
+    stride = max(1, len(result.q) // 40)
+    samples = list(result.q[::stride]) + [result.q[-1]]
+    trail = np.array([scene.end_effector(q) for q in samples])
+    scene.frame(np.vstack([targets, trail] + [scene.key_points(q) for q in samples]))
+    scene.set_background()
+    return targets
 
 
 def _frame_indices(t: np.ndarray, fps: float, speed: float) -> np.ndarray:

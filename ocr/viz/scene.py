@@ -24,8 +24,7 @@ import pinocchio as pin
 from ocr.exceptions import RobotError, VisualizationError
 from ocr.robots.model import RobotModel
 
-__all__ = ["ArmScene", "check_playback", "frame_run", "home_position", "require_meshcat",
-           "task_to_world"]
+__all__ = ["ArmScene", "home_position", "require_meshcat", "task_to_world"]
 
 _MESH_TYPES = {".stl": "StlMeshGeometry", ".obj": "ObjMeshGeometry", ".dae": "DaeMeshGeometry"}
 _Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # Rx(pi/2)
@@ -41,10 +40,12 @@ def require_meshcat():
         VisualizationError: meshcat is not installed.
     """
     try:
-        import meshcat
-        import meshcat.animation
-        import meshcat.geometry
-        import meshcat.transformations  # noqa: F401
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop (deprecated)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import meshcat
+            import meshcat.animation
+            import meshcat.geometry
+            import meshcat.transformations  # noqa: F401
     except ImportError as exc:
         raise VisualizationError(
             f"meshcat cannot be imported ({exc}); install it with `pip install meshcat>=0.3.2`"
@@ -77,44 +78,6 @@ def task_to_world(robot: RobotModel, x_task: np.ndarray, x_home_world: np.ndarra
     world = np.broadcast_to(np.asarray(x_home_world, dtype=float), x.shape[:-1] + (3,)).copy()
     world[..., robot.axis_index] = x
     return world
-
-
-def check_playback(robot: RobotModel, result, fps: float, speed: float) -> None:
-    """Validate playback settings and that a :class:`~ocr.sim.SimResult` fits the robot.
-
-    Raises:
-        VisualizationError: speed or fps not positive, no samples, or shapes that do not fit.
-    """
-    if not (np.isfinite(speed) and speed > 0):
-        raise VisualizationError(f"playback speed {speed!r} must be a positive number; "
-                                 "give e.g. --speed 0.5")
-    if not (np.isfinite(fps) and fps > 0):
-        raise VisualizationError(f"frame rate {fps!r} must be a positive number, e.g. 30")
-    if len(result.t) < 1:
-        raise VisualizationError("the result has no samples to show; run a longer simulation")
-    if result.q.shape[1:] != (robot.nq,) or result.x_d.shape[1:] != (robot.m,):
-        raise VisualizationError(
-            f"the result has q of shape {result.q.shape} and x_d of {result.x_d.shape}, not "
-            f"(K, {robot.nq}) and (K, {robot.m}) for {robot.name}; pass the robot the run used")
-
-
-def frame_run(scene: ArmScene, result) -> np.ndarray:
-    """Draw a run's desired path and frame the camera on it and on the arm along the run.
-
-    Args:
-        scene: The arm's scene.
-        result: A :class:`~ocr.sim.SimResult` with ``q`` (K, nq) and ``x_d`` (K, m).
-
-    Returns:
-        The desired positions lifted to world points [m], of shape (K, 3).
-    """
-    targets = task_to_world(scene.robot, result.x_d, home_position(scene.robot))
-    scene.set_path(targets[:: max(1, len(targets) // 2000)])
-    stride = max(1, len(result.q) // 40)
-    samples = list(result.q[::stride]) + [result.q[-1]]
-    trail = np.array([scene.end_effector(q) for q in samples])
-    scene.frame(np.vstack([targets, trail] + [scene.key_points(q) for q in samples]))
-    return targets
 
 
 def _colour(rgba) -> tuple[int, float]:
@@ -218,6 +181,7 @@ class ArmScene:
         self._geom, self._geom_data = None, None
         self._geom_nodes: list[tuple[int, str]] = []  # (geometry index, node)
         self._stick_nodes: list[tuple[int, str]] = []  # (joint index, node)
+        self._has_target = False
         geom = None
         if meshes:
             try:
@@ -322,8 +286,8 @@ class ArmScene:
 
     def set_target(self, x3: np.ndarray) -> None:
         """Put the target marker at world point x3 [m], shape (3,)."""
-        if not hasattr(self, "_target"):
-            self._target = True
+        if not self._has_target:
+            self._has_target = True
             radius = float(np.clip(0.04 * self.size, 0.004, 0.03))
             self.root["target"].set_object(
                 self._mc.geometry.Sphere(radius),
@@ -351,6 +315,12 @@ class ArmScene:
         """Draw the end-effector trail through world points (K, 3) [m]."""
         self.set_line("trail", points, _TRAIL_COLOUR)
 
+    def set_background(self, top=(1.0, 1.0, 1.0), bottom=(0.86, 0.88, 0.92)) -> None:
+        """Background gradient colours, RGB in [0, 1] (default light, for contrast)."""
+        background = self.viewer["/Background"]
+        background.set_property("top_color", [float(c) for c in top])
+        background.set_property("bottom_color", [float(c) for c in bottom])
+
     # -- camera -----------------------------------------------------------------------------
 
     def view_direction(self) -> np.ndarray:
@@ -370,8 +340,9 @@ class ArmScene:
     def frame(self, points: np.ndarray, direction: np.ndarray | None = None) -> np.ndarray:
         """Point the default camera so that every world point (P, 3) [m] is in view.
 
-        Translates the scene root, ``/Grid`` and ``/Axes`` so that the centre of the points is at
-        the orbit target (the viewer's origin), and places ``/Cameras/default``'s camera.
+        Translates the scene root and ``/Axes`` so that the centre of the points is at the orbit
+        target (the viewer's origin), puts ``/Grid`` under the lowest point (a floor), and places
+        ``/Cameras/default``'s camera.
 
         Returns:
             The world point at the centre of the view [m], shape (3,).
@@ -394,8 +365,10 @@ class ArmScene:
         distance = float(max(need.max() * 1.05, 0.2))
         shift = np.eye(4)
         shift[:3, 3] = -centre
-        for node in (self.root, self.viewer["/Grid"], self.viewer["/Axes"]):
-            node.set_transform(shift)
+        self.root.set_transform(shift)
+        self.viewer["/Axes"].set_transform(shift)
+        shift[2, 3] = min(lo[2], 0.0) - centre[2]  # the grid is a floor under everything
+        self.viewer["/Grid"].set_transform(shift)
         eye = distance * d  # world offset from the centre; the camera node is rotated by Rx(pi/2)
         camera = self.viewer["/Cameras/default/rotated/<object>"]
         camera.set_property("position", [float(eye[0]), float(eye[2]), float(-eye[1])])
