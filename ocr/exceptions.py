@@ -10,6 +10,7 @@ __all__ = [
     "AxesError",
     "ConfigError",
     "DivergenceError",
+    "ExecutorError",
     "FrameError",
     "GainError",
     "OcrError",
@@ -60,6 +61,10 @@ class TrajectoryError(OcrError):
 
 class ConfigError(OcrError):
     """An experiment or study configuration file is invalid."""
+
+
+class ExecutorError(OcrError):
+    """A study executor cannot be set up (worker count, missing Dask, unreachable scheduler)."""
 
 
 class ResultsError(OcrError):

@@ -18,15 +18,14 @@ from ocr.sim.reach import (
     estimate_workspace,
 )
 from ocr.sim.trajectories import (
-    TRAJECTORY_TYPES,
     Circle,
     Constant,
     FigureEight,
     FunctionTrajectory,
     MinimumJerk,
     PaperSine,
-    make_trajectory,
 )
+from ocr.sim.trajectory_spec import TRAJECTORY_TYPES, make_trajectory
 
 TRAJECTORIES = {
     "paper": lambda: PaperSine(x0=0.12, y_offset=-0.05, amplitude=0.08, omega=1.7),

@@ -17,7 +17,7 @@ from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, load_robot
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
-from ocr.sim.trajectories import make_trajectory
+from ocr.sim.trajectory_spec import make_trajectory
 
 __all__ = ["ExperimentRun", "build_robot", "initial_configuration", "run_experiment",
            "save_experiment"]

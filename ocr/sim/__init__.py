@@ -5,7 +5,8 @@ from ocr.sim.mismatch import Mismatch, perturb_model, scale_masses
 from ocr.sim.plant import Encoder, Friction, Plant
 from ocr.sim.reach import ReachabilityWarning, check_reachable, ensure_reachable
 from ocr.sim.simulate import SimResult, Trajectory, simulate
-from ocr.sim.trajectories import TRAJECTORY_TYPES, TaskTrajectory, make_trajectory
+from ocr.sim.trajectories import TaskTrajectory
+from ocr.sim.trajectory_spec import TRAJECTORY_TYPES, make_trajectory
 
 __all__ = [
     "TRAJECTORY_TYPES",

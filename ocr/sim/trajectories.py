@@ -1,14 +1,13 @@
 """Desired task motions on the robot's m task axes, with exact analytic derivatives.
 
 Every trajectory is a callable ``t [s] → Target(x (m,), xd (m,), xdd (m,))`` in metres, m/s and
-m/s². :func:`make_trajectory` builds one from a TOML-like table such as
-``{"type": "circle", "radius": 0.05}``.
+m/s². :func:`ocr.sim.trajectory_spec.make_trajectory` builds one from a TOML-like table such
+as ``{"type": "circle", "radius": 0.05}``.
 """
 
 from __future__ import annotations
 
 import abc
-import difflib
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -16,8 +15,8 @@ import numpy as np
 from ocr.control.base import Target
 from ocr.exceptions import TrajectoryError
 
-__all__ = ["TRAJECTORY_TYPES", "Circle", "Constant", "FigureEight", "FunctionTrajectory",
-           "MinimumJerk", "PaperSine", "TaskTrajectory", "make_trajectory"]
+__all__ = ["Circle", "Constant", "FigureEight", "FunctionTrajectory", "MinimumJerk", "PaperSine",
+           "TaskTrajectory"]
 
 
 def _vector(value, name: str, m: int | None = None) -> np.ndarray:
@@ -282,84 +281,3 @@ class Constant(TaskTrajectory):
 
     def __call__(self, t: float) -> Target:
         return Target(self.x.copy(), np.zeros(self.m), np.zeros(self.m))
-
-
-_KEYS: dict[str, tuple[str, ...]] = {
-    "paper": ("x0", "y_offset", "amplitude", "omega"),
-    "circle": ("center", "radius", "omega", "plane", "phase"),
-    "figure8": ("center", "size", "omega", "plane"),
-    "minjerk": ("waypoints", "durations", "duration", "hold", "relative"),
-    "constant": ("x", "relative"),
-}
-TRAJECTORY_TYPES: tuple[str, ...] = tuple(_KEYS)
-"""Names accepted as ``type`` by :func:`make_trajectory`."""
-
-
-def _suggest(word: str, options: Sequence[str]) -> str:
-    close = difflib.get_close_matches(word, options, n=1, cutoff=0.5)
-    return f"did you mean {close[0]!r}?" if close else f"valid: {', '.join(options)}"
-
-
-def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
-    """Build a trajectory from a table ``{"type": ..., **params}``.
-
-    Types and keys (defaults in brackets): ``paper`` (m = 2): x0 [0.15], y_offset [-0.1],
-    amplitude [0.1], omega [1]; ``circle``: center [x_home], radius [0.05], omega [1],
-    plane [[0, 1]], phase [0]; ``figure8``: center [x_home], size [0.05], omega [1],
-    plane [[0, 1]]; ``minjerk``: waypoints (k, m), durations (k - 1) or duration (total),
-    hold [0], relative [false: waypoints are offsets from x_home when true]; ``constant``:
-    x [x_home], relative [false].
-
-    Args:
-        spec: The table.
-        m: Number of task axes of the robot.
-        x_home: Task position at the home configuration [m], of shape (m,).
-
-    Raises:
-        TrajectoryError: unknown type or key (with the closest valid one), bad values.
-    """
-    params = dict(spec)
-    kind = str(params.pop("type", "")).strip().lower()
-    if kind not in _KEYS:
-        what = f"unknown trajectory type {kind!r}" if kind else "the trajectory has no type"
-        raise TrajectoryError(f"{what}; {_suggest(kind, TRAJECTORY_TYPES)}")
-    for key in params:
-        if key not in _KEYS[kind]:
-            raise TrajectoryError(f"unknown key {key!r} for a {kind} trajectory; "
-                                  f"{_suggest(str(key), _KEYS[kind])}")
-    home = _vector(x_home, "x_home", m)
-    get = params.get
-    if kind == "paper":
-        if m != 2:
-            raise TrajectoryError(f"the paper trajectory is for 2 task axes but the task has {m}; "
-                                  "choose axes such as xz, or another trajectory type")
-        return PaperSine(get("x0", 0.15), get("y_offset", -0.1), get("amplitude", 0.1),
-                         get("omega", 1.0))
-    if kind in ("circle", "figure8"):
-        center = _vector(get("center", home), "center", m)
-        if kind == "circle":
-            return Circle(center, get("radius", 0.05), get("omega", 1.0), get("plane", (0, 1)),
-                          get("phase", 0.0))
-        return FigureEight(center, get("size", 0.05), get("omega", 1.0), get("plane", (0, 1)))
-    relative = get("relative", False)
-    if not isinstance(relative, bool):
-        raise TrajectoryError(f"trajectory key 'relative' must be true or false, got {relative!r}")
-    offset = home if relative else np.zeros(m)
-    if kind == "constant":
-        return Constant(_vector(get("x", np.zeros(m) if relative else home), "x", m) + offset)
-    if "waypoints" not in params:
-        raise TrajectoryError("a minjerk trajectory needs waypoints, e.g. "
-                              "waypoints = [[0.1, 0.0], [0.2, 0.1]]")
-    if ("durations" in params) == ("duration" in params):
-        raise TrajectoryError("a minjerk trajectory needs exactly one of durations (one per "
-                              "segment) or duration (total, split by distance)")
-    try:
-        points = np.array(get("waypoints"), dtype=float)
-    except (TypeError, ValueError):
-        points = np.zeros(0)
-    if m == 1 and points.ndim == 1:
-        points = points[:, None]
-    if points.ndim != 2 or points.shape[1] != m:
-        raise TrajectoryError(f"minjerk waypoints must be rows of {m} numbers, one per task "
-                              f"axis; got {get('waypoints')!r}")
-    return MinimumJerk(points + offset, get("durations", get("duration")), get("hold", 0.0))

@@ -1,6 +1,14 @@
-"""Studies across runs: metrics for redundant arms (self-motion, joint-limit margin,
-manipulability, effort) and the comparisons built on them."""
+"""Studies across runs: study files (grids and Monte Carlo samples over an experiment), the
+resumable runner and where it executes, and metrics for redundant arms (self-motion, joint-limit
+margin, manipulability, effort)."""
 
+from ocr.studies.executors import (
+    DaskExecutor,
+    Executor,
+    InProcessExecutor,
+    ProcessExecutor,
+    make_executor,
+)
 from ocr.studies.metrics import (
     JointLimitMargin,
     Manipulability,
@@ -12,15 +20,38 @@ from ocr.studies.metrics import (
     redundancy_metrics,
     torque_effort,
 )
+from ocr.studies.runner import StudyResult, read_results, run_study
+from ocr.studies.study import (
+    RunSpec,
+    Study,
+    bundled_studies,
+    load_study,
+    parse_study,
+    resolve_study,
+)
 
 __all__ = [
+    "DaskExecutor",
+    "Executor",
+    "InProcessExecutor",
     "JointLimitMargin",
     "Manipulability",
     "NullSpaceDrift",
+    "ProcessExecutor",
+    "RunSpec",
+    "Study",
+    "StudyResult",
     "TorqueEffort",
+    "bundled_studies",
     "joint_limit_margin",
+    "load_study",
+    "make_executor",
     "manipulability",
     "null_space_drift",
+    "parse_study",
+    "read_results",
     "redundancy_metrics",
+    "resolve_study",
+    "run_study",
     "torque_effort",
 ]

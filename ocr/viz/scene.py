@@ -13,21 +13,16 @@ translates the scene (and the grid) to put the centre of what must be seen there
 from __future__ import annotations
 
 import warnings
-import xml.etree.ElementTree as ET
-from pathlib import Path
-from urllib.parse import unquote, urlparse
 
-import defusedxml.ElementTree as SafeET
 import numpy as np
 import pinocchio as pin
 
 from ocr.exceptions import RobotError, VisualizationError
 from ocr.robots.model import RobotModel
+from ocr.viz.geometry import geometry_without_missing_meshes, material, meshcat_shape
 
 __all__ = ["ArmScene", "home_position", "require_meshcat", "task_to_world"]
 
-_MESH_TYPES = {".stl": "StlMeshGeometry", ".obj": "ObjMeshGeometry", ".dae": "DaeMeshGeometry"}
-_Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # Rx(pi/2)
 _PATH_COLOUR, _TRAIL_COLOUR, _TARGET_COLOUR, _STICK_COLOUR = 0xFF8C00, 0x00C853, 0xE53935, 0xFFB300
 _FOV = 45.0  # vertical field of view of the camera [deg] (meshcat's default, 75, distorts more)
 _MIN_ASPECT = 1.2  # framing holds for windows at least this wide (width / height)
@@ -80,71 +75,6 @@ def task_to_world(robot: RobotModel, x_task: np.ndarray, x_home_world: np.ndarra
     return world
 
 
-def _colour(rgba) -> tuple[int, float]:
-    """A 0xRRGGBB integer and an opacity from an RGBA array in [0, 1]."""
-    c = np.clip(np.asarray(rgba, dtype=float).reshape(-1), 0.0, 1.0)
-    r, g, b = (int(v) for v in np.round(c[:3] * 255))
-    return (r << 16) | (g << 8) | b, float(c[3]) if c.size > 3 else 1.0
-
-
-def _material(mg, rgba):
-    colour, alpha = _colour(rgba)
-    return mg.MeshPhongMaterial(color=colour, opacity=alpha, transparent=alpha < 1.0)
-
-
-def _shape(mg, obj) -> tuple[object, np.ndarray] | None:
-    """A meshcat geometry and its intrinsic transform (4, 4) for a pinocchio GeometryObject."""
-    shape = obj.geometry
-    kind = type(shape).__name__
-    if kind == "Box":
-        return mg.Box((2.0 * np.asarray(shape.halfSide)).tolist()), np.eye(4)
-    if kind == "Sphere":
-        return mg.Sphere(float(shape.radius)), np.eye(4)
-    if kind == "Ellipsoid":
-        return mg.Ellipsoid(np.asarray(shape.radii).tolist()), np.eye(4)
-    if kind in ("Cylinder", "Capsule"):  # meshcat's cylinder is along y, coal's along z
-        height = 2.0 * shape.halfLength + (2.0 * shape.radius if kind == "Capsule" else 0.0)
-        return mg.Cylinder(float(height), float(shape.radius)), _Y_TO_Z
-    path = Path(obj.meshPath) if obj.meshPath else None
-    if path is None or path.suffix.lower() not in _MESH_TYPES or not path.is_file():
-        return None
-    geometry = getattr(mg, _MESH_TYPES[path.suffix.lower()]).from_file(str(path))
-    return geometry, np.diag(np.append(np.asarray(obj.meshScale, dtype=float), 1.0))
-
-
-def _resolve_mesh(uri: str, robot: RobotModel) -> bool:
-    """Whether a URDF mesh filename points at an existing file."""
-    if uri.startswith("package://"):
-        rest = uri[len("package://"):]
-        return any(Path(d, rest).is_file() for d in robot.package_dirs)
-    if uri.startswith("file://"):
-        return Path(unquote(urlparse(uri).path)).is_file()
-    path = Path(uri)
-    if path.is_absolute():
-        return path.is_file()
-    bases = ([robot.urdf_path.parent] if robot.urdf_path else []) + list(robot.package_dirs)
-    return any((Path(b) / path).is_file() for b in bases)
-
-
-def _geometry_without_missing_meshes(robot: RobotModel) -> pin.GeometryModel | None:
-    """Visual geometry from the URDF with the visuals whose mesh files are missing removed."""
-    root = SafeET.fromstring(robot.urdf_text)
-    for drop_all in (False, True):
-        for link in root.findall("link"):
-            for visual in link.findall("visual"):
-                mesh = visual.find("geometry/mesh")
-                if mesh is not None and (drop_all or not _resolve_mesh(mesh.get("filename", ""),
-                                                                       robot)):
-                    link.remove(visual)
-        try:
-            return pin.buildGeomFromUrdfString(robot.model, ET.tostring(root, encoding="unicode"),
-                                               pin.GeometryType.VISUAL,
-                                               package_dirs=list(robot.package_dirs))
-        except (RuntimeError, ValueError):
-            continue
-    return None
-
-
 class ArmScene:
     """The arm and its task drawn under ``viewer[prefix]``.
 
@@ -188,7 +118,7 @@ class ArmScene:
                 geom = robot.visual_model()
             except RobotError as exc:
                 self.fallback = str(exc)
-                geom = _geometry_without_missing_meshes(robot)
+                geom = geometry_without_missing_meshes(robot)
                 warnings.warn(f"{exc}; drawing the geometry that loads and a stick figure",
                               stacklevel=2)
         else:
@@ -206,13 +136,13 @@ class ArmScene:
         mg = self._mc.geometry
         skipped = []
         for i, obj in enumerate(geom.geometryObjects):
-            converted = _shape(mg, obj)
+            converted = meshcat_shape(mg, obj)
             if converted is None:
                 skipped.append(obj.name)
                 continue
             shape, intrinsic = converted
             node = "arm/" + obj.name.replace("/", "_")
-            self.root[node]["shape"].set_object(shape, _material(mg, obj.meshColor))
+            self.root[node]["shape"].set_object(shape, material(mg, obj.meshColor))
             self.root[node]["shape"].set_transform(intrinsic)
             self.nodes.append(node)
             self._geom_nodes.append((i, node))

@@ -1,0 +1,99 @@
+"""``ocr sweep``: run a study (a parameter grid and/or Monte Carlo samples over an experiment)
+into a resumable CSV, locally or on a Dask cluster."""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from collections import Counter
+
+from ocr.tables import format_table
+
+__all__ = ["register", "summary_table"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``sweep``."""
+    p = sub.add_parser("sweep", help="run a study (grid / Monte Carlo over an experiment) into "
+                       "a resumable results.csv; --list shows the bundled studies")
+    p.add_argument("study", nargs="?", metavar="STUDY",
+                   help="study file (.toml) or the name of a bundled study")
+    p.add_argument("--list", action="store_true", help="list the bundled studies and exit")
+    p.add_argument("--out", help="results folder (default results/studies/<name>)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local worker processes (default 1: in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="Dask scheduler, e.g. tcp://127.0.0.1:8786 (needs ocr-control[dask])")
+    p.add_argument("--duration", type=float,
+                   help="override every run's simulated time [s], for a quick check")
+    p.add_argument("--limit", type=int, metavar="K", help="only the first K runs")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+
+def _mm(values: list[float]) -> str:
+    return f"{1e3 * statistics.fmean(values):.3f}" if values else "-"
+
+
+def _floats(rows: list[dict[str, str]], column: str) -> list[float]:
+    return [float(r[column]) for r in rows if r.get(column)]
+
+
+def summary_table(result) -> str:
+    """One line per grid point (Monte Carlo samples pooled): status counts, then over the
+    completed runs the mean RMS of the true error |x_d - x| over the run and its second half
+    [mm] (and the worst run's), the mean of the largest joint RMS torque [N m] and the mean
+    time in saturation [%].
+
+    Args:
+        result: A :class:`~ocr.studies.runner.StudyResult`.
+    """
+    study = result.study
+    mc_keys = {"sample"} | ({k for k, _ in study.monte_carlo.distributions}
+                            if study.monte_carlo else set())
+    keys = [c for c in study.param_columns if c not in mc_keys] + ["controller"]
+    groups: dict[tuple, list[dict[str, str]]] = {}
+    for row in result.rows:
+        groups.setdefault(tuple(row[k] for k in keys), []).append(row)
+    header = [*keys, "runs", "status", "rms [mm]", "rms 2nd half [mm]", "worst 2nd half [mm]",
+              "tau_rms max [N m]", "saturated [%]"]
+    lines = []
+    for key, rows in groups.items():
+        status = ", ".join(f"{n} {s}" for s, n in Counter(r["status"] for r in rows).items())
+        done = [r for r in rows if r["status"] == "completed"]
+        half = _floats(done, "rms_error_2nd_half")
+        tau, sat = _floats(done, "tau_rms_max"), _floats(done, "saturation_fraction")
+        lines.append([*key, len(rows), status, _mm(_floats(done, "rms_error")), _mm(half),
+                      f"{1e3 * max(half):.3f}" if half else "-",
+                      f"{statistics.fmean(tau):.3f}" if tau else "-",
+                      f"{100 * statistics.fmean(sat):.1f}" if sat else "-"])
+    return format_table(header, lines)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from ocr.exceptions import ConfigError
+    from ocr.studies.runner import run_study
+    from ocr.studies.study import bundled_studies, resolve_study
+
+    if args.list:
+        studies = bundled_studies()
+        print(format_table(["study", "description"], sorted(studies.items())))
+        print("run one with `ocr sweep NAME` (or copy its file from the package and edit it)")
+        return 0
+    if not args.study:
+        raise ConfigError("ocr sweep needs a study file or a bundled study name; "
+                          "see `ocr sweep --list`")
+    study = resolve_study(args.study)
+    result = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
+                       duration=args.duration, limit=args.limit, progress=not args.quiet)
+    print(f"study {study.name}: {len(result.rows)} runs ({result.skipped} already done, "
+          f"{result.executed} executed)")
+    print(summary_table(result))
+    print(f"results: {result.csv_path}")
+    errors = [r for r in result.rows if r["status"] == "error"]
+    if errors:
+        print(f"{len(errors)} run(s) failed on bad input; first: {errors[0]['message']}",
+              file=sys.stderr)
+        return 1
+    return 0

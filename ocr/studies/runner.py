@@ -1,0 +1,291 @@
+"""Run a study: execute its runs (skipping those already in the results), one tidy CSV row each.
+
+The output folder holds ``results.csv`` (one row per run, appended and flushed as each run
+finishes, so a crash loses at most the runs in flight), ``study.toml`` (a copy of the study
+file) and ``runs/<run_id>.toml`` (each run's experiment, for ``ocr run``). Running the study
+again resumes: runs whose id is in the CSV are not redone, and a half-written last line is
+dropped. Errors are in metres, torques in N m, times in seconds.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ocr.exceptions import DivergenceError, OcrError, ResultsError
+from ocr.studies.executors import Executor, make_executor
+from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
+from ocr.studies.study import RunSpec, Study
+
+__all__ = ["METRIC_COLUMNS", "TIMING_COLUMNS", "StudyResult", "execute_run", "read_results",
+           "result_columns", "run_study"]
+
+TIMING_COLUMNS = ("run_time", "wall_time", "real_time_factor")
+"""Columns that depend on the machine (everything else is deterministic)."""
+_AXIS_COLUMNS = tuple(f"{stat}_{a}{half}" for a in "xyz" for stat in ("rms", "max")
+                      for half in ("", "_2nd_half"))
+METRIC_COLUMNS = (
+    "robot", "controller", "controller_type", "status", "message", "samples", "duration",
+    *TIMING_COLUMNS, "rms_error", "rms_error_2nd_half", *_AXIS_COLUMNS,
+    "tau_rms_max", "tau_rms_mean", "tau_peak_max", "saturation_fraction", "n", "m", "redundancy",
+    *(f"{prefix}_{f}" for prefix, record in (("null", NullSpaceDrift), ("limit", JointLimitMargin),
+                                            ("manipulability", Manipulability),
+                                            ("torque", TorqueEffort))
+      for f in record._fields),
+)
+"""Columns after the run id, index and varied parameters (see docs/studies.md)."""
+RESULTS_FILE, STUDY_FILE, RUNS_DIR = "results.csv", "study.toml", "runs"
+
+
+def result_columns(study: Study) -> list[str]:
+    """The CSV header of a study: ``run_id``, ``index``, the varied parameters, the metrics."""
+    return ["run_id", "index", *study.param_columns, *METRIC_COLUMNS]
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ""
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value, separators=(",", ":"))
+    return " ".join(str(value).split())  # one line, no stray whitespace
+
+
+def _metrics(summary: dict, result, robot) -> dict[str, Any]:
+    from ocr.studies.metrics import redundancy_metrics
+
+    row: dict[str, Any] = {k: summary[k] for k in ("status", "message", "samples", "duration",
+                                                   "wall_time", "real_time_factor")}
+    for half in ("", "_2nd_half"):
+        rms = [summary["error"][a]["rms" + (half and "_second_half")] for a in summary["error"]]
+        row[f"rms_error{half}"] = (math.sqrt(sum(r * r for r in rms))
+                                   if all(r is not None for r in rms) else None)
+        for a, stats in summary["error"].items():
+            for stat in ("rms", "max"):
+                row[f"{stat}_{a}{half}"] = stats[stat + (half and "_second_half")]
+    tau_rms = [v for v in summary["torque_rms"] if v is not None]
+    peaks = [v for v in summary["torque_peak"] if v is not None]
+    row["tau_rms_max"] = max(tau_rms, default=None)
+    row["tau_rms_mean"] = sum(tau_rms) / len(tau_rms) if tau_rms else None
+    row["tau_peak_max"] = max(peaks, default=None)
+    row["saturation_fraction"] = summary["saturation_any"]
+    extra = redundancy_metrics(result, robot)
+    row.update({k: v for k, v in extra.items() if k not in ("controller", "status")})
+    return row
+
+
+def execute_run(run: RunSpec) -> dict[str, str]:
+    """Simulate one run and measure it: its CSV row (column → text).
+
+    A run whose loop diverges has status ``"diverged"``, its message, and the metrics of the
+    samples before the divergence (``samples`` tells how many); one that fails on bad input (an
+    :class:`~ocr.exceptions.OcrError`) has status ``"error"``, the message and no metrics; one
+    stopped by Ctrl-C ``"interrupted"`` (the runner does not record it).
+    """
+    from ocr.experiments.runner import run_experiment
+
+    row: dict[str, Any] = {"run_id": run.run_id, "index": run.index, **run.params,
+                           "robot": run.robot, "controller": run.controller,
+                           "controller_type": run.controller_type}
+    start = time.perf_counter()
+    try:
+        experiment = run_experiment(run.config(), on_divergence="stop")
+    except DivergenceError as exc:  # raised outside the loop (none is expected)
+        row.update(status="diverged", message=str(exc))
+    except OcrError as exc:
+        row.update(status="error", message=f"{type(exc).__name__}: {exc}")
+    else:
+        name = next(iter(experiment.results))
+        row.update(_metrics(experiment.summaries[name], experiment.results[name],
+                            experiment.robot))
+    row["run_time"] = time.perf_counter() - start
+    return {key: _cell(value) for key, value in row.items()}
+
+
+def _parse_lines(text: str, path: Path) -> tuple[list[str] | None, list[dict[str, str]], int]:
+    """Header, rows, and the length of the complete part (a half-written last line dropped)."""
+    complete = text.rfind("\n") + 1
+    lines = text[:complete].splitlines()
+    if not lines:
+        return None, [], 0
+    header = next(csv.reader([lines[0]]))
+    rows = []
+    for number, line in enumerate(lines[1:], start=2):
+        cells = next(csv.reader([line]), [])
+        if len(cells) != len(header):
+            raise ResultsError(f"{path}: line {number} has {len(cells)} fields, the header "
+                               f"{len(header)}; delete that line to resume")
+        rows.append(dict(zip(header, cells, strict=True)))
+    return header, rows, len(text[:complete].encode("utf-8"))
+
+
+def read_results(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a study's ``results.csv`` (a folder or the file), as text by column.
+
+    Raises:
+        ResultsError: no such file, or a malformed line other than the last.
+    """
+    path = Path(path)
+    path = path / RESULTS_FILE if path.is_dir() else path
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        raise ResultsError(f"{path}: no results file; run the study first (ocr sweep)") from None
+    return _parse_lines(text, path)[1]
+
+
+class _ResultsFile:
+    """``results.csv`` opened for appending, with its header checked and a partial line cut."""
+
+    def __init__(self, path: Path, columns: list[str]) -> None:
+        self.path, self.columns = path, columns
+        text = path.read_text(encoding="utf-8") if path.exists() else ""
+        header, self.rows, size = _parse_lines(text, path)
+        if header is not None and header != columns:
+            raise ResultsError(f"{path} has the columns of another study; pass another --out "
+                               "or delete the file")
+        with path.open("r+b" if path.exists() else "wb") as f:
+            f.truncate(size)
+        self._file = path.open("a", encoding="utf-8", newline="")
+        if header is None:
+            self._write(columns)
+
+    def _write(self, cells: list[str]) -> None:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(cells)
+        self._file.write(buf.getvalue())
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def append(self, row: dict[str, str]) -> None:
+        self._write([row.get(c, "") for c in self.columns])
+        self.rows.append({c: row.get(c, "") for c in self.columns})
+
+    def close(self) -> None:
+        self._file.close()
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """The outcome of :func:`run_study`.
+
+    Attributes:
+        study: The study.
+        out_dir: Its results folder.
+        csv_path: ``out_dir / "results.csv"``.
+        rows: One row per run of the study (in run order), as text by column.
+        executed: Runs executed by this call.
+        skipped: Runs found already done in the CSV.
+    """
+
+    study: Study
+    out_dir: Path
+    csv_path: Path
+    rows: list[dict[str, str]]
+    executed: int
+    skipped: int
+
+
+def _preflight(runs: list[RunSpec]) -> None:
+    """Build each distinct robot and trajectory once, so that a typo fails before any run."""
+    from ocr.experiments.runner import build_robot, initial_configuration
+    from ocr.kinematics import TaskKinematics
+    from ocr.sim.trajectory_spec import make_trajectory
+
+    seen = set()
+    for run in runs:
+        config = run.config()
+        key = json.dumps([config.robot, config.trajectory], sort_keys=True, default=str)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            robot = build_robot(config)
+            q0 = initial_configuration(robot, config.robot)
+            make_trajectory(config.trajectory, robot.m, TaskKinematics(robot).position(q0))
+        except OcrError as exc:
+            raise type(exc)(f"{run.source} ({_describe(run.params)}): {exc}") from None
+
+
+def _describe(params: dict) -> str:
+    return ", ".join(f"{k} = {v}" for k, v in params.items())
+
+
+def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int = 1,
+              scheduler: str | None = None, executor: Executor | None = None,
+              duration: float | None = None, limit: int | None = None,
+              progress: bool = True) -> StudyResult:
+    """Execute the runs of a study not yet in its results, appending a row per run.
+
+    Args:
+        study: The study.
+        out_dir: Results folder (default ``results/studies/<name>``), created if needed.
+        workers: Local processes (1: in this process).
+        scheduler: Dask scheduler address (instead of local processes).
+        executor: An executor to use instead of ``workers`` / ``scheduler`` (left open).
+        duration: Override of every run's simulated time [s] (a quick check; the runs get other
+            ids than the full ones).
+        limit: Only the first ``limit`` runs.
+        progress: Show a progress bar over the runs (tqdm).
+
+    Raises:
+        ConfigError: an invalid run. ResultsError: the CSV belongs to another study.
+        ExecutorError: the executor cannot be set up. KeyboardInterrupt: Ctrl-C (the rows
+        written so far are kept).
+    """
+    runs = study.runs(duration=duration)
+    if limit is not None:
+        runs = runs[:max(int(limit), 0)]
+    out = Path(out_dir if out_dir is not None else Path("results", "studies", study.name))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
+    (out / RUNS_DIR).mkdir(exist_ok=True)
+    for run in runs:
+        path = out / RUNS_DIR / f"{run.run_id}.toml"
+        if not path.exists():
+            path.write_text(run.config_text, encoding="utf-8")
+    store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
+    try:
+        done = {row["run_id"] for row in store.rows}
+        todo = [run for run in runs if run.run_id not in done]
+        if todo:
+            _preflight(todo)
+            _execute(todo, store, executor or make_executor(workers, scheduler),
+                     close=executor is None, progress=progress, name=study.name)
+    finally:
+        store.close()
+    by_id = {}
+    for row in store.rows:
+        by_id.setdefault(row["run_id"], row)
+    rows = [by_id[run.run_id] for run in runs if run.run_id in by_id]
+    return StudyResult(study, out, out / RESULTS_FILE, rows, len(todo), len(runs) - len(todo))
+
+
+def _execute(todo: list[RunSpec], store: _ResultsFile, executor: Executor, *, close: bool,
+             progress: bool, name: str) -> None:
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(todo), desc=name, unit="run", disable=not progress, dynamic_ncols=True)
+    results = executor.map_unordered(execute_run, todo)
+    try:
+        for row in results:
+            if row["status"] == "interrupted":
+                raise KeyboardInterrupt
+            store.append(row)
+            bar.set_postfix_str(f"{row['controller']} {row['status']}", refresh=False)
+            bar.update()
+    finally:
+        getattr(results, "close", lambda: None)()
+        bar.close()
+        if close:
+            executor.close()
