@@ -10,10 +10,11 @@ import pytest
 from ocr.cli import main
 from ocr.exceptions import ConfigError, ResultsError, TrajectoryError
 from ocr.experiments.config import load_config, tomllib
+from ocr.experiments.toml_writer import dumps_toml
 from ocr.studies import runner
 from ocr.studies.executors import DaskExecutor, ExecutorError, make_executor
 from ocr.studies.runner import TIMING_COLUMNS, read_results, result_columns, run_study
-from ocr.studies.study import bundled_studies, dumps_toml, parse_study, resolve_study
+from ocr.studies.study_file import bundled_studies, parse_study, resolve_study
 
 TINY = """
 name = "tiny"

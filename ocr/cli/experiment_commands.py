@@ -12,6 +12,7 @@ from ocr.cli.common import add_robot_arguments, parse_lock
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import ExperimentConfig, load_config, parse_config
 from ocr.experiments.factory import CONTROLLER_TYPES
+from ocr.experiments.toml_writer import dumps_toml
 
 __all__ = ["default_config_for_robot", "register"]
 
@@ -65,18 +66,6 @@ def paper_config() -> ExperimentConfig:
     return parse_config(resource.read_text(encoding="utf-8"), source="paper.toml")
 
 
-def _toml_value(value) -> str:
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f'"{k}" = {_toml_value(v)}' for k, v in value.items()) + "}"
-    return repr(float(value)) if isinstance(value, float) else str(value)
-
-
 def default_config_for_robot(args: argparse.Namespace) -> ExperimentConfig:
     """An experiment on any arm: a circle through its home position, sized to its reach."""
     from ocr.kinematics import TaskKinematics
@@ -117,17 +106,16 @@ def default_config_for_robot(args: argparse.Namespace) -> ExperimentConfig:
     if bad or not controllers:
         raise ConfigError(f"unknown controller {', '.join(bad) or '(none)'}; choose among "
                           f"{', '.join(CONTROLLER_TYPES)}")
-    lines = ["[experiment]", f'name = "{robot.name}"', f"duration = {args.duration or 10.0!r}",
-             "", "[robot]"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in robot_table.items()]
-    lines += ["", "[control]", f"sample_time = {args.sample_time or 1e-3!r}"]
+    control = {"sample_time": args.sample_time or 1e-3}
     if args.torque_limit:
-        lines.append(f"torque_limit = {args.torque_limit!r}")
-    for name in controllers:
-        lines += ["", "[[controllers]]", f'name = "{name}"', f'type = "{name}"']
-    lines += ["", "[trajectory]"] + [f"{k} = {_toml_value(v)}" for k, v in trajectory.items()]
-    lines += ["", "[plant]", "substeps = 2", ""]
-    return parse_config("\n".join(lines), source=f"{robot.name} (generated)")
+        control["torque_limit"] = args.torque_limit
+    data = {
+        "experiment": {"name": robot.name, "duration": args.duration or 10.0},
+        "robot": robot_table, "control": control,
+        "controllers": [{"name": name, "type": name} for name in controllers],
+        "trajectory": trajectory, "plant": {"substeps": 2},
+    }
+    return parse_config(dumps_toml(data), source=f"{robot.name} (generated)")
 
 
 def _q0(robot, values):

@@ -74,7 +74,7 @@ def summary_table(result) -> str:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from ocr.exceptions import ConfigError
     from ocr.studies.runner import run_study
-    from ocr.studies.study import bundled_studies, resolve_study
+    from ocr.studies.study_file import bundled_studies, resolve_study
 
     if args.list:
         studies = bundled_studies()

@@ -21,14 +21,8 @@ from ocr.studies.metrics import (
     torque_effort,
 )
 from ocr.studies.runner import StudyResult, read_results, run_study
-from ocr.studies.study import (
-    RunSpec,
-    Study,
-    bundled_studies,
-    load_study,
-    parse_study,
-    resolve_study,
-)
+from ocr.studies.study import RunSpec, Study
+from ocr.studies.study_file import bundled_studies, load_study, parse_study, resolve_study
 
 __all__ = [
     "DaskExecutor",

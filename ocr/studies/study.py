@@ -26,21 +26,19 @@ import difflib
 import hashlib
 import itertools
 import json
-import re
 from dataclasses import dataclass
 from functools import cache
-from importlib.resources import files
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from ocr.exceptions import ConfigError
-from ocr.experiments.config import ExperimentConfig, parse_config, tomllib
+from ocr.experiments.config import ExperimentConfig, parse_config
 from ocr.experiments.factory import CONTROLLER_TYPES
+from ocr.experiments.toml_writer import dumps_toml
 
-__all__ = ["DISTRIBUTIONS", "EXPERIMENT_TABLES", "GridAxis", "MonteCarlo", "RunSpec", "Study",
-           "bundled_studies", "dumps_toml", "load_study", "parse_study", "resolve_study"]
+__all__ = ["DISTRIBUTIONS", "EXPERIMENT_TABLES", "GridAxis", "MonteCarlo", "RunSpec", "Study"]
 
 STUDY_KEYS = ("name", "description", "base", "overrides", "grid", "monte_carlo")
 EXPERIMENT_TABLES = ("experiment", "robot", "control", "pid", "optimal", "trajectory", "plant",
@@ -52,52 +50,6 @@ DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
 def _suggest(word: str, options) -> str:
     close = difflib.get_close_matches(word, sorted(options), n=1, cutoff=0.5)
     return f"did you mean {close[0]!r}?" if close else f"valid: {', '.join(sorted(options))}"
-
-
-def _toml_key(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, (int, float)):
-        return repr(value) if not isinstance(value, float) else repr(float(value))
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    raise ConfigError(f"cannot write {value!r} ({type(value).__name__}) to TOML")
-
-
-def dumps_toml(data: dict) -> str:
-    """TOML text of nested tables (``tomllib.loads`` gives ``data`` back); arrays of tables
-    (lists of dicts) become ``[[...]]`` sections, deeper tables inside them inline tables."""
-    lines: list[str] = []
-
-    def is_aot(v: Any) -> bool:
-        return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
-
-    def emit(path: list[str], table: dict, header: str | None) -> None:
-        plain = [(k, v) for k, v in table.items() if not isinstance(v, dict) and not is_aot(v)]
-        if header is not None:
-            lines.append(header)
-        lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in plain)
-        for k, v in table.items():
-            sub = [*path, _toml_key(k)]
-            if isinstance(v, dict):
-                emit(sub, v, "[" + ".".join(sub) + "]")
-            elif is_aot(v):
-                for item in v:
-                    lines.append("[[" + ".".join(sub) + "]]")
-                    lines.extend(f"{_toml_key(a)} = {_toml_value(b)}" for a, b in item.items())
-
-    emit([], data, None)
-    return "\n".join(lines) + "\n"
 
 
 def _canonical(value: Any) -> str:
@@ -350,181 +302,3 @@ def _scaled_gamma(data: dict, ctrl: dict, scale: float, source: str):
         gamma = list(_default_gamma(json.dumps(robot, sort_keys=True)))
     scaled = np.asarray(gamma, dtype=float) * scale
     return scaled.tolist() if scaled.ndim else float(scaled)
-
-
-def _load_base(value: Any, study_dir: Path | None, source: str) -> tuple[dict, Path | None]:
-    if isinstance(value, dict):
-        return copy.deepcopy(value), study_dir
-    if not isinstance(value, str) or not value:
-        raise ConfigError(f"{source}: base must be a table, a bundled experiment name such as "
-                          "'paper', or a path to an experiment file")
-    if not value.endswith(".toml"):
-        resource = files("ocr.experiments").joinpath("configs", f"{value}.toml")
-        if not resource.is_file():
-            raise ConfigError(f"{source}: no bundled experiment {value!r}; use 'paper' or a "
-                              "path to an experiment .toml file")
-        return tomllib.loads(resource.read_text(encoding="utf-8")), None
-    path = (study_dir or Path.cwd()) / value
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8")), path.parent
-    except OSError:
-        raise ConfigError(f"{source}: base experiment {str(path)!r} cannot be read; check the "
-                          "path (relative to the study file)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
-
-
-def _grid_axis(key: str, values: Any, base: dict, source: str) -> GridAxis:
-    where = f"{source} [grid] {key!r}"
-    if not isinstance(values, list) or not values:
-        raise ConfigError(f"{where}: give a non-empty list of values")
-    if key == "controller":
-        axis = GridAxis(key, "controller", tuple(_controller(v, base, where) for v in values))
-        names = [c["name"] for c in axis.values]
-    elif "." not in key and key not in EXPERIMENT_TABLES:
-        if not all(isinstance(v, dict) for v in values):
-            raise ConfigError(f"{where}: not a dotted key into the experiment nor a group of "
-                              f"tables; {_suggest(key, set(EXPERIMENT_TABLES) | {'controller'})}")
-        cases = []
-        for i, case in enumerate(values):
-            settings = dict(case)
-            label = settings.pop("label", None)
-            if not isinstance(label, str) or not label:
-                raise ConfigError(f"{where}: case {i + 1} needs a label (a string)")
-            for target in settings:
-                _check_target(target, f"{where} case {label!r}", (GAMMA_SCALE,))
-            cases.append((label, settings))
-        axis = GridAxis(key, "group", tuple(cases))
-        names = [c[0] for c in cases]
-    else:
-        _check_target(key, where, (GAMMA_SCALE,))
-        axis = GridAxis(key, "target", tuple(values))
-        names = [_canonical(v) for v in values]
-    dup = [n for n in names if names.count(n) > 1]
-    if dup:
-        raise ConfigError(f"{where}: the value {dup[0]} appears twice; give each value once")
-    return axis
-
-
-def _monte_carlo(table: Any, source: str) -> MonteCarlo:
-    where = f"{source} [monte_carlo]"
-    if not isinstance(table, dict):
-        raise ConfigError(f"{where} must be a table")
-    samples, seed = table.get("samples"), table.get("seed", 0)
-    for name, value, low in (("samples", samples, 1), ("seed", seed, 0)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ConfigError(f"{where}: {name} must be an integer >= {low}, got {value!r}")
-    dists = []
-    for key, spec in table.items():
-        if key in ("samples", "seed"):
-            continue
-        _check_target(key, f"{where} {key!r}", (GAMMA_SCALE,))
-        if spec != "sample-index":
-            kind = next(iter(spec)) if isinstance(spec, dict) and len(spec) == 1 else None
-            if kind not in DISTRIBUTIONS:
-                raise ConfigError(f"{where} {key!r}: give \"sample-index\" or one of "
-                                  + ", ".join(f"{{{d} = [...]}}" for d in DISTRIBUTIONS)
-                                  + (f"; {_suggest(str(kind), DISTRIBUTIONS)}" if kind else ""))
-            args = spec[kind]
-            if not isinstance(args, list) or not args or (kind != "choice" and len(args) != 2):
-                raise ConfigError(f"{where} {key!r}: {kind} needs "
-                                  + ("a non-empty list" if kind == "choice" else "[a, b]"))
-            if kind == "loguniform" and not min(args) > 0:
-                raise ConfigError(f"{where} {key!r}: loguniform bounds must be > 0")
-        dists.append((key, spec))
-    return MonteCarlo(samples, seed, tuple(dists))
-
-
-def parse_study(text: str, source: str = "<study>", base_dir: Path | None = None) -> Study:
-    """Parse and validate a study file's text.
-
-    Args:
-        text: The TOML document.
-        source: Its name, for messages.
-        base_dir: Folder of the study file (relative base and robot paths resolve there).
-
-    Raises:
-        ConfigError: bad TOML, unknown keys (with the closest valid one), an invalid base or
-            dimension; every run is checked by :meth:`Study.runs`.
-    """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
-    for key in data:
-        if key not in STUDY_KEYS:
-            raise ConfigError(f"{source}: unknown study key {key!r}; {_suggest(key, STUDY_KEYS)}")
-    if "base" not in data:
-        raise ConfigError(f"{source}: a study needs a base experiment: base = \"paper\", a "
-                          "path, or a [base] table")
-    base, folder = _load_base(data["base"], base_dir, source)
-    for key in base:
-        if key not in EXPERIMENT_TABLES and key != "controllers":
-            raise ConfigError(f"{source}: unknown key {key!r} in the base experiment; "
-                              f"{_suggest(key, EXPERIMENT_TABLES + ('controllers',))}")
-    robot = base.get("robot", {})
-    if isinstance(robot, dict) and robot.get("path") and folder is not None:
-        robot["path"] = str((folder / robot["path"]).resolve())
-    overrides = data.get("overrides", {})
-    if not isinstance(overrides, dict):
-        raise ConfigError(f"{source}: [overrides] must be a table of dotted keys")
-    for key, value in overrides.items():
-        if key == GAMMA_SCALE:
-            raise ConfigError(f"{source} [overrides]: {GAMMA_SCALE} is for [grid] and "
-                              "[monte_carlo]; set optimal.gamma here instead")
-        _check_target(key, f"{source} [overrides]")
-        _assign(base, key, value, base_dir)
-    parse_config(dumps_toml(base), source=f"{source} (base)")
-    grid = data.get("grid", {})
-    if not isinstance(grid, dict):
-        raise ConfigError(f"{source}: [grid] must be a table of lists")
-    axes = tuple(_grid_axis(k, v, base, source) for k, v in grid.items())
-    mc = _monte_carlo(data["monte_carlo"], source) if "monte_carlo" in data else None
-    name = data.get("name", Path(source).stem)
-    return Study(str(name), str(data.get("description", "")), base, axes, mc, text, source,
-                 base_dir)
-
-
-def load_study(path: str | Path) -> Study:
-    """Read and validate a study file.
-
-    Raises:
-        ConfigError: missing, unreadable or invalid.
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such study file; check the path or run "
-                          "`ocr sweep --list` for the bundled ones") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot be read ({exc})") from None
-    return parse_study(text, source=str(path), base_dir=path.parent.resolve())
-
-
-def bundled_studies() -> dict[str, str]:
-    """The bundled studies: name → description."""
-    folder = files("ocr.studies").joinpath("configs")
-    out = {}
-    for item in sorted(folder.iterdir(), key=lambda p: p.name):
-        if item.name.endswith(".toml"):
-            text = item.read_text(encoding="utf-8")
-            out[item.name[:-5]] = str(tomllib.loads(text).get("description", ""))
-    return out
-
-
-def resolve_study(ref: str | Path) -> Study:
-    """A study from a file path, or a bundled study by name (e.g. ``"gamma-sweep"``).
-
-    Raises:
-        ConfigError: neither an existing file nor a bundled name (the closest is suggested).
-    """
-    path = Path(ref)
-    if path.is_file() or path.suffix == ".toml":
-        return load_study(path)
-    names = bundled_studies()
-    if str(ref) not in names:
-        raise ConfigError(f"unknown study {str(ref)!r}: not a file nor a bundled study; "
-                          f"{_suggest(str(ref), names)} (see `ocr sweep --list`)")
-    text = files("ocr.studies").joinpath("configs", f"{ref}.toml").read_text(encoding="utf-8")
-    return parse_study(text, source=f"{ref}.toml")
