@@ -14,7 +14,7 @@ from ocr.exceptions import ResultsError
 from ocr.experiments.plots import plot_all, plot_path, plot_torque_composition, plot_torques
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, simulate
-from tests.conftest import REPO, robot
+from conftest import REPO, robot
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

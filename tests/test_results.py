@@ -16,7 +16,7 @@ from ocr.experiments.results import read_results, read_summary, safe_names, writ
 from ocr.experiments.summary import comparison_table, second_half, summarize
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, SimResult, simulate
-from tests.conftest import robot
+from conftest import robot
 
 SERIES = ("t", "q", "v", "x", "x_d", "xd_d", "e", "edot", "tau", "tau_task", "tau_o",
           "saturated", "cost")
