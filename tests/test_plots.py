@@ -8,13 +8,13 @@ from functools import cache
 
 import numpy as np
 import pytest
+from conftest import REPO, robot
 
 from ocr.control import CartesianPID, OnlineOptimalController, OptimalGains, PIDGains, Target
 from ocr.exceptions import ResultsError
 from ocr.experiments.plots import plot_all, plot_path, plot_torque_composition, plot_torques
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, simulate
-from conftest import REPO, robot
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

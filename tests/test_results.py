@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import robot
 
 from ocr.control import CartesianPID, PIDGains, Target
 from ocr.exceptions import ResultsError
@@ -16,7 +17,6 @@ from ocr.experiments.results import read_results, read_summary, safe_names, writ
 from ocr.experiments.summary import comparison_table, second_half, summarize
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, SimResult, simulate
-from conftest import robot
 
 SERIES = ("t", "q", "v", "x", "x_d", "xd_d", "e", "edot", "tau", "tau_task", "tau_o",
           "saturated", "cost")
