@@ -13,9 +13,16 @@ At each sample k, from the measured (q, v) and the target:
    Σ the unsaturated-joint mask.
 
 No desired joint values are formed and no Jacobian is inverted.
+
+The step is the hot path of every experiment (docs/performance.md): products use
+``ndarray.dot`` (the same BLAS calls as ``@``, half its dispatch cost), and the finiteness and
+saturation tests run on Python floats; the arithmetic and its order are those of the formulas
+above, so the results are bit for bit those of the direct implementation.
 """
 
 from __future__ import annotations
+
+from math import isfinite
 
 import numpy as np
 
@@ -79,6 +86,7 @@ class OnlineOptimalController(CartesianPID):
                          joint_damping=joint_damping)
         self.propagator = SensitivityPropagator(self.model, scheme, substeps)
         self._eye = np.eye(self.n)
+        self._small = self.n * self.n <= 64  # where the pure-Python finiteness test is cheaper
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         super().reset(q, v)
@@ -96,46 +104,67 @@ class OnlineOptimalController(CartesianPID):
         """Current optimal torque τ_o [N m], of shape (n,)."""
         return self._tau_o
 
+    def _all_finite(self, tau, tau_o, s_q, s_v) -> bool:
+        """Whether every entry is finite, as one cheap test: a float sum is finite only then
+        (it may also overflow: :func:`check_finite` then decides). Pure Python floats raise no
+        floating-point warnings; for large arms numpy's test is the cheaper one."""
+        if self._small:
+            return isfinite(sum(tau.tolist()) + sum(tau_o.tolist()) + sum(s_q.ravel().tolist())
+                            + sum(s_v.ravel().tolist()))
+        isfin = np.isfinite
+        return bool(isfin(tau).all() and isfin(tau_o).all() and isfin(s_q).all()
+                    and isfin(s_v).all())
+
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
-        state, e, edot, force, tau_pid = self._feedback(q, v, target)
-        tau, saturated = self._saturate(tau_pid + self._tau_o)
-        check_finite(t, tau=tau, tau_o=self._tau_o, S_q=self.s_q, S_v=self.s_v)
-        self.sample_sensitivities = (self.s_q, self.s_v, self.s_z)
+        state = self.kin.compute(q, v)
+        e, edot, force, tau_pid = self._law(q, v, target, state.x, state.xdot, state.J)
+        tau_o, s_q, s_v, s_z = self._tau_o, self.s_q, self.s_v, self.s_z
+        tau, saturated = self._saturate(tau_pid + tau_o)
+        if not self._all_finite(tau, tau_o, s_q, s_v):
+            check_finite(t, tau=tau, tau_o=tau_o, S_q=s_q, S_v=s_v)
+        self.sample_sensitivities = (s_q, s_v, s_z)
 
         g, gains = self.optimal, self.gains
         J, N = state.J, state.N
-        w = g.alpha * e + edot
+        JT = J.T
+        alpha = g.alpha
+        w = alpha * e + edot
         kw = g.k_o * w
-        dw = (g.alpha[:, None] * J + N) @ self.s_q + J @ self.s_v  # = -∂w/∂τ_o, (m, n)
-        self.gradient = -(dw.T @ kw)  # ∂I/∂τ_o
-        cost = 0.5 * float(w @ kw)
-        self._signals = ControlSignals(state.x, e, edot, force, tau_pid, self._tau_o.copy(),
-                                       tau, saturated, cost)
+        dw = (alpha[:, None] * J + N).dot(s_q) + J.dot(s_v)  # = -∂w/∂τ_o, (m, n)
+        gradient = self.gradient = -(dw.T.dot(kw))  # ∂I/∂τ_o
+        cost = 0.5 * float(w.dot(kw))
+        self._signals = ControlSignals(state.x, e, edot, force, tau_pid, tau_o.copy(), tau,
+                                       saturated, cost)
 
         # D = ∂τ/∂τ_o at this sample, held over the period.
         if self.sensitivity == "closed-loop":
-            t_q = state.dJtF_dq(force) - J.T @ (gains.kp[:, None] * J + gains.kd[:, None] * N)
-            t_v = -J.T @ (gains.kd[:, None] * J)
+            kd = gains.kd[:, None]
+            t_q = state.H @ force - JT.dot(gains.kp[:, None] * J + kd * N)
+            t_v = (-JT).dot(kd * J)
             if self._damped:
-                t_v -= np.diag(self.joint_damping)
-            d = self._eye + t_q @ self.s_q + t_v @ self.s_v + J.T @ (gains.ki[:, None] * self.s_z)
+                t_v.reshape(-1)[::self.n + 1] -= self.joint_damping  # t_v - diag(B)
+            d = self._eye + t_q.dot(s_q) + t_v.dot(s_v) + JT.dot(gains.ki[:, None] * s_z)
         else:
             d = self._eye.copy()
-        d[saturated] = 0.0
+        if True in saturated.tolist():  # (a Python scan: cheaper than the masked assignment)
+            d[saturated] = 0.0
 
         # Advance the period: integral, its sensitivity, τ_o, then S_q and S_v.
         free = self._advance_integral(e)
-        self.s_z = self.s_z - self.sample_time * (J @ self.s_q)
-        self.s_z[~free] = 0.0
+        ts = self.sample_time
+        s_z = self.s_z = s_z - ts * J.dot(s_q)
+        if free is not None:
+            s_z[~free] = 0.0
         if not self.freeze:
-            self._tau_o = self._tau_o - g.step_scale(self.sample_time) * self.gradient
+            tau_o = tau_o - g.step_scale(ts) * gradient
             if self.clamp_tau_o:
-                self._tau_o = np.clip(self._tau_o, -self.tau_max, self.tau_max)
-            if np.max(np.abs(self._tau_o)) > self.max_tau_o:
+                bound = self.tau_max
+                tau_o = np.minimum(np.maximum(tau_o, -bound), bound)  # np.clip
+            self._tau_o = tau_o
+            if np.abs(tau_o).max() > self.max_tau_o:
                 raise DivergenceError(
                     f"tau_o exceeded {self.max_tau_o:g} N m at t = {t:.4f} s: the gradient "
                     "flow ran away; lower gamma (or check its units)"
                 )
-        self.s_q, self.s_v = self.propagator.step(q, v, tau, self.s_q, self.s_v, d,
-                                                  self.sample_time)
+        self.s_q, self.s_v = self.propagator.step(q, v, tau, s_q, s_v, d, ts)
         return tau

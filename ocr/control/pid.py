@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from math import isfinite
+
 import numpy as np
+import pinocchio as pin
 
 from ocr.control.base import Controller, ControlSignals, Target, check_finite, torque_bounds
 from ocr.control.gains import PIDGains, as_vector
@@ -70,38 +73,45 @@ class CartesianPID(Controller):
     def _feedback(self, q: np.ndarray, v: np.ndarray, target: Target):
         """Task state, errors, PID force and the unsaturated torque at one sample."""
         state: TaskState = self.kin.compute(q, v)
-        e = target.x - state.x
-        edot = target.xd - state.xdot
+        return (state, *self._law(q, v, target, state.x, state.xdot, state.J))
+
+    def _law(self, q, v, target, x, xdot, J):
+        """Errors, PID force and the unsaturated torque from the task position, velocity and J."""
+        e = target.x - x
+        edot = target.xd - xdot
         g = self.gains
         force = g.kp * e + g.kd * edot + g.ki * self.z
-        tau_task = state.J.T @ force
+        tau_task = J.T.dot(force)
         if self._damped:
             tau_task = tau_task - self.joint_damping * v
         if self.gravity_compensation:
-            import pinocchio as pin
-
             tau_task = tau_task + pin.computeGeneralizedGravity(self.model, self.kin.data, q)
-        return state, e, edot, force, tau_task
+        return e, edot, force, tau_task
 
     def _saturate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        saturated = np.abs(tau) >= self.tau_max
-        return np.clip(tau, -self.tau_max, self.tau_max), saturated
+        bound = self.tau_max
+        saturated = np.abs(tau) >= bound
+        # np.clip(tau, -bound, bound), without its dispatch overhead (NaN propagates alike).
+        return np.minimum(np.maximum(tau, -bound), bound), saturated
 
-    def _advance_integral(self, e: np.ndarray) -> np.ndarray:
-        """z ← z + T_s e, clamped when anti-windup is on; returns the mask of free axes."""
+    def _advance_integral(self, e: np.ndarray) -> np.ndarray | None:
+        """z ← z + T_s e, clamped when anti-windup is on; returns the mask of free axes, or
+        None when every axis is free (no anti-windup)."""
         self.z = self.z + self.sample_time * e
         limit = self.gains.integral_limit
         if limit is None:
-            return np.ones(self.m, dtype=bool)
+            return None
         free = np.abs(self.z) < limit
         self.z = np.clip(self.z, -limit, limit)
         return free
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
-        state, e, edot, force, tau_task = self._feedback(q, v, target)
+        x, xdot, J = self.kin.first_order(q, v)  # the PID needs no Hessian
+        e, edot, force, tau_task = self._law(q, v, target, x, xdot, J)
         tau, saturated = self._saturate(tau_task)
-        check_finite(t, tau=tau)
-        self._signals = ControlSignals(state.x, e, edot, force, tau_task, self._tau_o, tau,
+        if not isfinite(sum(tau.tolist())):  # a finite sum has finite entries (or it overflowed)
+            check_finite(t, tau=tau)
+        self._signals = ControlSignals(x, e, edot, force, tau_task, self._tau_o, tau,
                                        saturated, 0.0)
         self._advance_integral(e)
         return tau

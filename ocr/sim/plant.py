@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.exceptions import ConfigError
-from ocr.robots.dynamics import rk4_step
+from ocr.robots.dynamics import RK4Workspace, rk4_step
 
 __all__ = ["Encoder", "Friction", "Plant"]
 
@@ -90,10 +90,14 @@ class Plant:
         self.data = model.createData()
         self.substeps = int(substeps)
         self.friction = friction if friction is not None and friction.active else None
+        # Preallocated RK4 stages for vector-space models without friction (the hot path).
+        self._workspace = RK4Workspace(model.nv) if model.nq == model.nv else None
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
              ) -> tuple[np.ndarray, np.ndarray]:
         """State after ``dt`` with τ held [N m]."""
+        if self.friction is None and self._workspace is not None:
+            return self._workspace.step(self.model, self.data, q, v, tau, dt, self.substeps)
         extra = None if self.friction is None else (lambda _q, vv: self.friction.torque(vv))
         return rk4_step(self.model, self.data, q, v, tau, dt, self.substeps, extra)
 

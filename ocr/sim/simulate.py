@@ -9,6 +9,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from math import isfinite
 
 import numpy as np
 import pinocchio as pin
@@ -97,6 +98,19 @@ def _measure(model: pin.Model, encoder: Encoder, q: np.ndarray, v: np.ndarray,
     return q_meas, v_meas
 
 
+def _state_ok(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:
+    """Whether q and v are finite and every |v_i| < max_velocity.
+
+    On Python floats first (cheaper than numpy for arm-sized vectors): a finite sum means
+    finite entries, and then the builtin max is exact; a sum that overflowed falls back to
+    numpy (|v| < max_velocity is False for NaN or inf, so that also checks v is finite).
+    """
+    vs = v.tolist()
+    if isfinite(sum(q.tolist()) + sum(vs)):
+        return max(map(abs, vs)) < max_velocity
+    return bool(np.isfinite(q).all() and np.abs(v).max() < max_velocity)
+
+
 def simulate(
     plant: Plant,
     controller: Controller,
@@ -149,33 +163,42 @@ def simulate(
     controller.reset(q, v)
     status, message, done = "completed", "", 0
     q_meas_prev = None
+    # The loop is the hot path: bind the log columns, bound methods and flags to locals.
+    t_log, q_log, v_log, x_log = log["t"], log["q"], log["v"], log["x"]
+    xd_log, xdd_log, e_log, edot_log = log["x_d"], log["xd_d"], log["e"], log["edot"]
+    tau_log, task_log, tau_o_log = log["tau"], log["tau_task"], log["tau_o"]
+    sat_log, cost_log = log["saturated"], log["cost"]
+    exact, model = encoder.exact, plant.model
+    ctrl_step, plant_step = controller.step, plant.step
     start = time.perf_counter()
     try:
         for k in range(steps):
             t = k * dt
             target = trajectory(t)
-            q_meas, v_meas = _measure(plant.model, encoder, q, v, q_meas_prev, dt, rng)
+            if exact:
+                q_meas, v_meas = q, v
+            else:
+                q_meas, v_meas = _measure(model, encoder, q, v, q_meas_prev, dt, rng)
             q_meas_prev = q_meas
-            tau = controller.step(t, q_meas, v_meas, target)
+            tau = ctrl_step(t, q_meas, v_meas, target)
             sig = controller.signals
-            log["t"][k] = t
-            log["q"][k], log["v"][k] = q, v
-            log["x"][k] = task_position(q)
-            log["x_d"][k], log["xd_d"][k] = target.x, target.xd
-            log["e"][k], log["edot"][k] = sig.e, sig.edot
-            log["tau"][k], log["tau_task"][k], log["tau_o"][k] = tau, sig.tau_task, sig.tau_o
-            log["saturated"][k], log["cost"][k] = sig.saturated, sig.cost
+            t_log[k] = t
+            q_log[k], v_log[k] = q, v
+            x_log[k] = task_position(q)
+            xd_log[k], xdd_log[k] = target.x, target.xd
+            e_log[k], edot_log[k] = sig.e, sig.edot
+            tau_log[k], task_log[k], tau_o_log[k] = tau, sig.tau_task, sig.tau_o
+            sat_log[k], cost_log[k] = sig.saturated, sig.cost
             done = k + 1
-            if k + 1 < steps:
-                q, v = plant.step(q, v, tau, dt)
-                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))
-                        and np.max(np.abs(v)) < max_velocity):
+            if done < steps:
+                q, v = plant_step(q, v, tau, dt)
+                if not _state_ok(q, v, max_velocity):
                     raise DivergenceError(
                         f"joint velocity ran away (|v| > {max_velocity:g} rad/s or non-finite) "
                         f"at t = {t + dt:.4f} s; lower the gains or the sample time"
                     )
-            if progress is not None and (k % 500 == 0 or k + 1 == steps):
-                progress(k + 1, steps)
+            if progress is not None and (k % 500 == 0 or done == steps):
+                progress(done, steps)
     except DivergenceError as exc:
         if on_divergence == "raise":
             raise

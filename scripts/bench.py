@@ -1,0 +1,418 @@
+"""Benchmarks of the control and simulation hot path against its Pinocchio kernel lower bound.
+
+For each arm (the built-ins paper-arm, planar-3dof, ur5, panda and generated planar chains of
+2, 5, 10, 20 and 50 links) a short closed loop (PID + OC on a 1 cm circle) is recorded, then
+replayed sample by sample to time, in the same process and on the same states:
+
+- ``CartesianPID.step`` and ``OnlineOptimalController.step`` (sensitivities included), and the
+  raw Pinocchio calls each needs (its kernel): ``computeJointJacobians`` +
+  ``updateFramePlacement`` + ``getFrameJacobian``, plus 4 ``computeABADerivatives`` per RK4
+  sensitivity step for PID + OC;
+- ``Plant.step`` with 4 RK4 substeps (the default of ``paper.toml`` and of the experiment
+  factory), against its kernel of 4 x 4 ``aba`` calls;
+- the analytic (``scheme="rk4"``) against the finite-difference sensitivities: time per step
+  and the relative difference of S_q, S_v after the replay (τ_o frozen, so both see the same
+  torques).
+
+Then the real-time factor of the paper's experiment (``ocr reproduce``: both controllers, 20 s
+at 1 kHz) and of Panda on a 20 s circle (PID + OC, the generated configuration of ``ocr run``),
+and a log-log plot of the cost against the number of joints. Each time is the minimum over
+repeats (interleaved, medians in the JSON) of the mean over the replayed samples
+(time.perf_counter).
+
+Usage:
+    python scripts/bench.py                  # full run (a few minutes), writes the plot
+    python scripts/bench.py --quick          # under a minute; experiments shortened to 2 s, no plot
+    python scripts/bench.py --json out.json  # also save every number
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ocr.control import CartesianPID, OnlineOptimalController, OptimalGains, Target
+from ocr.control.defaults import default_joint_damping, default_optimal_gains, default_pid_gains
+from ocr.kinematics import TaskKinematics
+from ocr.robots import RobotModel, load_robot
+from ocr.robots.planar import planar_arm_urdf, uniform_planar_links
+from ocr.sim import Plant, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+BUILTINS = ("paper-arm", "planar-3dof", "ur5", "panda")
+CHAINS = (2, 5, 10, 20, 50)
+PLANT_SUBSTEPS = 4
+TARGETS = {"loop_ratio": 2.5, "paper_rtf": 50.0, "panda_rtf": 10.0, "fd_speedup_7dof": 5.0}
+
+
+def machine_info() -> dict:
+    """CPU model, cores, Python, numpy and Pinocchio versions, BLAS core type."""
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import ocr
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "pinocchio": pin.__version__,
+            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE", "(unset)"),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "(unset)"),
+            "ocr": str(Path(ocr.__file__).parent)}
+
+
+def chain_robot(n: int, folder: Path) -> RobotModel:
+    """A generated n-link planar chain on axes xz, curled like the paper arm's home."""
+    path = folder / f"planar{n}.urdf"
+    path.write_text(planar_arm_urdf(uniform_planar_links(n), name=f"planar{n}"))
+    bend = np.radians(90.0) / max(n - 1, 1)
+    home = np.r_[np.radians(-60.0), np.full(n - 1, bend)]
+    return load_robot(path, axes="xz", q_home=home)
+
+
+def joint_damping(robot: RobotModel) -> np.ndarray:
+    """The default joint damping, except on the generated chains (zero, see the docs: the
+    default B = 20 diag(M) makes their sampled loop unstable at 1 kHz within a few samples)."""
+    if robot.name.startswith("planar") and robot.name[6:].isdigit():
+        return np.zeros(robot.nv)
+    return default_joint_damping(robot)
+
+
+def controllers(robot: RobotModel, **oc_kwargs) -> tuple[CartesianPID, OnlineOptimalController]:
+    """PID and PID + OC with the arm-scaled default gains."""
+    pid, damping = default_pid_gains(robot), joint_damping(robot)
+    return (CartesianPID(robot, pid, joint_damping=damping),
+            OnlineOptimalController(robot, pid, oc_kwargs.pop("optimal", None)
+                                    or default_optimal_gains(robot), joint_damping=damping,
+                                    **oc_kwargs))
+
+
+def record(robot: RobotModel, samples: int) -> dict:
+    """A closed loop of PID + OC on a 1 cm circle: states, targets and torques per sample.
+
+    Long generated chains go unstable at 1 kHz with the default gains; their recording stops
+    there and keeps the samples before the last 5 (replays then reset the controller at its
+    end and start again, so the timings still cover the requested number of samples).
+    """
+    kin = TaskKinematics(robot)
+    x0 = kin.position(robot.q_home)
+    u, w = np.zeros(robot.m), np.zeros(robot.m)
+    u[0], w[-1] = 1.0, 1.0
+
+    def circle(t: float) -> Target:
+        c, s = np.cos(2.0 * t), np.sin(2.0 * t)
+        return Target(x0 + 0.01 * ((c - 1.0) * u + s * w), 0.02 * (-s * u + c * w))
+
+    _, oc = controllers(robot)
+    res = simulate(Plant(robot.model, PLANT_SUBSTEPS), oc, circle, (samples - 1) * 1e-3,
+                   robot.q_home, task_position=kin.position, on_divergence="stop")
+    keep = len(res.t) if res.status == "completed" else len(res.t) - 5
+    if keep < 10:
+        raise RuntimeError(f"{robot.name}: the recording run {res.status}: {res.message}")
+    return {"t": res.t[:keep], "q": res.q[:keep], "v": res.v[:keep], "tau": res.tau[:keep],
+            "targets": [circle(t) for t in res.t[:keep]], "status": res.status}
+
+
+def per_sample(runs: dict[str, Callable[[], None]], samples: int, repeats: int) -> dict:
+    """Time per sample [µs] of each ``run`` (one replay of the samples): ``key`` the minimum
+    over repeats, ``key_median`` the median. The runs are interleaved within each repeat, so
+    that a burst of load on a shared machine hits a step and its kernel alike."""
+    times: dict[str, list[float]] = {key: [] for key in runs}
+    for _ in range(repeats):
+        for key, run in runs.items():
+            start = time.perf_counter()
+            run()
+            times[key].append((time.perf_counter() - start) / samples * 1e6)
+    out = {}
+    for key, values in times.items():
+        out[key], out[key + "_median"] = min(values), statistics.median(values)
+    return out
+
+
+def time_robot(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict:
+    """Controller and plant steps and their kernels on the recorded samples [µs per step]."""
+    model, fid, world = robot.model, robot.frame_id, pin.LOCAL_WORLD_ALIGNED
+    t, qs, vs, taus, targets = rec["t"], rec["q"], rec["v"], rec["tau"], rec["targets"]
+    rows = list(zip(t.tolist(), qs, vs, taus, targets, strict=True))
+    repeats = max(repeats, -(-samples * repeats // len(rows)))  # same samples on short records
+    samples = len(rows)
+    pid, oc = controllers(robot)
+    plant = Plant(model, PLANT_SUBSTEPS)
+    data = model.createData()
+
+    def replay(ctrl):
+        def run():
+            ctrl.reset()
+            step = ctrl.step
+            for tk, q, v, _, target in rows:
+                step(tk, q, v, target)
+        return run
+
+    def plant_run():
+        step = plant.step
+        for _, q, v, tau, _ in rows:
+            step(q, v, tau, 1e-3)
+
+    def kernel(aba_derivatives: int = 0, aba: int = 0, kinematics: bool = True):
+        jj, ufp, gfj = pin.computeJointJacobians, pin.updateFramePlacement, pin.getFrameJacobian
+        ader, fwd = pin.computeABADerivatives, pin.aba
+
+        def run():
+            for _, q, v, tau, _ in rows:
+                if kinematics:
+                    jj(model, data, q)
+                    ufp(model, data, fid)
+                    gfj(model, data, fid, world)
+                for _ in range(aba_derivatives):
+                    ader(model, data, q, v, tau)
+                for _ in range(aba):
+                    fwd(model, data, q, v, tau)
+        return run
+
+    out = {"n": robot.nv, "m": robot.m, "samples": samples, "repeats": repeats,
+           "recording": rec["status"]}
+    out.update(per_sample({
+        "pid": replay(pid), "pid_oc": replay(oc), "plant": plant_run, "kernel_pid": kernel(),
+        "kernel_pid_oc": kernel(aba_derivatives=4),
+        "kernel_plant": kernel(aba=4 * PLANT_SUBSTEPS, kinematics=False)}, samples, repeats))
+    for key in ("pid", "pid_oc", "plant"):
+        out[key + "_ratio"] = out[key] / out["kernel_" + key]
+    out["loop_ratio"] = (out["pid_oc"] + out["plant"]) / (out["kernel_pid_oc"]
+                                                           + out["kernel_plant"])
+    return out
+
+
+def sensitivity_schemes(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict:
+    """Analytic (rk4) against finite-difference sensitivities: µs per step and agreement."""
+    rows = list(zip(rec["t"].tolist(), rec["q"], rec["v"], rec["targets"], strict=True))
+    rows = rows[:samples]
+    frozen = OptimalGains.create(robot.m, robot.nv, 10.0, 10.0, 0.0)
+    runs, ctrls = {}, {}
+    for scheme in ("rk4", "finite-difference"):
+        _, ctrl = ctrls[scheme] = controllers(robot, optimal=frozen, scheme=scheme, freeze=True)
+
+        def run(ctrl=ctrl):
+            ctrl.reset()
+            for tk, q, v, target in rows:
+                ctrl.step(tk, q, v, target)
+
+        runs[scheme] = run
+    out = per_sample(runs, len(rows), repeats)
+    (aq, av), (fq, fv) = ((ctrls[s][1].s_q, ctrls[s][1].s_v) for s in runs)
+    out["rel_diff_S_q"] = float(np.max(np.abs(fq - aq)) / np.max(np.abs(aq)))
+    out["rel_diff_S_v"] = float(np.max(np.abs(fv - av)) / np.max(np.abs(av)))
+    out["speedup"] = out["finite-difference"] / out["rk4"]
+    out["samples"] = len(rows)
+    return out
+
+
+def real_time_factors(duration: float, repeats: int) -> dict:
+    """Real-time factors of the paper's experiment and of Panda on a circle (PID + OC): the
+    best of ``repeats`` runs of each (each run's own ``wall_time``, set-up excluded)."""
+    from ocr.cli import build_parser
+    from ocr.cli.experiment_commands import default_config_for_robot, paper_config
+    from ocr.experiments.runner import run_experiment
+
+    args = build_parser().parse_args(["run", "panda", "--controller", "pid+oc", "--trajectory",
+                                      "circle", "--duration", str(duration), "--quiet"])
+    panda_config = default_config_for_robot(args)
+    walls: dict[str, list[float]] = {}
+    out: dict = {"duration": duration, "repeats": repeats,
+                 "panda_substeps": int(panda_config.plant.get("substeps", 4))}
+    for _ in range(repeats):
+        start = time.perf_counter()
+        paper = run_experiment(paper_config(), duration=duration)
+        walls.setdefault("paper_total", []).append(time.perf_counter() - start)
+        for name, res in paper.results.items():
+            walls.setdefault(f"paper_{name}", []).append(res.wall_time)
+        res = run_experiment(panda_config, duration=duration).results["pid+oc"]
+        out["panda_status"] = res.status
+        walls.setdefault("panda", []).append(res.wall_time)
+    for key, values in walls.items():
+        out[key + "_wall"] = min(values)
+        out[key + "_wall_median"] = statistics.median(values)
+        out[key + "_rtf"] = duration / min(values)
+    both = [a + b for a, b in zip(walls["paper_pid"], walls["paper_pid+oc"], strict=True)]
+    out["paper_both_wall"] = min(both)
+    out["paper_rtf"] = duration / min(both)  # the 20 s experiment: both controllers' runs
+    return out
+
+
+def plot_scaling(results: dict, path: Path, baseline: dict | None = None) -> None:
+    """Log-log cost per step against the number of joints, with the kernels dashed (and the
+    baseline run's steps dotted)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    chains = sorted((r["n"], r) for name, r in results.items() if name.startswith("planar-")
+                    and name[7:].isdigit())
+    n = np.array([c[0] for c in chains])
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    styles = (("pid_oc", "PID + OC step", "C0"), ("plant", f"plant step ({PLANT_SUBSTEPS} RK4)",
+                                                  "C1"), ("pid", "PID step", "C2"))
+    for key, label, color in styles:
+        ax.loglog(n, [c[1][key] for c in chains], "o-", color=color, label=label)
+        ax.loglog(n, [c[1]["kernel_" + key] for c in chains], "s--", color=color, alpha=0.6,
+                  label=f"{label}: Pinocchio kernel")
+    if baseline:
+        old = sorted((r["n"], r) for name, r in baseline.items() if name.startswith("planar-")
+                     and name[7:].isdigit())
+        for key, label, color in styles:
+            ax.loglog([c[0] for c in old], [c[1][key] for c in old], ":", color=color,
+                      alpha=0.8, label=f"{label}: baseline run")
+    for name in BUILTINS:
+        if name in results:
+            r = results[name]
+            ax.loglog([r["n"]], [r["pid_oc"]], "x", color="k")
+            ax.annotate(name, (r["n"], r["pid_oc"]), textcoords="offset points", xytext=(4, 4),
+                        fontsize=7)
+    ticks = [2, 3, 5, 7, 10, 20, 50]
+    ax.set_xticks(ticks, [str(t) for t in ticks])
+    ax.minorticks_off()
+    ax.set_xlabel("number of joints n (planar chains; built-ins marked x, PID + OC)")
+    ax.set_ylabel("time per control period [µs]")
+    ax.set_title("Cost per 1 ms period against arm size (minimum over repeats)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=6.5, loc="upper left", ncol=2 if baseline else 1)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _print_table(results: dict) -> None:
+    head = (f"{'arm':<12}{'n':>3}{'rec':>5}  {'PID':>8}{'kern':>7}{'x':>6}  {'PID+OC':>8}"
+            f"{'kern':>7}{'x':>6}  {'plant':>8}{'kern':>7}{'x':>6}  {'loop x':>7}")
+    print(head)
+    print("-" * len(head))
+    for name, r in results.items():
+        rec = f"{r['samples']}{'*' if r['recording'] != 'completed' else ''}"
+        print(f"{name:<12}{r['n']:>3}{rec:>5}"
+              f"  {r['pid']:8.1f}{r['kernel_pid']:7.1f}{r['pid_ratio']:6.1f}"
+              f"  {r['pid_oc']:8.1f}{r['kernel_pid_oc']:7.1f}{r['pid_oc_ratio']:6.1f}"
+              f"  {r['plant']:8.1f}{r['kernel_plant']:7.1f}{r['plant_ratio']:6.1f}"
+              f"  {r['loop_ratio']:7.2f}")
+    print("times in µs per 1 ms period (minimum over repeats); kern = the raw Pinocchio calls "
+          "of the step;\nx = step / kernel; loop x = (PID+OC + plant) / (their kernels); plant = "
+          f"Plant.step with {PLANT_SUBSTEPS} RK4 substeps; rec = recorded closed-loop samples "
+          "replayed (* the loop went unstable after them)")
+
+
+def _print_comparison(results: dict, baseline: dict) -> None:
+    print("\nagainst the baseline run (µs per step, baseline -> now, speed-up)")
+    print(f"{'arm':<12}{'PID':>22}{'PID+OC':>24}{'plant':>24}")
+    for name, r in results.items():
+        if name not in baseline:
+            continue
+        b = baseline[name]
+        cells = [f"{b[k]:7.1f} ->{r[k]:7.1f} {b[k] / r[k]:4.1f}x" for k in ("pid", "pid_oc",
+                                                                              "plant")]
+        print(f"{name:<12}" + "".join(f"{c:>24}" for c in cells))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmarks; returns 0."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="fewer samples and repeats, 2 s experiments (under a minute)")
+    parser.add_argument("--json", metavar="FILE", help="also write every number as JSON")
+    parser.add_argument("--plot", metavar="PNG",
+                        help="scaling plot (default docs/images/perf_scaling.png in a full run; "
+                        "a quick run writes one only when asked)")
+    parser.add_argument("--no-plot", action="store_true", help="skip the plot")
+    parser.add_argument("--baseline", metavar="FILE",
+                        help="JSON of an earlier run (e.g. of the unoptimised tree) to compare "
+                        "with, in the table and the plot")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    samples, repeats = (60, 3) if quick else (300, 9)
+    fd_samples, fd_repeats = (10, 2) if quick else (50, 3)
+    duration = 2.0 if quick else 20.0
+
+    info = machine_info()
+    print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
+    print(f"mode: {'quick' if quick else 'full'} ({samples} samples x {repeats} repeats per "
+          f"timing; experiments {duration:g} s)\n")
+    report: dict = {"machine": info, "mode": "quick" if quick else "full", "arms": {},
+                    "sensitivities": {}}
+    with tempfile.TemporaryDirectory() as tmp:
+        arms = [(name, load_robot(name)) for name in BUILTINS]
+        arms += [(f"planar-{n}", chain_robot(n, Path(tmp))) for n in CHAINS]
+        for name, robot in arms:
+            rec = record(robot, samples)
+            report["arms"][name] = time_robot(robot, rec, samples, repeats)
+            if not (quick and robot.nv > 10):
+                report["sensitivities"][name] = sensitivity_schemes(robot, rec, fd_samples,
+                                                                    fd_repeats)
+    _print_table(report["arms"])
+
+    print("\nsensitivities: analytic RK4 against finite differences of the RK4 step map "
+          f"(τ_o frozen; {fd_samples} samples)")
+    print(f"{'arm':<12}{'n':>3}  {'rk4 µs':>9}{'FD µs':>11}{'speed-up':>10}"
+          f"{'rel dS_q':>11}{'rel dS_v':>11}")
+    for name, s in report["sensitivities"].items():
+        print(f"{name:<12}{report['arms'][name]['n']:>3}  {s['rk4']:9.1f}"
+              f"{s['finite-difference']:11.1f}{s['speedup']:10.1f}{s['rel_diff_S_q']:11.1e}"
+              f"{s['rel_diff_S_v']:11.1e}")
+
+    rtf = report["real_time"] = real_time_factors(duration, 1 if quick else 3)
+    print(f"\nreal-time factors ({duration:g} s simulated at 1 kHz, one core, best of "
+          f"{rtf['repeats']} runs)")
+    print(f"  paper experiment: pid {rtf['paper_pid_rtf']:.1f}x, pid+oc "
+          f"{rtf['paper_pid+oc_rtf']:.1f}x, both controllers {rtf['paper_rtf']:.1f}x "
+          f"({rtf['paper_both_wall']:.2f} s of simulation; run_experiment "
+          f"{rtf['paper_total_wall']:.2f} s with set-up)")
+    print(f"  panda circle (pid+oc, plant {rtf['panda_substeps']} substeps): "
+          f"{rtf['panda_rtf']:.1f}x ({rtf['panda_wall']:.2f} s, {rtf['panda_status']})")
+
+    arms, sens = report["arms"], report["sensitivities"]
+    checks = {
+        "paper-arm loop within 2.5x kernel": arms["paper-arm"]["loop_ratio"] <= 2.5,
+        "panda loop within 2.5x kernel": arms["panda"]["loop_ratio"] <= 2.5,
+        "paper experiment >= 50x real time": rtf["paper_rtf"] >= TARGETS["paper_rtf"],
+        "panda circle >= 10x real time": rtf["panda_rtf"] >= TARGETS["panda_rtf"],
+        "analytic >= 5x faster than FD at 7 dof":
+            sens.get("panda", {}).get("speedup", 0.0) >= TARGETS["fd_speedup_7dof"],
+    }
+    report["targets"] = checks
+    print("\ntargets: " + "; ".join(f"{k}: {'met' if ok else 'NOT met'}"
+                                    for k, ok in checks.items()))
+    baseline = None
+    if args.baseline:
+        base = json.loads(Path(args.baseline).read_text())
+        baseline = base["arms"]
+        _print_comparison(arms, baseline)
+        old = base["real_time"]
+        print(f"  real-time factors, baseline -> now: paper both {old['paper_rtf']:.1f}x -> "
+              f"{rtf['paper_rtf']:.1f}x, paper pid+oc {old['paper_pid+oc_rtf']:.1f}x -> "
+              f"{rtf['paper_pid+oc_rtf']:.1f}x, panda {old['panda_rtf']:.1f}x -> "
+              f"{rtf['panda_rtf']:.1f}x")
+        report["baseline"] = {"file": args.baseline, "machine": base["machine"]}
+    plot = args.plot or (None if quick else str(ROOT / "docs/images/perf_scaling.png"))
+    if plot and not args.no_plot:
+        plot_scaling(arms, Path(plot), baseline)
+        print(f"plot written to {plot}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=2, default=float) + "\n")
+        print(f"numbers written to {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
