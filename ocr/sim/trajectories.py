@@ -123,9 +123,11 @@ class _PlanarCurve(TaskTrajectory):
 
     def __call__(self, t: float) -> Target:
         rows = self._curve(t)
+        a, b = self.plane
         out = [self.center.copy(), np.zeros(self.m), np.zeros(self.m)]
         for vec, row in zip(out, rows, strict=True):
-            vec[list(self.plane)] += row
+            vec[a] += row[0]
+            vec[b] += row[1]
         return Target(*out)
 
 
