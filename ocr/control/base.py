@@ -16,7 +16,8 @@ import numpy as np
 
 from ocr.exceptions import DivergenceError, GainError
 
-__all__ = ["ControlSignals", "Controller", "Target", "check_finite", "torque_bounds"]
+__all__ = ["ControlSignals", "Controller", "Target", "check_finite", "check_posture",
+           "torque_bounds"]
 
 
 class Target(NamedTuple):
@@ -66,6 +67,29 @@ class Controller(abc.ABC):
     n: int
     m: int
     name: str = "controller"
+    _signals: ControlSignals | None = None
+
+    def _setup(self, robot, sample_time: float, torque_limit, model) -> None:
+        """Common construction: validate the period, keep the task kinematics on the
+        controller's own model (default ``robot.model``) and the per-joint torque bound."""
+        from ocr.kinematics import TaskKinematics
+
+        if not (sample_time > 0 and np.isfinite(sample_time)):
+            raise GainError(f"sample_time must be a positive number of seconds, "
+                            f"got {sample_time!r}")
+        self.robot = robot
+        self.sample_time = float(sample_time)
+        self.n, self.m = robot.nv, robot.m
+        self.kin = TaskKinematics(robot, model)
+        self.model = self.kin.model
+        self.tau_max = torque_bounds(torque_limit, robot.effort_limit)
+
+    def _saturate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Torque clipped to ±tau_max [N m] and the mask of saturated joints."""
+        bound = self.tau_max
+        saturated = np.abs(tau) >= bound
+        # np.clip(tau, -bound, bound), without its dispatch overhead (NaN propagates alike).
+        return np.minimum(np.maximum(tau, -bound), bound), saturated
 
     @abc.abstractmethod
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
@@ -83,9 +107,23 @@ class Controller(abc.ABC):
         """
 
     @property
-    @abc.abstractmethod
     def signals(self) -> ControlSignals:
         """Signals of the last call to :meth:`step`."""
+        if self._signals is None:
+            raise RuntimeError("no control step yet")
+        return self._signals
+
+
+def check_posture(q_home: np.ndarray | None, robot, model) -> np.ndarray:
+    """A posture of shape (nq,) for null-space terms: ``q_home`` or the robot's home.
+
+    Raises:
+        GainError: wrong size or non-finite entries.
+    """
+    home = robot.q_home if q_home is None else np.asarray(q_home, dtype=float)
+    if home.shape != (model.nq,) or not np.all(np.isfinite(home)):
+        raise GainError(f"q_home needs {model.nq} finite numbers, got shape {home.shape}")
+    return home.copy()
 
 
 def torque_bounds(limit: float | np.ndarray | None, effort: np.ndarray) -> np.ndarray:

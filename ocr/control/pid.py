@@ -7,10 +7,10 @@ from math import isfinite
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import Controller, ControlSignals, Target, check_finite, torque_bounds
+from ocr.control.base import Controller, ControlSignals, Target, check_finite
 from ocr.control.gains import PIDGains, as_vector
 from ocr.exceptions import GainError
-from ocr.kinematics import TaskKinematics, TaskState
+from ocr.kinematics import TaskState
 from ocr.robots.model import RobotModel
 
 __all__ = ["CartesianPID"]
@@ -41,16 +41,8 @@ class CartesianPID(Controller):
         if gains.m != robot.m:
             raise GainError(f"PID gains are for {gains.m} axes but the task has {robot.m} "
                             f"({robot.axes})")
-        if not (sample_time > 0 and np.isfinite(sample_time)):
-            raise GainError(f"sample_time must be a positive number of seconds, "
-                            f"got {sample_time!r}")
-        self.robot = robot
+        self._setup(robot, sample_time, torque_limit, model)
         self.gains = gains
-        self.sample_time = float(sample_time)
-        self.n, self.m = robot.nv, robot.m
-        self.kin = TaskKinematics(robot, model)
-        self.model = self.kin.model
-        self.tau_max = torque_bounds(torque_limit, robot.effort_limit)
         self.gravity_compensation = gravity_compensation
         self.joint_damping = as_vector(joint_damping, robot.nv, "joint_damping",
                                        sign="nonnegative")
@@ -62,13 +54,7 @@ class CartesianPID(Controller):
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         self.z = np.zeros(self.m)
         self._tau_o = np.zeros(self.n)
-        self._signals: ControlSignals | None = None
-
-    @property
-    def signals(self) -> ControlSignals:
-        if self._signals is None:
-            raise RuntimeError("no control step yet")
-        return self._signals
+        self._signals = None
 
     def _feedback(self, q: np.ndarray, v: np.ndarray, target: Target):
         """Task state, errors, PID force and the unsaturated torque at one sample."""
@@ -87,12 +73,6 @@ class CartesianPID(Controller):
         if self.gravity_compensation:
             tau_task = tau_task + pin.computeGeneralizedGravity(self.model, self.kin.data, q)
         return e, edot, force, tau_task
-
-    def _saturate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        bound = self.tau_max
-        saturated = np.abs(tau) >= bound
-        # np.clip(tau, -bound, bound), without its dispatch overhead (NaN propagates alike).
-        return np.minimum(np.maximum(tau, -bound), bound), saturated
 
     def _advance_integral(self, e: np.ndarray) -> np.ndarray | None:
         """z ← z + T_s e, clamped when anti-windup is on; returns the mask of free axes, or

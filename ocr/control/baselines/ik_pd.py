@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import Controller, ControlSignals, Target, check_finite, torque_bounds
+from ocr.control.base import Controller, ControlSignals, Target, check_finite, check_posture
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 from ocr.kinematics import TaskKinematics
@@ -131,35 +131,17 @@ class DifferentialIKPD(Controller):
         if gains.m != robot.m or gains.n != robot.nv:
             raise GainError(f"IK+PD gains are sized for m = {gains.m}, n = {gains.n}; the arm "
                             f"has m = {robot.m} ({robot.axes}), n = {robot.nv}")
-        if not (sample_time > 0 and np.isfinite(sample_time)):
-            raise GainError(f"sample_time must be a positive number of seconds, "
-                            f"got {sample_time!r}")
-        self.robot = robot
+        self._setup(robot, sample_time, torque_limit, model)
         self.gains = gains
-        self.sample_time = float(sample_time)
-        self.n, self.m = robot.nv, robot.m
-        self.kin = TaskKinematics(robot, model)
-        self.model = self.kin.model
         self._ref_kin = TaskKinematics(robot, self.model)  # its own data, for q_r
-        self.tau_max = torque_bounds(torque_limit, robot.effort_limit)
-        home = robot.q_home if q_home is None else np.asarray(q_home, dtype=float)
-        if home.shape != (self.model.nq,) or not np.all(np.isfinite(home)):
-            raise GainError(f"q_home needs {self.model.nq} finite numbers, got shape "
-                            f"{home.shape}")
-        self.q_home = home.copy()
+        self.q_home = check_posture(q_home, robot, self.model)
         self.reset()
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         self._q_r = None if q is None else np.array(q, dtype=float)
         self._q_ref = self._q_r
         self._qd_ref = np.zeros(self.n)
-        self._signals: ControlSignals | None = None
-
-    @property
-    def signals(self) -> ControlSignals:
-        if self._signals is None:
-            raise RuntimeError("no control step yet")
-        return self._signals
+        self._signals = None
 
     @property
     def q_ref(self) -> np.ndarray | None:
