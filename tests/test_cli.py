@@ -204,3 +204,14 @@ def test_ctrl_c_keeps_what_was_computed(tmp_path, monkeypatch, capsys):
     assert list(results) == ["pid"]  # the second controller was not started
     assert results["pid"].status == "interrupted" and len(results["pid"].t) == 300
     assert "interrupted" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("robot", ["paper-arm", "panda", str(DATA / "mixed_joints.urdf")])
+def test_run_with_an_html_recording(robot, tmp_path):
+    """`ocr run ROBOT --html FILE` on a bundled arm, a meshed arm and a raw URDF path."""
+    html = tmp_path / "run.html"
+    assert main(["run", robot, "--duration", "0.3", "--out", str(tmp_path / "r"), "--quiet",
+                 "--no-plots", "--controller", "pid+oc", "--html", str(html)]) == 0
+    text = html.read_text()
+    assert "<html" in text.lower() and "animation" in text.lower()
+    assert html.stat().st_size > 10_000
