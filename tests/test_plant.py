@@ -174,3 +174,25 @@ def test_encoder_quantisation(name):
         np.testing.assert_array_equal(v_meas, result.v[k])  # velocity measured exactly
         moved = max(moved, np.max(np.abs(pin.difference(arm.model, arm.q_home, result.q[k]))))
     assert moved > 10 * quantum  # the arm fell under gravity, so many counts were crossed
+
+
+def test_joint_limit_stops_hold_a_falling_arm():
+    """Paper arm released horizontally, no torque: without stops joint 1 swings through its
+    ±π limits; with them it never passes a limit by more than a few degrees."""
+    from ocr.sim import JointLimits
+
+    model = pin.Model(robot("paper-arm").model)
+    model.lowerPositionLimit = np.array([-0.5, -0.5])
+    model.upperPositionLimit = np.array([0.5, 0.5])
+    q0, v0 = np.array([0.0, 0.0]), np.zeros(2)
+
+    def worst(plant):
+        q, v, low = q0.copy(), v0.copy(), 0.0
+        for _ in range(2000):
+            q, v = plant.step(q, v, np.zeros(2), 1e-3)
+            low = min(low, float(q.min()))
+        return low
+
+    assert worst(Plant(model)) < -1.0  # falls through the stop
+    held = worst(Plant(model, joint_limits=JointLimits(stiffness=2000.0, damping=20.0)))
+    assert -0.5 - np.radians(5.0) < held < -0.45

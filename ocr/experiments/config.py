@@ -37,13 +37,14 @@ _SCHEMA: dict[str, set[str]] = {
     "pid": PID_KEYS,
     "optimal": OC_KEYS,
     "trajectory": None,  # validated by ocr.sim.trajectories.make_trajectory
-    "plant": {"substeps", "mismatch", "friction", "encoder", "seed", "strict"},
+    "plant": {"substeps", "mismatch", "friction", "encoder", "joint_limits", "seed", "strict"},
     "output": {"dir", "plots", "html"},
     "controllers": None,
 }
 _NESTED = {
     ("plant", "mismatch"): {"mass", "inertia", "com", "seed", "distribution"},
     ("plant", "friction"): {"viscous", "coulomb", "v_eps"},
+    ("plant", "joint_limits"): {"stiffness", "damping"},
     ("plant", "encoder"): {"counts_per_rev", "position_noise", "velocity_noise",
                            "velocity_from_positions"},
 }

@@ -19,7 +19,7 @@ from ocr.control.defaults import (
 from ocr.exceptions import ConfigError
 from ocr.robots.model import RobotModel
 from ocr.sim.mismatch import Mismatch
-from ocr.sim.plant import Encoder, Friction, Plant
+from ocr.sim.plant import Encoder, Friction, JointLimits, Plant
 
 __all__ = ["CONTROLLER_TYPES", "make_controller", "make_encoder", "make_plant"]
 
@@ -103,12 +103,15 @@ def _baseline(robot: RobotModel, kind: str, spec: dict[str, Any], common: dict) 
 
 
 def make_plant(robot: RobotModel, table: dict[str, Any]) -> Plant:
-    """The simulated robot from a ``[plant]`` table (mismatch, friction, substeps)."""
+    """The simulated robot from a ``[plant]`` table (mismatch, friction, joint_limits,
+    substeps)."""
     mismatch = Mismatch(**table.get("mismatch", {}))
     model = mismatch.apply(robot.model) if mismatch.active else robot.model
     friction = table.get("friction")
+    stops = table.get("joint_limits")
     return Plant(model, substeps=int(table.get("substeps", 4)),
-                 friction=Friction(**friction) if friction else None)
+                 friction=Friction(**friction) if friction else None,
+                 joint_limits=JointLimits(**stops) if stops is not None else None)
 
 
 def make_encoder(table: dict[str, Any]) -> Encoder:

@@ -2,7 +2,7 @@
 and the closed loop."""
 
 from ocr.sim.mismatch import Mismatch, perturb_model, scale_masses
-from ocr.sim.plant import Encoder, Friction, Plant
+from ocr.sim.plant import Encoder, Friction, JointLimits, Plant
 from ocr.sim.reach import ReachabilityWarning, check_reachable, ensure_reachable
 from ocr.sim.simulate import SimResult, Trajectory, simulate
 from ocr.sim.trajectories import TaskTrajectory
@@ -12,6 +12,7 @@ __all__ = [
     "TRAJECTORY_TYPES",
     "Encoder",
     "Friction",
+    "JointLimits",
     "Mismatch",
     "Plant",
     "ReachabilityWarning",

@@ -15,7 +15,7 @@ import pinocchio as pin
 from ocr.exceptions import ConfigError
 from ocr.robots.dynamics import RK4Workspace, rk4_step
 
-__all__ = ["Encoder", "Friction", "Plant"]
+__all__ = ["Encoder", "Friction", "JointLimits", "Plant"]
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,49 @@ class Friction:
     def torque(self, v: np.ndarray) -> np.ndarray:
         """Friction torque [N m] at joint velocity v."""
         return -np.asarray(self.viscous) * v - np.asarray(self.coulomb) * np.tanh(v / self.v_eps)
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint end stops: a spring-damper that acts only beyond a joint's position limits.
+
+    τ_i = -stiffness (q_i - upper_i) - damping v_i beyond the upper limit, and likewise below
+    the lower one; continuous joints have no stops. Off by default: the paper's arm and the
+    controllers never need it, but an arm that folds under gravity otherwise passes through its
+    limits silently.
+
+    Attributes:
+        stiffness: Stop stiffness [N m/rad], scalar.
+        damping: Stop damping [N m s/rad], scalar.
+    """
+
+    stiffness: float = 1000.0
+    damping: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not (self.stiffness > 0 and self.damping >= 0):
+            raise ConfigError("joint_limits needs stiffness > 0 and damping >= 0")
+
+    def torque_function(self, model: pin.Model):
+        """``τ(q, v)`` of the stops for a model, or None when it has no bounded joint."""
+        bounded = [j for j in range(1, model.njoints)
+                   if model.joints[j].nq == model.joints[j].nv]
+        if not bounded:
+            return None
+        iq = np.array([model.joints[j].idx_q for j in bounded])
+        iv = np.array([model.joints[j].idx_v for j in bounded])
+        lower, upper = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
+        k, d, n = self.stiffness, self.damping, model.nv
+
+        def torque(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+            qs, vs = q[iq], v[iv]
+            over, under = qs > upper, qs < lower
+            out = np.zeros(n)
+            out[iv] = np.where(over, -k * (qs - upper) - d * vs, 0.0) + \
+                np.where(under, -k * (qs - lower) - d * vs, 0.0)
+            return out
+
+        return torque
 
 
 @dataclass(frozen=True)
@@ -80,25 +123,35 @@ class Plant:
         model: Plant model (may differ from the controller's).
         substeps: RK4 steps per control period.
         friction: Joint friction, or None.
+        joint_limits: End stops at the model's position limits, or None (joints pass through
+            their limits).
     """
 
-    def __init__(self, model: pin.Model, substeps: int = 4, friction: Friction | None = None
-                 ) -> None:
+    def __init__(self, model: pin.Model, substeps: int = 4, friction: Friction | None = None,
+                 joint_limits: JointLimits | None = None) -> None:
         if substeps < 1:
             raise ConfigError(f"plant substeps must be >= 1, got {substeps}")
         self.model = model
         self.data = model.createData()
         self.substeps = int(substeps)
         self.friction = friction if friction is not None and friction.active else None
+        self._stops = None if joint_limits is None else joint_limits.torque_function(model)
         # Preallocated RK4 stages for vector-space models without friction (the hot path).
         self._workspace = RK4Workspace(model.nv) if model.nq == model.nv else None
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
              ) -> tuple[np.ndarray, np.ndarray]:
         """State after ``dt`` with τ held [N m]."""
-        if self.friction is None and self._workspace is not None:
+        friction, stops = self.friction, self._stops
+        if friction is None and stops is None and self._workspace is not None:
             return self._workspace.step(self.model, self.data, q, v, tau, dt, self.substeps)
-        extra = None if self.friction is None else (lambda _q, vv: self.friction.torque(vv))
+        if stops is None:
+            extra = None if friction is None else (lambda _q, vv: friction.torque(vv))
+        elif friction is None:
+            extra = stops
+        else:
+            def extra(qq, vv):
+                return friction.torque(vv) + stops(qq, vv)
         return rk4_step(self.model, self.data, q, v, tau, dt, self.substeps, extra)
 
     def energy(self, q: np.ndarray, v: np.ndarray) -> float:
