@@ -34,6 +34,14 @@ VARIANTS = [
     ("K_i = 0", {r"^ki = .*": "ki = [0.0, 0.0]"}),
     ("reduced sensitivities (D = Σ, no PID feedback)", {r"^sensitivity = .*":
                                                          'sensitivity = "reduced"'}),
+    # What the hardware adds (the plant only; the controller keeps the nominal model):
+    ("the paper's encoders: 500 ppr x 4 x 159:1, velocity by differencing",
+     {r"^substeps = 4.*": "substeps = 4\nencoder = {counts_per_rev = 318000, "
+                          "velocity_from_positions = true}"}),
+    ("plant masses ±20 % (seed 0)",
+     {r"^substeps = 4.*": "substeps = 4\nmismatch = {mass = 0.2, seed = 0}"}),
+    ("joint friction: viscous 0.01 N m s/rad, Coulomb 0.02 N m",
+     {r"^substeps = 4.*": "substeps = 4\nfriction = {viscous = 0.01, coulomb = 0.02}"}),
 ]
 
 
