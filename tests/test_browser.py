@@ -11,17 +11,12 @@ import io
 import os
 import time
 from contextlib import contextmanager
-from functools import cache
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, robot
+from conftest import REPO, paper_circle_run
 
-from ocr.control import CartesianPID, PIDGains
-from ocr.kinematics import TaskKinematics
-from ocr.sim import Plant, simulate
-from ocr.sim.trajectories import Circle
 from ocr.viz.live import serve
 from ocr.viz.recording import write_html
 
@@ -31,19 +26,6 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
         "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]
 VIEWPORT = {"width": 960, "height": 600}
 SCREENSHOT = REPO / "docs" / "images" / "meshcat_paper_arm.png"
-
-
-@cache
-def pid_run():
-    """2 s of Cartesian PID on paper-arm, tracking a circle (one lap)."""
-    arm = robot("paper-arm")
-    kin = TaskKinematics(arm)
-    x_home = kin.position(arm.q_home)
-    circle = Circle(x_home + np.array([0.05, 0.0]), 0.05, np.pi, phase=np.pi)
-    ctrl = CartesianPID(arm, PIDGains.create(2, kp=800, kd=40), sample_time=2e-3,
-                        gravity_compensation=True)
-    return arm, simulate(Plant(arm.model), ctrl, circle, 2.0, arm.q_home,
-                         task_position=kin.position)
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +134,7 @@ def region(*arm_masks: np.ndarray) -> np.ndarray:
 
 
 def test_recording_plays_in_the_browser(browser, tmp_path):
-    arm, res = pid_run()
+    arm, res = paper_circle_run(2.0)
     html = write_html(arm, res, tmp_path / "paper_arm.html")
     with new_page(browser) as page:
         check_recording(page, html)
@@ -178,7 +160,7 @@ def check_recording(page, html: Path) -> None:
 
 
 def test_live_server_page_shows_the_moving_arm(browser):
-    arm, res = pid_run()
+    arm, res = paper_circle_run(2.0)
     with new_page(browser) as page:
         viewer = serve(arm, res, speed=0.5, loop=True, wait_for_browser=True)
         try:

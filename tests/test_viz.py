@@ -9,39 +9,20 @@ import socket
 import time
 import urllib.request
 import warnings
-from functools import cache
 
 import numpy as np
 import pinocchio as pin
 import psutil
 import pytest
-from conftest import REPO, robot
+from conftest import REPO, paper_circle_run, robot
 
 from ocr.cli import main
-from ocr.control import CartesianPID, PIDGains
 from ocr.exceptions import ResultsError, VisualizationError
 from ocr.kinematics import TaskKinematics
-from ocr.sim import Plant, simulate
-from ocr.sim.trajectories import Circle
 from ocr.viz import add_viz_arguments, visualize_from_args
 from ocr.viz.live import serve
 from ocr.viz.recording import RecordingWindow, build_html, write_html
 from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
-
-
-@cache
-def pid_run(duration: float = 1.0):
-    """A PID run of paper-arm on a circle around its home position."""
-    arm = robot("paper-arm")
-    kin = TaskKinematics(arm)
-    x_home = kin.position(arm.q_home)
-    circle = Circle(x_home + np.array([0.05, 0.0]), 0.05, np.pi, phase=np.pi)
-    ctrl = CartesianPID(arm, PIDGains.create(2, kp=800, kd=40), sample_time=2e-3,
-                        gravity_compensation=True)
-    res = simulate(Plant(arm.model), ctrl, circle, duration, arm.q_home,
-                   task_position=kin.position)
-    res.meta.update(robot="paper-arm", frame=arm.frame, axes=arm.axes, lock={}, locked=[])
-    return arm, res
 
 
 def recorded(arm, **kwargs):
@@ -139,7 +120,7 @@ def test_missing_meshes_warn_once_and_draw_the_rest_and_a_stick_figure(tmp_path)
 
 
 def test_html_recording_holds_the_animation_and_refuses_to_overwrite(tmp_path):
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     out = tmp_path / "run.html"
     assert write_html(arm, res, out, fps=20, speed=2.0) == out
     text = out.read_text(encoding="utf-8")
@@ -167,7 +148,7 @@ def test_html_recording_holds_the_animation_and_refuses_to_overwrite(tmp_path):
 
 
 def test_recording_rejects_bad_playback_settings(tmp_path):
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     with pytest.raises(VisualizationError, match="speed"):
         write_html(arm, res, tmp_path / "a.html", speed=0.0)
     with pytest.raises(VisualizationError, match="robot the run used"):
@@ -176,7 +157,7 @@ def test_recording_rejects_bad_playback_settings(tmp_path):
 
 
 def test_camera_frames_the_path_centre_at_the_orbit_target():
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     window, scene = recorded(arm)
     world = task_to_world(arm, res.x_d, home_position(arm))
     centre = scene.frame(world)
@@ -195,7 +176,7 @@ def _listening(pid: int) -> list:
 
 
 def test_live_server_binds_loopback_only_and_close_stops_it():
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     viewer = serve(arm, res, loop=True)
     try:
         assert viewer.url == f"http://127.0.0.1:{viewer.port}/static/"
@@ -213,7 +194,7 @@ def test_live_server_binds_loopback_only_and_close_stops_it():
 
 
 def test_live_server_takes_the_next_port_when_one_is_in_use():
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
         busy.listen()
@@ -232,7 +213,7 @@ def test_live_playback_waits_for_a_browser_then_streams_frames():
 
     import tornado.websocket
 
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     viewer = serve(arm, res, wait_for_browser=True)
     try:
         time.sleep(0.5)
@@ -259,7 +240,7 @@ def test_live_playback_waits_for_a_browser_then_streams_frames():
 
 
 def test_serve_rejects_a_bad_port():
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     with pytest.raises(VisualizationError, match="port"):
         serve(arm, res, port=70000)
 
@@ -267,7 +248,7 @@ def test_serve_rejects_a_bad_port():
 def _results_folder(tmp_path):
     from ocr.experiments.results import write_results
 
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     return write_results(tmp_path / "results", {"pid+g": res}, axes=arm.axes,
                          joint_names=arm.joint_names)
 
@@ -293,7 +274,7 @@ def test_visualize_from_args_writes_html_and_serves(tmp_path, monkeypatch, capsy
 
     parser = argparse.ArgumentParser()
     add_viz_arguments(parser)
-    arm, res = pid_run()
+    arm, res = paper_circle_run()
     args = parser.parse_args(["--html", str(tmp_path / "v.html"), "--viz", "--speed", "3"])
     assert args.speed == 3.0 and args.port is None
     served = []
