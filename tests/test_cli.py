@@ -215,3 +215,28 @@ def test_run_with_an_html_recording(robot, tmp_path):
     text = html.read_text()
     assert "<html" in text.lower() and "animation" in text.lower()
     assert html.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("argv", "word"),
+    [
+        (["run", "paper-arm", "--q0", "a,b"], "--q0"),
+        (["run", "paper-arm", "--q0", "1,2,3"], "2 numbers"),
+        (["run", "paper-arm", "--sample-time", "0"], "sample_time"),
+        (["run", "paper-arm", "--duration", "0"], "duration"),
+        (["run", "paper-arm", "--torque-limit", "-2"], "torque limit"),
+        (["run", "paper-arm", "--radius", "-1"], "radius"),
+        (["run", "paper-arm", "--gravity", "1,2"], "--gravity"),
+        (["run", "paper-arm", "--trajectory", "paper", "--axes", "x"], "2 task axes"),
+        (["reproduce", "--duration", "-1"], "duration"),
+        (["run", "missing.toml"], "no such configuration file"),
+        (["inspect", "/"], "directory"),
+        (["replay", "/nonexistent-results"], "does not exist"),
+        (["sweep", "no-such-study"], "unknown study"),
+    ],
+)
+def test_bad_command_line_values_are_one_line_errors(argv, word, tmp_path, capsys):
+    assert main([*argv, *(["--out", str(tmp_path / "o")] if argv[0] in ("run", "reproduce")
+                          else [])]) == 2
+    assert word in _error(capsys)
+    assert not (tmp_path / "o").exists()  # nothing written

@@ -7,7 +7,7 @@ import argparse
 from ocr.exceptions import RobotError
 from ocr.robots import RobotModel, load_robot
 
-__all__ = ["add_robot_arguments", "parse_lock", "robot_from_args"]
+__all__ = ["add_robot_arguments", "parse_floats", "parse_lock", "robot_from_args"]
 
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,7 +40,8 @@ def parse_lock(text: str | None) -> dict[str, float] | None:
     return locks
 
 
-def _floats(text: str, what: str, count: int) -> list[float]:
+def parse_floats(text: str, what: str, count: int) -> list[float]:
+    """``count`` numbers from comma- or space-separated text, or a one-line RobotError."""
     try:
         values = [float(t) for t in text.replace(",", " ").split()]
     except ValueError:
@@ -52,6 +53,6 @@ def _floats(text: str, what: str, count: int) -> list[float]:
 
 def robot_from_args(args: argparse.Namespace) -> RobotModel:
     """Load the robot the arguments name."""
-    gravity = _floats(args.gravity, "--gravity", 3) if args.gravity else None
+    gravity = parse_floats(args.gravity, "--gravity", 3) if args.gravity else None
     return load_robot(args.robot, frame=args.frame, axes=args.axes, lock=parse_lock(args.lock),
                       gravity=gravity)

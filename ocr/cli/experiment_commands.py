@@ -8,7 +8,7 @@ import sys
 from importlib.resources import files
 from pathlib import Path
 
-from ocr.cli.common import add_robot_arguments, parse_lock
+from ocr.cli.common import add_robot_arguments, parse_floats, parse_lock
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import ExperimentConfig, load_config, parse_config
 from ocr.experiments.factory import CONTROLLER_TYPES
@@ -79,9 +79,9 @@ def default_config_for_robot(args: argparse.Namespace) -> ExperimentConfig:
     if args.lock is not None:
         robot_table["lock"] = parse_lock(args.lock)
     if args.gravity:
-        robot_table["gravity"] = [float(g) for g in args.gravity.replace(",", " ").split()]
+        robot_table["gravity"] = parse_floats(args.gravity, "--gravity", 3)
     if args.q0:
-        robot_table["q0"] = [float(v) for v in args.q0.replace(",", " ").split()]
+        robot_table["q0"] = parse_floats(args.q0, "--q0", robot.nv)
     x_home = TaskKinematics(robot).position(robot.q_home if not args.q0 else
                                             _q0(robot, robot_table["q0"]))
     reach = estimate_workspace(robot).r_max
@@ -106,11 +106,12 @@ def default_config_for_robot(args: argparse.Namespace) -> ExperimentConfig:
     if bad or not controllers:
         raise ConfigError(f"unknown controller {', '.join(bad) or '(none)'}; choose among "
                           f"{', '.join(CONTROLLER_TYPES)}")
-    control = {"sample_time": args.sample_time or 1e-3}
-    if args.torque_limit:
+    control = {"sample_time": 1e-3 if args.sample_time is None else args.sample_time}
+    if args.torque_limit is not None:
         control["torque_limit"] = args.torque_limit
     data = {
-        "experiment": {"name": robot.name, "duration": args.duration or 10.0},
+        "experiment": {"name": robot.name,
+                       "duration": 10.0 if args.duration is None else args.duration},
         "robot": robot_table, "control": control,
         "controllers": [{"name": name, "type": name} for name in controllers],
         "trajectory": trajectory, "plant": {"substeps": 2},

@@ -24,11 +24,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("verify", help="check a URDF and every analytical derivative against "
                        "finite differences (run this first on your own arm)")
     add_robot_arguments(p)
-    p.add_argument("--samples", type=int, default=5, help="random states per check (default 5)")
+    p.add_argument("--samples", type=_positive_int, default=5,
+                   help="random states per check (default 5)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-closed-loop", action="store_true",
                    help="skip the closed-loop sensitivity check (the slow one)")
     p.set_defaults(func=cmd_verify)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number")
+    return value
 
 
 def cmd_robots(args: argparse.Namespace) -> int:

@@ -94,6 +94,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     kin = TaskKinematics(robot)
     trajectory = make_trajectory(config.trajectory, robot.m, kin.position(q0))
     duration = config.duration if duration is None else float(duration)
+    if not (duration > 0 and np.isfinite(duration)):
+        raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}")
     ensure_reachable(robot, trajectory, duration,
                      strict=bool(config.plant.get("strict", False) if strict is None else strict))
     control = config.control
