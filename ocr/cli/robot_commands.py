@@ -51,8 +51,9 @@ def cmd_robots(args: argparse.Namespace) -> int:
 def cmd_inspect(args: argparse.Namespace) -> int:
     robot = robot_from_args(args)
     model = robot.model
+    default = robot.frame if args.frame is None else default_frame_of(args)
     print(f"robot {robot.name}: nq = {robot.nq}, nv = {robot.nv}, "
-          f"frame {robot.frame!r}, task axes {robot.axes!r}, "
+          f"frame {robot.frame!r} (default {default!r}), task axes {robot.axes!r}, "
           f"locked: {', '.join(robot.locked) or 'none'}")
     print(f"source: {robot.urdf_path}")
     rows = []
@@ -72,6 +73,11 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     frames = [f.name for f in model.frames if f.name != "universe"]
     print(f"frames ({len(frames)}): {', '.join(frames)}")
     return 0
+
+
+def default_frame_of(args: argparse.Namespace) -> str:
+    """The frame the robot would use without ``--frame``."""
+    return robot_from_args(argparse.Namespace(**{**vars(args), "frame": None})).frame
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
