@@ -291,3 +291,26 @@ def test_mismatch_validation(kwargs):
     assert isinstance(info.value, OcrError) and "\n" not in str(info.value)
     with pytest.raises(ConfigError):
         perturb_model(robot("paper-arm").model, **kwargs)
+
+
+def test_tilted_circle_lies_in_its_plane_with_exact_derivatives():
+    from ocr.sim.trajectories import TiltedCircle
+
+    normal = np.array([0.0, 1.0, 1.0]) / np.sqrt(2.0)
+    circle = make_trajectory({"type": "circle", "radius": 0.07, "omega": 1.3,
+                              "normal": [0.0, 1.0, 1.0]}, 3, np.array([0.3, 0.0, 0.5]))
+    assert isinstance(circle, TiltedCircle)
+    h = 1e-6
+    for t in np.linspace(0.0, 5.0, 11):
+        target = circle(t)
+        offset = target.x - np.array([0.3, 0.0, 0.5])
+        assert np.isclose(np.linalg.norm(offset), 0.07, atol=1e-14)
+        assert abs(offset @ normal) < 1e-14 and abs(target.xd @ normal) < 1e-14
+        np.testing.assert_allclose(target.xd, (circle(t + h).x - circle(t - h).x) / (2 * h),
+                                   atol=1e-8)
+        np.testing.assert_allclose(target.xdd, (circle(t + h).xd - circle(t - h).xd) / (2 * h),
+                                   atol=1e-8)
+    with pytest.raises(TrajectoryError, match="3 task axes"):
+        make_trajectory({"type": "circle", "normal": [0, 0, 1]}, 2, np.zeros(2))
+    with pytest.raises(TrajectoryError, match="not both"):
+        make_trajectory({"type": "circle", "normal": [0, 0, 1], "plane": [0, 1]}, 3, np.zeros(3))

@@ -16,7 +16,7 @@ from ocr.control.base import Target
 from ocr.exceptions import TrajectoryError
 
 __all__ = ["Circle", "Constant", "FigureEight", "FunctionTrajectory", "MinimumJerk", "PaperSine",
-           "TaskTrajectory"]
+           "TaskTrajectory", "TiltedCircle"]
 
 
 def _vector(value, name: str, m: int | None = None) -> np.ndarray:
@@ -152,6 +152,44 @@ class Circle(_PlanarCurve):
         r, w = self.radius, self.omega
         c, s = np.cos(w * t + self.phase), np.sin(w * t + self.phase)
         return np.array([[r * c, r * s], [-r * w * s, r * w * c], [-r * w * w * c, -r * w * w * s]])
+
+
+class TiltedCircle(TaskTrajectory):
+    """A circle in any plane of a 3-axis task: ``x = c + r (cos(ωt + φ) u + sin(ωt + φ) w)``.
+
+    ``u`` is the world x axis projected on the plane (the y axis if x is nearly normal to it)
+    and ``w = n × u``, so that the circle turns counter-clockwise about the normal n.
+
+    Args:
+        center: Centre [m], of shape (3,).
+        radius: Radius [m], > 0.
+        omega: Angular rate [rad/s].
+        normal: Normal of the plane, of shape (3,), non-zero.
+        phase: Phase φ [rad]; with 0 the motion starts at ``center + radius u``.
+    """
+
+    def __init__(self, center, radius: float, omega: float, normal, phase: float = 0.0
+                 ) -> None:
+        self.center = _vector(center, "center", 3)
+        self.m = 3
+        n = _vector(normal, "normal", 3)
+        if np.linalg.norm(n) < 1e-12:
+            raise TrajectoryError("circle normal must be a non-zero 3-vector, e.g. [0, 1, 1]")
+        n = n / np.linalg.norm(n)
+        seed = np.eye(3)[0] if abs(n[0]) < 0.9 else np.eye(3)[1]
+        u = seed - (seed @ n) * n
+        self.u = u / np.linalg.norm(u)
+        self.w = np.cross(n, self.u)
+        self.normal = n
+        self.radius = _number(radius, "radius", positive=True)
+        self.omega, self.phase = _number(omega, "omega"), _number(phase, "phase")
+
+    def __call__(self, t: float) -> Target:
+        r, om = self.radius, self.omega
+        c, s = np.cos(om * t + self.phase), np.sin(om * t + self.phase)
+        u, w = self.u, self.w
+        return Target(self.center + r * (c * u + s * w), r * om * (-s * u + c * w),
+                      -r * om * om * (c * u + s * w))
 
 
 class FigureEight(_PlanarCurve):

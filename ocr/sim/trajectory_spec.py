@@ -18,6 +18,7 @@ from ocr.sim.trajectories import (
     MinimumJerk,
     PaperSine,
     TaskTrajectory,
+    TiltedCircle,
     _vector,
 )
 
@@ -26,7 +27,7 @@ __all__ = ["TRAJECTORY_TYPES", "make_trajectory"]
 
 _KEYS: dict[str, tuple[str, ...]] = {
     "paper": ("x0", "y_offset", "amplitude", "omega"),
-    "circle": ("center", "radius", "omega", "plane", "phase"),
+    "circle": ("center", "radius", "omega", "plane", "normal", "phase"),
     "figure8": ("center", "size", "omega", "plane"),
     "minjerk": ("waypoints", "durations", "duration", "hold", "relative"),
     "constant": ("x", "relative"),
@@ -44,7 +45,8 @@ def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
     """Build a trajectory from a table ``{"type": ..., **params}``.
 
     Types and keys (defaults in brackets): ``paper`` (m = 2): x0 [0.15], y_offset [-0.1],
-    amplitude [0.1], omega [1]; ``circle``: center [x_home], radius [0.05], omega [1],
+    amplitude [0.1], omega [1]; ``circle``: center [x_home], radius [0.05], omega [1], normal
+    (a tilted plane, 3 task axes) or
     plane [[0, 1]], phase [0]; ``figure8``: center [x_home], size [0.05], omega [1],
     plane [[0, 1]]; ``minjerk``: waypoints (k, m), durations (k - 1) or duration (total),
     hold [0], relative [false: waypoints are offsets from x_home when true]; ``constant``:
@@ -77,6 +79,15 @@ def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
                          get("omega", 1.0))
     if kind in ("circle", "figure8"):
         center = _vector(get("center", home), "center", m)
+        if kind == "circle" and "normal" in params:
+            if "plane" in params:
+                raise TrajectoryError("a circle takes plane (two task axes) or normal (a tilted "
+                                      "plane of a 3-axis task), not both")
+            if m != 3:
+                raise TrajectoryError(f"a circle with a normal needs 3 task axes (xyz), the "
+                                      f"task has {m}; give plane = [a, b] instead")
+            return TiltedCircle(center, get("radius", 0.05), get("omega", 1.0), get("normal"),
+                                get("phase", 0.0))
         if kind == "circle":
             return Circle(center, get("radius", 0.05), get("omega", 1.0), get("plane", (0, 1)),
                           get("phase", 0.0))
