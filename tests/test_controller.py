@@ -29,11 +29,14 @@ def _rel(value, reference):
 
 
 # (robot, torque limit [N m] or None); the limits make saturation active part of the time.
+# The closed loop is not differentiable where a torque crosses its bound; a limit for which a
+# sample lands within ±h of the bound would compare S with a difference across that kink, so
+# the limits are chosen where no sample does (kinova at 3.0 N m has one: relative error 3e-5).
 SENSITIVITY_CASES = [
     ("paper-arm", None), ("paper-arm", 1.0),
     ("planar-3dof", None), ("planar-3dof", 0.8),
     ("panda", None), ("panda", 5.0),
-    ("kinova", None), ("kinova", 3.0),
+    ("kinova", None), ("kinova", 4.0),
 ]
 
 
@@ -200,7 +203,7 @@ def test_optimal_part_improves_the_paper_task():
     assert np.any(np.abs(b.tau_o[-1]) > 1e-3)
 
 
-@pytest.mark.parametrize("name", BUILTINS)
+@pytest.mark.parametrize("name", [*BUILTINS, "planar-10"])
 def test_every_builtin_arm_tracks_a_reachable_target(name):
     """Test 6: PID + OC with default gains, 1.5 s on a 2 cm circle around home.
 

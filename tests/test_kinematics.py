@@ -17,6 +17,7 @@ CASES = [(name, {}) for name in BUILTINS] + [
     ("paper-arm", {"axes": "z"}),
     ("planar-3dof", {"axes": "x"}),
     ("kinova", {"axes": "xz"}),
+    ("planar-7", {}),  # generated, redundant (n = 7, m = 2)
     (str(DATA / "mixed_joints.urdf"), {}),
     (str(DATA / "mixed_joints.urdf"), {"frame": "l3"}),
 ]

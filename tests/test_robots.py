@@ -102,3 +102,21 @@ def test_relative_mesh_paths_resolve_against_the_urdf_folder(tmp_path, monkeypat
     arm = load_robot(str(tmp_path / "arm.urdf"))
     geoms = arm.visual_model().geometryObjects
     assert any(g.meshPath.endswith("meshes/link.stl") for g in geoms)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 12])
+def test_generated_planar_arms(n):
+    """``planar-N``: N uniform links of the paper arm's total length, made in memory."""
+    arm = load_robot(f"planar-{n}")
+    assert arm.nv == n and arm.urdf_path is None and arm.frame == "tip"
+    assert arm.axes == ("xz" if n >= 2 else "x")
+    stretched = TaskKinematics(arm).full_position(np.zeros(n))
+    np.testing.assert_allclose(stretched, [0.305, 0.0, 0.0], atol=1e-12)
+
+
+def test_generated_names_outside_the_family_are_unknown():
+    from ocr.exceptions import UnknownRobotError
+
+    for name in ("planar-0", "planar-x", "planar-999"):
+        with pytest.raises(UnknownRobotError):
+            load_robot(name)

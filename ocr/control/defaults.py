@@ -54,11 +54,17 @@ def default_optimal_gains(robot: RobotModel, gamma: float = 0.1) -> OptimalGains
 
 
 def default_joint_damping(robot: RobotModel, rate: float = 10.0) -> np.ndarray:
-    """Joint damping B = 2 rate diag(M(q_home)) [N m s/rad], of shape (n,).
+    """Joint damping B_i = 2 rate / (M⁻¹(q_home))_ii [N m s/rad], of shape (n,).
 
-    Zero on arms with as many joints as task axes, where the Cartesian PD damps every direction.
+    ``1 / (M⁻¹)_ii`` is the inertia joint i feels when the other joints are free, so each
+    joint's own velocity decays at about ``2 rate`` [1/s] whatever the chain. (Scaling by
+    diag(M) instead over-damps the proximal joints of long chains, whose diag(M) includes the
+    whole distal chain, and the sampled loop then goes unstable: a 5-link planar arm already
+    oscillates.) Zero on arms with as many joints as task axes, where the Cartesian PD damps
+    every direction.
     """
     if robot.nv == robot.m:
         return np.zeros(robot.nv)
     mass = pin.crba(robot.model, robot.model.createData(), robot.q_home)
-    return 2.0 * rate * np.diag(mass).copy()
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    return 2.0 * rate / np.diag(np.linalg.inv(mass))

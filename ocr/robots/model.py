@@ -16,7 +16,7 @@ import pinocchio as pin
 
 from ocr.exceptions import AxesError, FrameError, RobotError, URDFError
 from ocr.robots.registry import ROBOTS, RobotSpec, get_spec, resolve_urdf_path
-from ocr.robots.urdf_check import check_urdf_file
+from ocr.robots.urdf_check import check_urdf_file, check_urdf_text
 from ocr.robots.urdf_edit import absolute_mesh_paths, lock_joints, package_dirs_for
 
 __all__ = ["AXES", "RobotModel", "load_robot", "parse_axes"]
@@ -211,18 +211,25 @@ def load_robot(
     is_path = isinstance(robot, Path) or text.endswith((".urdf", ".xml")) or "/" in text
     if not is_path and text not in ROBOTS and Path(text).is_file():
         is_path = True
+    path: Path | None
     if is_path:
         path = Path(text).expanduser()
         package_dirs = package_dirs_for(path) if path.exists() else ()
         name = path.stem
     else:
         spec = get_spec(text)
-        path, package_dirs = resolve_urdf_path(spec)
         name = spec.name
-    summary = check_urdf_file(path)
+        path, package_dirs = (None, ()) if spec.source == "generated" else \
+            resolve_urdf_path(spec)
+    if path is None:
+        from ocr.robots.planar import planar_arm_urdf, uniform_planar_links
+
+        urdf_text = planar_arm_urdf(uniform_planar_links(int(spec.urdf)), name=name)
+        check_urdf_text(urdf_text, name)
+    else:
+        check_urdf_file(path)
+        urdf_text = path.read_text(encoding="utf-8", errors="replace")
     source = path.name if spec is None else spec.name
-    del summary
-    urdf_text = path.read_text(encoding="utf-8", errors="replace")
 
     if lock is None:
         locks = dict(spec.lock) if spec else {}
@@ -231,7 +238,8 @@ def load_robot(
     else:
         locks = {str(k): 0.0 for k in lock}
     urdf_text = lock_joints(urdf_text, locks, source)
-    urdf_text = absolute_mesh_paths(urdf_text, path.resolve().parent)
+    if path is not None:
+        urdf_text = absolute_mesh_paths(urdf_text, path.resolve().parent)
     try:
         model = pin.buildModelFromXML(urdf_text)
     except (RuntimeError, ValueError) as exc:

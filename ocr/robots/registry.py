@@ -11,13 +11,15 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 from ocr.exceptions import UnknownRobotError
 
-__all__ = ["ROBOTS", "RobotSpec", "bundled_robots_dir", "get_spec", "resolve_urdf_path"]
+__all__ = ["GENERATED", "ROBOTS", "RobotSpec", "bundled_robots_dir", "get_spec",
+           "resolve_urdf_path"]
 
 _DEG = math.pi / 180.0
 
@@ -29,7 +31,8 @@ class RobotSpec:
     Attributes:
         name: Registry name, as typed on the command line.
         description: One line for ``ocr robots``.
-        source: ``"bundled"`` (a file in ``robots/``) or ``"example-robot-data"``.
+        source: ``"bundled"`` (a file in ``robots/``), ``"example-robot-data"`` or
+            ``"generated"`` (a ``planar-N`` arm, made in memory).
         urdf: Bundled file name, or the example-robot-data robot name (or loader class name).
         frame: Default end-effector frame.
         axes: Default task axes, a subset of ``"xyz"``.
@@ -102,8 +105,24 @@ ROBOTS: dict[str, RobotSpec] = {spec.name: spec for spec in _SPECS}
 """Built-in robots by name."""
 
 
+GENERATED = re.compile(r"planar-(\d+)")
+"""Names of generated n-link planar arms (``planar-7``): uniform bars of the paper arm's total
+length and mass (:func:`ocr.robots.planar.uniform_planar_links`), for scaling studies."""
+
+
+def _generated_spec(name: str) -> RobotSpec | None:
+    match = GENERATED.fullmatch(name)
+    if match is None or not 1 <= int(match.group(1)) <= 200:
+        return None
+    n = int(match.group(1))
+    # Curled like the paper arm's home: -60 degrees, then 90 degrees spread over the others.
+    home = (-60 * _DEG,) + (90 * _DEG / (n - 1),) * (n - 1) if n > 1 else (-60 * _DEG,)
+    return RobotSpec(name, f"generated {n}-link planar arm, x-z plane", "generated", str(n),
+                     "tip", "xz" if n >= 2 else "x", home)
+
+
 def get_spec(name: str) -> RobotSpec:
-    """Look up a built-in robot.
+    """Look up a built-in robot (or a generated ``planar-N`` arm).
 
     Raises:
         UnknownRobotError: the name is not registered; the message lists the close ones.
@@ -111,6 +130,9 @@ def get_spec(name: str) -> RobotSpec:
     try:
         return ROBOTS[name]
     except KeyError:
+        generated = _generated_spec(name)
+        if generated is not None:
+            return generated
         close = difflib.get_close_matches(name, ROBOTS, n=3, cutoff=0.4)
         hint = f"did you mean {', '.join(close)}?" if close else "run `ocr robots` for the list"
         raise UnknownRobotError(
