@@ -44,6 +44,8 @@ def _positive_int(text: str) -> int:
 
 def cmd_robots(args: argparse.Namespace) -> int:
     rows = [(s.name, s.dof, s.frame, s.axes, s.source, s.description) for s in ROBOTS.values()]
+    rows.append(("planar-N", "N", "tip", "xz", "generated",
+                 "N uniform links of the paper arm's length and mass, e.g. planar-7"))
     print(format_table(("name", "dof", "frame", "axes", "source", "description"), rows))
     return 0
 
