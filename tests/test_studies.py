@@ -217,8 +217,13 @@ def test_a_half_written_last_line_is_dropped_and_redone(tiny, tmp_path):
 
 def test_csv_of_another_study_is_refused(tiny, tmp_path):
     (tmp_path / "results.csv").write_text("run_id,index,other\n")
+    (tmp_path / "study.toml").write_text("# the other study's file\n")
     with pytest.raises(ResultsError, match="another study"):
         run_study(tiny, tmp_path, progress=False)
+    # Nothing of the other study was touched.
+    assert (tmp_path / "study.toml").read_text() == "# the other study's file\n"
+    assert (tmp_path / "results.csv").read_text() == "run_id,index,other\n"
+    assert not (tmp_path / "runs").exists()
 
 
 def test_diverged_runs_are_rows(tmp_path):

@@ -248,14 +248,16 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         runs = runs[:max(int(limit), 0)]
     out = Path(out_dir if out_dir is not None else Path("results", "studies", study.name))
     out.mkdir(parents=True, exist_ok=True)
-    (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
-    (out / RUNS_DIR).mkdir(exist_ok=True)
-    for run in runs:
-        path = out / RUNS_DIR / f"{run.run_id}.toml"
-        if not path.exists():
-            path.write_text(run.config_text, encoding="utf-8")
+    # Open (and check) the CSV first: a folder holding another study's results is refused
+    # before anything in it is touched.
     store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
     try:
+        (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
+        (out / RUNS_DIR).mkdir(exist_ok=True)
+        for run in runs:
+            path = out / RUNS_DIR / f"{run.run_id}.toml"
+            if not path.exists():
+                path.write_text(run.config_text, encoding="utf-8")
         done = {row["run_id"] for row in store.rows}
         todo = [run for run in runs if run.run_id not in done]
         if todo:
