@@ -43,6 +43,12 @@ def test_paper_config_holds_the_paper_tables():
         ("[experiment]\nduration = 1\n", "[robot] needs name"),
         (MINIMAL + "\n[experiment]\nduration = -1\n", "positive"),
         ("[robot\nname = 1", "not valid TOML"),
+        (MINIMAL + '\n[control]\nsample_time = "fast"\n', "must be a number"),
+        (MINIMAL + '\n[control]\ntorque_limit = true\n', "must be a number or a list"),
+        (MINIMAL.replace('type = "pid"', 'type = "pid"\nkp = ["a", 1]'), "kp"),
+        (MINIMAL + '\n[plant]\nsubsteps = 2.5\n', "whole number"),
+        (MINIMAL + '\n[plant]\nencoder = {velocity_from_positions = 1}\n', "true or false"),
+        (MINIMAL.replace('name = "paper-arm"', 'name = "paper-arm"\nlock = 3'), "lock"),
     ],
 )
 def test_invalid_configs_are_refused_with_a_hint(text, message):

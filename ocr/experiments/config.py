@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ocr.exceptions import ConfigError
+from ocr.experiments.config_types import check_types
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -124,6 +125,7 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
         if not isinstance(sub, dict):
             raise ConfigError(f"{source}: {table}.{key} must be a table")
         _check_keys(sub, allowed, f"{table}.{key}", source)
+    check_types(data, source)
 
     robot = dict(data.get("robot", {}))
     if not robot.get("name") and not robot.get("path"):
