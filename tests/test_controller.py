@@ -144,6 +144,8 @@ def test_saturation_mask_zeroes_saturated_channels_of_D(monkeypatch):
         {"opt": {"k_o": [1, 2, 3]}},
         {"opt": {"alpha": float("nan")}},
         {"opt": {"gamma_units": "per-second"}},
+        {"pid": {"kp": "stiff"}},  # not a number
+        {"opt": {"gamma": [0.1, None]}},
     ],
 )
 def test_bad_gains_are_refused_at_construction(kwargs):
@@ -154,6 +156,12 @@ def test_bad_gains_are_refused_at_construction(kwargs):
         OnlineOptimalController(robot("paper-arm"), PIDGains.create(2, **pid_kw),
                                 OptimalGains.create(2, 2, **opt_kw))
     assert "\n" not in str(info.value)
+
+
+def test_bad_torque_limits_are_refused():
+    for limit in (-1.0, [1.0, 2.0, 3.0], "high", 0.0):
+        with pytest.raises(GainError, match="torque limit"):
+            CartesianPID(robot("paper-arm"), PIDGains.create(2, 600, 90), torque_limit=limit)
 
 
 def test_gains_sized_for_another_arm_are_refused():

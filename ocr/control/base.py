@@ -133,8 +133,12 @@ def torque_bounds(limit: float | np.ndarray | None, effort: np.ndarray) -> np.nd
         GainError: the bound has the wrong size or is not positive.
     """
     n = effort.shape[0]
-    bound = effort if limit is None else np.broadcast_to(np.asarray(limit, dtype=float), (n,))
-    bound = np.array(bound, dtype=float)
+    try:
+        bound = np.array(effort if limit is None else
+                         np.broadcast_to(np.asarray(limit, dtype=float), (n,)), dtype=float)
+    except (TypeError, ValueError):
+        raise GainError(f"torque limit {limit!r} must be positive, one value or {n} values"
+                        ) from None
     if bound.shape != (n,) or np.any(~(bound > 0)):
         raise GainError(f"torque limit {limit!r} must be positive, one value or {n} values")
     return bound

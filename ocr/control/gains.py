@@ -29,7 +29,10 @@ def as_vector(value, size: int, name: str, *, sign: str | None = None) -> np.nda
     Raises:
         GainError: wrong size, non-finite entries, or the wrong sign.
     """
-    arr = np.asarray(value, dtype=float).reshape(-1)
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise GainError(f"gain {name} = {value!r} is not a number or a list of numbers") from None
     if arr.size == 1:
         arr = np.full(size, arr[0])
     if arr.shape != (size,):
