@@ -39,7 +39,7 @@ _SCHEMA: dict[str, set[str]] = {
     "optimal": OC_KEYS,
     "trajectory": None,  # validated by ocr.sim.trajectories.make_trajectory
     "plant": {"substeps", "mismatch", "friction", "encoder", "joint_limits", "seed", "strict"},
-    "output": {"dir", "plots", "html"},
+    "output": {"dir", "plots"},
     "controllers": None,
 }
 _NESTED = {

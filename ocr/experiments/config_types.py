@@ -34,7 +34,7 @@ TYPES: dict[str, dict[str, str]] = {
     "plant.encoder": {"counts_per_rev": NUMBER, "position_noise": NUMBER,
                       "velocity_noise": NUMBER, "velocity_from_positions": BOOL},
     "plant.joint_limits": {"stiffness": NUMBER, "damping": NUMBER},
-    "output": {"dir": STR, "plots": BOOL, "html": STR},
+    "output": {"dir": STR, "plots": BOOL},
 }
 
 
