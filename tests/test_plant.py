@@ -196,3 +196,30 @@ def test_joint_limit_stops_hold_a_falling_arm():
     assert worst(Plant(model)) < -1.0  # falls through the stop
     held = worst(Plant(model, joint_limits=JointLimits(stiffness=2000.0, damping=20.0)))
     assert -0.5 - np.radians(5.0) < held < -0.45
+
+
+@pytest.mark.parametrize("kwargs", [{"position_noise": -1.0}, {"velocity_noise": float("nan")},
+                                    {"counts_per_rev": -5}])
+def test_bad_encoder_settings_are_refused(kwargs):
+    from ocr.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="encoder"):
+        Encoder(**kwargs)
+
+
+def test_bad_simulate_options_are_refused():
+    from ocr.exceptions import ConfigError
+
+    arm = robot("paper-arm")
+    ctrl = CartesianPID(arm, PIDGains.create(2, 600, 90))
+    kin = TaskKinematics(arm)
+
+    def hold(t):
+        return Target(kin.position(arm.q_home), np.zeros(2))
+
+    with pytest.raises(ConfigError, match="on_divergence"):
+        simulate(Plant(arm.model), ctrl, hold, 0.1, arm.q_home, task_position=kin.position,
+                 on_divergence="ignore")
+    with pytest.raises(ConfigError, match="duration"):
+        simulate(Plant(arm.model), ctrl, hold, float("nan"), arm.q_home,
+                 task_position=kin.position)

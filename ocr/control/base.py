@@ -16,8 +16,8 @@ import numpy as np
 
 from ocr.exceptions import DivergenceError, GainError
 
-__all__ = ["ControlSignals", "Controller", "Target", "check_finite", "check_posture",
-           "torque_bounds"]
+__all__ = ["ControlSignals", "Controller", "Target", "check_finite", "check_gain_sizes",
+           "check_posture", "torque_bounds"]
 
 
 class Target(NamedTuple):
@@ -112,6 +112,13 @@ class Controller(abc.ABC):
         if self._signals is None:
             raise RuntimeError("no control step yet")
         return self._signals
+
+
+def check_gain_sizes(label: str, gains, robot) -> None:
+    """Raise GainError unless ``gains`` (with ``m`` and ``n``) fit the robot's task and joints."""
+    if gains.m != robot.m or gains.n != robot.nv:
+        raise GainError(f"{label} gains are sized for m = {gains.m}, n = {gains.n}; the arm "
+                        f"has m = {robot.m} ({robot.axes}), n = {robot.nv}")
 
 
 def check_posture(q_home: np.ndarray | None, robot, model) -> np.ndarray:

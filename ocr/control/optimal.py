@@ -85,6 +85,7 @@ class OnlineOptimalController(CartesianPID):
         super().__init__(robot, pid, sample_time, torque_limit, model,
                          joint_damping=joint_damping)
         self.propagator = SensitivityPropagator(self.model, scheme, substeps)
+        self._step = optimal.step_scale(self.sample_time)  # per-sample multiplier, (n,)
         self._eye = np.eye(self.n)
         self._small = self.n * self.n <= 64  # where the pure-Python finiteness test is cheaper
 
@@ -156,7 +157,7 @@ class OnlineOptimalController(CartesianPID):
         if free is not None:
             s_z[~free] = 0.0
         if not self.freeze:
-            tau_o = tau_o - g.step_scale(ts) * gradient
+            tau_o = tau_o - self._step * gradient
             if self.clamp_tau_o:
                 bound = self.tau_max
                 tau_o = np.minimum(np.maximum(tau_o, -bound), bound)  # np.clip

@@ -109,6 +109,13 @@ class Encoder:
     velocity_noise: float = 0.0
     velocity_from_positions: bool = False
 
+    def __post_init__(self) -> None:
+        for name in ("counts_per_rev", "position_noise", "velocity_noise"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
+                raise ConfigError(f"encoder {name} = {value!r} must be a number >= 0 "
+                                  "(0: exact)")
+
     @property
     def exact(self) -> bool:
         """Whether measurements equal the true state."""

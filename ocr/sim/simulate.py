@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller, Target
-from ocr.exceptions import DivergenceError
+from ocr.exceptions import ConfigError, DivergenceError
 from ocr.sim.plant import Encoder, Plant
 
 __all__ = ["SimResult", "Trajectory", "simulate"]
@@ -146,6 +146,10 @@ def simulate(
 
     Ctrl-C stops the run and returns what was computed with status ``"interrupted"``.
     """
+    if on_divergence not in ("raise", "stop"):
+        raise ConfigError(f"on_divergence {on_divergence!r} must be 'raise' or 'stop'")
+    if not (duration >= 0 and np.isfinite(duration)):
+        raise ConfigError(f"duration must be a number of seconds >= 0, got {duration!r}")
     dt = controller.sample_time
     steps = int(round(duration / dt)) + 1
     n, m, nq = controller.n, controller.m, plant.model.nq

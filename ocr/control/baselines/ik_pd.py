@@ -21,9 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import Controller, ControlSignals, Target, check_finite, check_posture
+from ocr.control.base import (
+    Controller,
+    ControlSignals,
+    Target,
+    check_finite,
+    check_gain_sizes,
+    check_posture,
+)
 from ocr.control.gains import as_vector
-from ocr.exceptions import GainError
 from ocr.kinematics import TaskKinematics
 from ocr.robots.model import RobotModel
 
@@ -128,9 +134,7 @@ class DifferentialIKPD(Controller):
     def __init__(self, robot: RobotModel, gains: IKPDGains, sample_time: float = 1e-3,
                  torque_limit: float | np.ndarray | None = None, model=None,
                  q_home: np.ndarray | None = None) -> None:
-        if gains.m != robot.m or gains.n != robot.nv:
-            raise GainError(f"IK+PD gains are sized for m = {gains.m}, n = {gains.n}; the arm "
-                            f"has m = {robot.m} ({robot.axes}), n = {robot.nv}")
+        check_gain_sizes("IK+PD", gains, robot)
         self._setup(robot, sample_time, torque_limit, model)
         self.gains = gains
         self._ref_kin = TaskKinematics(robot, self.model)  # its own data, for q_r

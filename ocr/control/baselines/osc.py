@@ -21,9 +21,16 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import Controller, ControlSignals, Target, check_finite, check_posture
+from ocr.control.base import (
+    Controller,
+    ControlSignals,
+    Target,
+    check_finite,
+    check_gain_sizes,
+    check_posture,
+)
 from ocr.control.gains import as_vector
-from ocr.exceptions import GainError, RobotError
+from ocr.exceptions import RobotError
 from ocr.robots.model import RobotModel
 
 __all__ = ["OSCGains", "OperationalSpaceController", "regularised_task_inertia"]
@@ -113,9 +120,7 @@ class OperationalSpaceController(Controller):
     def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = 1e-3,
                  torque_limit: float | np.ndarray | None = None, model=None,
                  q_home: np.ndarray | None = None) -> None:
-        if gains.m != robot.m or gains.n != robot.nv:
-            raise GainError(f"OSC gains are sized for m = {gains.m}, n = {gains.n}; the arm "
-                            f"has m = {robot.m} ({robot.axes}), n = {robot.nv}")
+        check_gain_sizes("OSC", gains, robot)
         self._setup(robot, sample_time, torque_limit, model)
         self.gains = gains
         self.data = self.model.createData()
