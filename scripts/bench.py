@@ -223,16 +223,14 @@ def sensitivity_schemes(robot: RobotModel, rec: dict, samples: int, repeats: int
 def real_time_factors(duration: float, repeats: int) -> dict:
     """Real-time factors of the paper's experiment and of Panda on a circle (PID + OC): the
     best of ``repeats`` runs of each (each run's own ``wall_time``, set-up excluded)."""
-    from ocr.cli import build_parser
-    from ocr.cli.experiment_commands import default_config_for_robot, paper_config
+    from ocr.experiments.presets import default_config, paper_config
     from ocr.experiments.runner import run_experiment
 
-    args = build_parser().parse_args(["run", "panda", "--controller", "pid+oc", "--trajectory",
-                                      "circle", "--duration", str(duration), "--quiet"])
-    panda_config = default_config_for_robot(args)
+    panda_config = default_config("panda", controllers=["pid+oc"], trajectory="circle",
+                                  duration=duration)
     walls: dict[str, list[float]] = {}
     out: dict = {"duration": duration, "repeats": repeats,
-                 "panda_substeps": int(panda_config.plant.get("substeps", 4))}
+                 "panda_substeps": int(panda_config.plant["substeps"])}
     for _ in range(repeats):
         start = time.perf_counter()
         paper = run_experiment(paper_config(), duration=duration)

@@ -13,8 +13,8 @@ import argparse
 import re
 from concurrent.futures import ProcessPoolExecutor
 
-from ocr.cli.experiment_commands import paper_config
 from ocr.experiments.config import parse_config
+from ocr.experiments.presets import paper_config
 from ocr.experiments.runner import run_experiment
 
 # (label, {regex on a line of paper.toml: replacement line})

@@ -10,12 +10,12 @@ from conftest import robot
 
 from ocr.control import CartesianPID, OnlineOptimalController, OptimalGains, PIDGains, Target
 from ocr.control.baselines import (
-    CONTROLLERS,
     DifferentialIKPD,
     IKPDGains,
     OperationalSpaceController,
     OSCGains,
 )
+from ocr.control.registry import CONTROLLERS, BuildContext
 from ocr.exceptions import GainError
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, simulate
@@ -66,9 +66,9 @@ def make_controller(kind: str, arm):
                                            OptimalGains.create(m, n, 1.0, 5.0, 0.3))
         return OnlineOptimalController(arm, PIDGains.create(m, 600.0, 90.0),
                                        OptimalGains.create(m, n, 17.0, 17.0, 30.0))
-    if kind == "ik+pd":
-        return DifferentialIKPD(arm, IKPDGains.from_bandwidth(arm, bandwidth=30.0))
-    return OperationalSpaceController(arm, OSCGains.from_bandwidth(arm, bandwidth=20.0))
+    if kind == "ik+pd":  # the baselines with the defaults users run (the registry's)
+        return DifferentialIKPD(arm, IKPDGains.from_bandwidth(arm))
+    return OperationalSpaceController(arm, OSCGains.from_bandwidth(arm))
 
 
 def run(arm, controller, duration, target, q0=None):
@@ -102,7 +102,34 @@ def test_tracks_a_small_circle(kind, name):
 def test_registry_names_match_the_controllers():
     arm = robot("paper-arm")
     assert {make_controller(kind, arm).name for kind in CONTROLLERS} == set(CONTROLLERS)
-    assert all(isinstance(text, str) and text for text in CONTROLLERS.values())
+    assert all(isinstance(c.description, str) and c.description for c in CONTROLLERS.values())
+
+
+@pytest.mark.parametrize("kind", sorted(CONTROLLERS))
+def test_registry_builds_each_type_with_its_defaults_and_records_them(kind):
+    """The registry's build equals the hand-built baseline with the same defaults, and its
+    effective table re-builds the same controller (every key has a value)."""
+    arm = robot("planar-3dof")
+    ctype = CONTROLLERS[kind]
+    table = ctype.effective(arm, {})
+    assert set(table) >= {k.name for k in ctype.keys if k.default is not None}
+    built = ctype.build(arm, {"name": "mine"}, BuildContext(sample_time=2e-3))
+    again = ctype.build(arm, table, BuildContext(sample_time=2e-3))
+    assert built.name == "mine" and again.name == kind and built.sample_time == 2e-3
+    for attr in ("gains", "optimal", "joint_damping"):
+        if hasattr(built, attr):
+            a, b = getattr(built, attr), getattr(again, attr)
+            for field in getattr(a, "__dataclass_fields__", {None: None}):
+                x = a if field is None else getattr(a, field)
+                y = b if field is None else getattr(b, field)
+                np.testing.assert_array_equal(x, y)
+
+
+def test_registry_refuses_a_key_of_another_type():
+    from ocr.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="ik_gain.*did you mean|takes no key 'ik_gain'"):
+        CONTROLLERS["pid"].build(robot("paper-arm"), {"ik_gain": 3.0})
 
 
 @pytest.mark.parametrize(

@@ -149,7 +149,7 @@ def test_run_raw_urdf_and_config_file(tmp_path, capsys):
 
 
 def test_run_config_with_unknown_key_is_refused(tmp_path, capsys):
-    from ocr.cli.experiment_commands import paper_config
+    from ocr.experiments.presets import paper_config
 
     bad = paper_config().text.replace("sample_time = 0.001", "sample_tim = 0.001")
     path = tmp_path / "bad.toml"

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ocr.cli.experiment_commands import paper_config
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import load_config, parse_config
+from ocr.experiments.presets import paper_config
 from ocr.experiments.runner import build_robot, initial_configuration
 
 MINIMAL = """

@@ -17,9 +17,9 @@ import pytest
 from conftest import REPO, paper_circle_run, robot
 
 from ocr.cli import main
+from ocr.cli.viz_args import add_viz_arguments, visualize_from_args
 from ocr.exceptions import ResultsError, VisualizationError
 from ocr.kinematics import TaskKinematics
-from ocr.viz import add_viz_arguments, visualize_from_args
 from ocr.viz.live import serve
 from ocr.viz.recording import RecordingWindow, build_html, write_html
 from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world

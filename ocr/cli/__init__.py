@@ -19,7 +19,13 @@ __all__ = ["build_parser", "main"]
 def build_parser() -> argparse.ArgumentParser:
     """The ``ocr`` argument parser with every subcommand registered."""
     from ocr import __version__
-    from ocr.cli import robot_commands
+    from ocr.cli import (
+        controller_commands,
+        experiment_commands,
+        robot_commands,
+        study_commands,
+        viz_commands,
+    )
 
     parser = argparse.ArgumentParser(
         prog="ocr",
@@ -29,14 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"ocr {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    robot_commands.register(sub)
-    for module_name in ("experiment_commands", "viz_commands", "study_commands"):
-        try:
-            module = __import__(f"ocr.cli.{module_name}", fromlist=["register"])
-        except ModuleNotFoundError as exc:  # a subcommand module not yet present
-            if exc.name != f"ocr.cli.{module_name}":
-                raise
-            continue
+    for module in (robot_commands, controller_commands, experiment_commands, viz_commands,
+                   study_commands):
         module.register(sub)
     return parser
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 from ocr.exceptions import RobotError
-from ocr.robots import RobotModel, load_robot
+from ocr.robots import RobotModel, RobotRef
 
-__all__ = ["add_robot_arguments", "parse_floats", "parse_lock", "robot_from_args"]
+__all__ = ["add_robot_arguments", "parse_floats", "parse_lock", "positive_int", "robot_from_args",
+           "robot_ref_from_args"]
 
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,7 +26,11 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_lock(text: str | None) -> dict[str, float] | None:
-    """Parse ``--lock`` text into a joint-to-value mapping (None keeps the robot's default)."""
+    """Parse ``--lock`` text into a joint-to-value mapping (None keeps the robot's default).
+
+    Raises:
+        RobotError: a value that is not a finite number.
+    """
     if text is None:
         return None
     if text.strip().lower() in ("", "none"):
@@ -35,7 +41,9 @@ def parse_lock(text: str | None) -> dict[str, float] | None:
         try:
             locks[name] = float(value) if value else 0.0
         except ValueError:
-            raise RobotError(f"--lock {item!r}: {value!r} is not a number; "
+            locks[name] = math.nan
+        if not math.isfinite(locks[name]):
+            raise RobotError(f"--lock {item!r}: {value!r} is not a finite number; "
                              "write JOINT=VALUE, e.g. --lock finger=0.01") from None
     return locks
 
@@ -46,13 +54,29 @@ def parse_floats(text: str, what: str, count: int) -> list[float]:
         values = [float(t) for t in text.replace(",", " ").split()]
     except ValueError:
         values = []
-    if len(values) != count:
-        raise RobotError(f"{what} {text!r} needs {count} numbers separated by commas")
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise RobotError(f"{what} {text!r} needs {count} numbers separated by commas (finite)")
     return values
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number")
+    return value
+
+
+def robot_ref_from_args(args: argparse.Namespace) -> RobotRef:
+    """The robot the arguments name (ROBOT, --frame, --axes, --lock, --gravity)."""
+    gravity = parse_floats(args.gravity, "--gravity", 3) if args.gravity else None
+    return RobotRef.create(args.robot, frame=args.frame, axes=args.axes,
+                           lock=parse_lock(args.lock), gravity=gravity)
 
 
 def robot_from_args(args: argparse.Namespace) -> RobotModel:
     """Load the robot the arguments name."""
-    gravity = parse_floats(args.gravity, "--gravity", 3) if args.gravity else None
-    return load_robot(args.robot, frame=args.frame, axes=args.axes, lock=parse_lock(args.lock),
-                      gravity=gravity)
+    return robot_ref_from_args(args).load()

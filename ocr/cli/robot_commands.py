@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ocr.cli.common import add_robot_arguments, robot_from_args
+from ocr.cli.common import add_robot_arguments, positive_int, robot_from_args
 from ocr.robots import ROBOTS
 from ocr.tables import format_table
 
@@ -24,22 +24,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("verify", help="check a URDF and every analytical derivative against "
                        "finite differences (run this first on your own arm)")
     add_robot_arguments(p)
-    p.add_argument("--samples", type=_positive_int, default=5,
+    p.add_argument("--samples", type=positive_int, default=5,
                    help="random states per check (default 5)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-closed-loop", action="store_true",
                    help="skip the closed-loop sensitivity check (the slow one)")
     p.set_defaults(func=cmd_verify)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number")
-    return value
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
@@ -94,12 +84,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if second is not None:
         checks.append(second)
     if not args.no_closed_loop:
-        try:
-            from ocr.sim.sensitivity_check import verify_closed_loop
-        except ModuleNotFoundError:
-            pass
-        else:
-            checks += verify_closed_loop(robot, seed=args.seed)
+        from ocr.sim.sensitivity_check import verify_closed_loop
+
+        checks += verify_closed_loop(robot, seed=args.seed)
     rows = [(c.quantity, f"{c.abs_error:.2e}", f"{c.rel_error:.2e}", f"{c.tolerance:.0e}",
              "ok" if c.ok else "FAIL") for c in checks]
     print(format_table(("quantity", "max abs error", "max rel error", "tolerance", ""), rows))

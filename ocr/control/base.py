@@ -10,11 +10,15 @@ explicit inverse-kinematics baseline.
 from __future__ import annotations
 
 import abc
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 from ocr.exceptions import DivergenceError, GainError
+
+if TYPE_CHECKING:
+    from ocr.robots.model import RobotModel
 
 __all__ = ["ControlSignals", "Controller", "Target", "check_finite", "check_gain_sizes",
            "check_posture", "torque_bounds"]
@@ -67,16 +71,33 @@ class Controller(abc.ABC):
     n: int
     m: int
     name: str = "controller"
+    """Default name of the controller's type; an instance may be given another."""
     _signals: ControlSignals | None = None
 
-    def _setup(self, robot, sample_time: float, torque_limit, model) -> None:
-        """Common construction: validate the period, keep the task kinematics on the
-        controller's own model (default ``robot.model``) and the per-joint torque bound."""
+    def __init__(self, robot: RobotModel, sample_time: float = 1e-3,
+                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
+                 name: str | None = None) -> None:
+        """Validate the period, keep the task kinematics on the controller's own model
+        (default ``robot.model``) and the per-joint torque bound.
+
+        Args:
+            robot: The arm and its task.
+            sample_time: Control period T_s [s].
+            torque_limit: Per-joint bound [N m] (scalar or (n,)); default the model's effort
+                limits.
+            model: The controller's own Pinocchio model (default ``robot.model``).
+            name: Name in logs and tables (default the type's :attr:`name`).
+
+        Raises:
+            GainError: the period is not a positive number or the bound is invalid.
+        """
         from ocr.kinematics import TaskKinematics
 
         if not (sample_time > 0 and np.isfinite(sample_time)):
             raise GainError(f"sample_time must be a positive number of seconds, "
                             f"got {sample_time!r}")
+        if name is not None:
+            self.name = str(name)
         self.robot = robot
         self.sample_time = float(sample_time)
         self.n, self.m = robot.nv, robot.m

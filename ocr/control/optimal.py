@@ -22,8 +22,6 @@ above, so the results are bit for bit those of the direct implementation.
 
 from __future__ import annotations
 
-from math import isfinite
-
 import numpy as np
 
 from ocr.control.base import ControlSignals, Target, check_finite
@@ -31,6 +29,7 @@ from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.pid import CartesianPID
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.exceptions import DivergenceError, GainError
+from ocr.numerics import all_finite
 from ocr.robots.model import RobotModel
 
 __all__ = ["SENSITIVITY_MODELS", "OnlineOptimalController"]
@@ -60,6 +59,7 @@ class OnlineOptimalController(CartesianPID):
         clamp_tau_o: Keep each τ_o within the joint's torque bound (the part beyond it could
             never be applied, and would wind up while the joint saturates). The paper's τ_o
             stays far inside its 3.5 N m bound, so this does not change its experiment.
+        name: Name in logs and tables (default ``"pid+oc"``).
     """
 
     name = "pid+oc"
@@ -68,7 +68,8 @@ class OnlineOptimalController(CartesianPID):
                  sample_time: float = 1e-3, torque_limit=None, model=None,
                  sensitivity: str = "closed-loop", scheme: str = "rk4", substeps: int = 1,
                  freeze: bool = False, tau_o0: np.ndarray | None = None,
-                 max_tau_o: float = 1e4, clamp_tau_o: bool = True, joint_damping=0.0) -> None:
+                 max_tau_o: float = 1e4, clamp_tau_o: bool = True,
+                 joint_damping: float | np.ndarray = 0.0, name: str | None = None) -> None:
         if optimal.k_o.shape != (robot.m,) or optimal.gamma.shape != (robot.nv,):
             raise GainError(f"optimal gains are sized for m = {optimal.k_o.size}, "
                             f"n = {optimal.gamma.size}; the arm has m = {robot.m}, "
@@ -83,11 +84,10 @@ class OnlineOptimalController(CartesianPID):
         self.clamp_tau_o = clamp_tau_o
         self._tau_o0 = None if tau_o0 is None else np.asarray(tau_o0, dtype=float).copy()
         super().__init__(robot, pid, sample_time, torque_limit, model,
-                         joint_damping=joint_damping)
+                         joint_damping=joint_damping, name=name)
         self.propagator = SensitivityPropagator(self.model, scheme, substeps)
         self._step = optimal.step_scale(self.sample_time)  # per-sample multiplier, (n,)
         self._eye = np.eye(self.n)
-        self._small = self.n * self.n <= 64  # where the pure-Python finiteness test is cheaper
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         super().reset(q, v)
@@ -105,23 +105,12 @@ class OnlineOptimalController(CartesianPID):
         """Current optimal torque τ_o [N m], of shape (n,)."""
         return self._tau_o
 
-    def _all_finite(self, tau, tau_o, s_q, s_v) -> bool:
-        """Whether every entry is finite, as one cheap test: a float sum is finite only then
-        (it may also overflow: :func:`check_finite` then decides). Pure Python floats raise no
-        floating-point warnings; for large arms numpy's test is the cheaper one."""
-        if self._small:
-            return isfinite(sum(tau.tolist()) + sum(tau_o.tolist()) + sum(s_q.ravel().tolist())
-                            + sum(s_v.ravel().tolist()))
-        isfin = np.isfinite
-        return bool(isfin(tau).all() and isfin(tau_o).all() and isfin(s_q).all()
-                    and isfin(s_v).all())
-
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
         state = self.kin.compute(q, v)
         e, edot, force, tau_pid = self._law(q, v, target, state.x, state.xdot, state.J)
         tau_o, s_q, s_v, s_z = self._tau_o, self.s_q, self.s_v, self.s_z
         tau, saturated = self._saturate(tau_pid + tau_o)
-        if not self._all_finite(tau, tau_o, s_q, s_v):
+        if not all_finite(tau, tau_o, s_q, s_v):
             check_finite(t, tau=tau, tau_o=tau_o, S_q=s_q, S_v=s_v)
         self.sample_sensitivities = (s_q, s_v, s_z)
 

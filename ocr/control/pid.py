@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from math import isfinite
-
 import numpy as np
 import pinocchio as pin
 
@@ -11,6 +9,7 @@ from ocr.control.base import Controller, ControlSignals, Target, check_finite
 from ocr.control.gains import PIDGains, as_vector
 from ocr.exceptions import GainError
 from ocr.kinematics import TaskState
+from ocr.numerics import all_finite
 from ocr.robots.model import RobotModel
 
 __all__ = ["CartesianPID"]
@@ -26,29 +25,33 @@ class CartesianPID(Controller):
         torque_limit: Per-joint bound [N m] (scalar or (n,)); default the model's effort limits.
         model: The controller's own Pinocchio model (default ``robot.model``), which may differ
             from the simulated plant's.
-        gravity_compensation: Add the model's g(q) to the torque (a baseline, not the paper's).
+        gravity_compensation: Add the model's g(q) to the torque (a baseline, not the paper's);
+            the default name is then ``"pid+g"``.
         joint_damping: Joint viscous damping ``-B q̇`` added to the feedback [N m s/rad],
             scalar or (n,), default 0 as in the paper. On arms with more joints than task axes
             the Cartesian PID leaves the null space undamped; a little damping keeps the
             self-motion bounded without any joint reference.
+        name: Name in logs and tables (default ``"pid"``, or ``"pid+g"`` with gravity
+            compensation).
     """
 
     name = "pid"
 
     def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = 1e-3,
                  torque_limit: float | np.ndarray | None = None, model=None,
-                 gravity_compensation: bool = False, joint_damping=0.0) -> None:
+                 gravity_compensation: bool = False, joint_damping: float | np.ndarray = 0.0,
+                 name: str | None = None) -> None:
         if gains.m != robot.m:
             raise GainError(f"PID gains are for {gains.m} axes but the task has {robot.m} "
                             f"({robot.axes})")
-        self._setup(robot, sample_time, torque_limit, model)
+        if name is None and gravity_compensation:
+            name = "pid+g"
+        super().__init__(robot, sample_time, torque_limit, model, name)
         self.gains = gains
         self.gravity_compensation = gravity_compensation
         self.joint_damping = as_vector(joint_damping, robot.nv, "joint_damping",
                                        sign="nonnegative")
         self._damped = bool(np.any(self.joint_damping))
-        if gravity_compensation:
-            self.name = "pid+g"
         self.reset()
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
@@ -89,7 +92,7 @@ class CartesianPID(Controller):
         x, xdot, J = self.kin.first_order(q, v)  # the PID needs no Hessian
         e, edot, force, tau_task = self._law(q, v, target, x, xdot, J)
         tau, saturated = self._saturate(tau_task)
-        if not isfinite(sum(tau.tolist())):  # a finite sum has finite entries (or it overflowed)
+        if not all_finite(tau):
             check_finite(t, tau=tau)
         self._signals = ControlSignals(x, e, edot, force, tau_task, self._tau_o, tau,
                                        saturated, 0.0)

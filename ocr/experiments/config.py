@@ -8,56 +8,21 @@ default.
 
 from __future__ import annotations
 
-import difflib
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ocr.control.registry import CONTROLLERS, controller_type
 from ocr.exceptions import ConfigError
-from ocr.experiments.config_types import check_types
+from ocr.experiments.schema import check_document, check_table, controller_keys, default
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["CONTROLLER_KEYS", "ExperimentConfig", "load_config", "parse_config"]
-
-PID_KEYS = {"kp", "kd", "ki", "integral_limit", "joint_damping"}
-OC_KEYS = {"k_o", "alpha", "gamma", "gamma_units", "sensitivity", "scheme", "substeps",
-           "clamp_tau_o"}
-BASELINE_KEYS = {"ik_gain", "damping", "joint_kp", "joint_kd", "null_gain", "null_kp",
-                 "null_kd", "regularization"}
-CONTROLLER_KEYS = {"name", "type"} | PID_KEYS | OC_KEYS | BASELINE_KEYS
-PID_TYPES = ("pid", "pid+g", "pid+oc")  # the controllers that take the shared [pid] gains
-_SCHEMA: dict[str, set[str]] = {
-    "experiment": {"name", "description", "duration"},
-    "robot": {"name", "path", "frame", "axes", "lock", "q0", "q0_deg", "gravity"},
-    "control": {"sample_time", "torque_limit"},
-    "pid": PID_KEYS,
-    "optimal": OC_KEYS,
-    "trajectory": None,  # validated by ocr.sim.trajectories.make_trajectory
-    "plant": {"substeps", "mismatch", "friction", "encoder", "joint_limits", "seed", "strict"},
-    "output": {"dir", "plots"},
-    "controllers": None,
-}
-_NESTED = {
-    ("plant", "mismatch"): {"mass", "inertia", "com", "seed", "distribution"},
-    ("plant", "friction"): {"viscous", "coulomb", "v_eps"},
-    ("plant", "joint_limits"): {"stiffness", "damping"},
-    ("plant", "encoder"): {"counts_per_rev", "position_noise", "velocity_noise",
-                           "velocity_from_positions"},
-}
-
-
-def _check_keys(table: dict, allowed: set[str], where: str, source: str) -> None:
-    for key in table:
-        if key not in allowed:
-            close = difflib.get_close_matches(key, sorted(allowed), n=1, cutoff=0.5)
-            hint = f"did you mean {close[0]!r}?" if close else \
-                f"valid keys: {', '.join(sorted(allowed))}"
-            raise ConfigError(f"{source}: unknown key {key!r} in [{where}]; {hint}")
+__all__ = ["ExperimentConfig", "load_config", "parse_config", "tomllib"]
 
 
 @dataclass(frozen=True)
@@ -111,21 +76,7 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
-    _check_keys(data, set(_SCHEMA), "top level", source)
-    for table, allowed in _SCHEMA.items():
-        value = data.get(table, {})
-        if table == "controllers":
-            continue
-        if not isinstance(value, dict):
-            raise ConfigError(f"{source}: [{table}] must be a table")
-        if allowed is not None:
-            _check_keys(value, allowed, table, source)
-    for (table, key), allowed in _NESTED.items():
-        sub = data.get(table, {}).get(key, {})
-        if not isinstance(sub, dict):
-            raise ConfigError(f"{source}: {table}.{key} must be a table")
-        _check_keys(sub, allowed, f"{table}.{key}", source)
-    check_types(data, source)
+    check_document(data, source)
 
     robot = dict(data.get("robot", {}))
     if not robot.get("name") and not robot.get("path"):
@@ -139,11 +90,17 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
     merged = []
     names = set()
     for i, ctrl in enumerate(controllers):
-        _check_keys(ctrl, CONTROLLER_KEYS, f"controllers #{i + 1}", source)
+        where = f"controllers #{i + 1}"
         kind = ctrl.get("type", "pid+oc")
-        entry = dict(data.get("pid", {})) if kind in PID_TYPES else {}
-        if kind == "pid+oc":
-            entry |= data.get("optimal", {})
+        if kind not in CONTROLLERS:
+            try:
+                controller_type(kind)
+            except ConfigError as exc:
+                raise ConfigError(f"{source}: [{where}] {exc}") from None
+        check_table(ctrl, controller_keys(kind), where, source)
+        entry: dict[str, Any] = {}
+        for table in CONTROLLERS[kind].shared_tables:
+            entry |= data.get(table, {})
         entry |= ctrl
         entry["type"] = kind
         entry.setdefault("name", kind)
@@ -154,7 +111,7 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
         merged.append(entry)
 
     experiment = data.get("experiment", {})
-    duration = experiment.get("duration", 10.0)
+    duration = experiment.get("duration", default("experiment.duration"))
     if not isinstance(duration, (int, float)) or not duration > 0:
         raise ConfigError(f"{source}: experiment.duration must be a positive number of seconds")
     return ExperimentConfig(

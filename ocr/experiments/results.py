@@ -31,10 +31,11 @@ import numpy as np
 
 from ocr.exceptions import ResultsError
 from ocr.experiments.summary import summarize
+from ocr.robots import RobotRef, is_urdf_path
 from ocr.sim.simulate import SimResult
 
-__all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "safe_names",
-           "write_results"]
+__all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "robot_ref_of",
+           "safe_names", "write_results"]
 
 FORMAT = 1
 """Version of the results-folder layout, stored in ``summary.json``."""
@@ -312,3 +313,29 @@ def read_results(out_dir: str | os.PathLike) -> dict[str, SimResult]:
                                "folder is corrupt: rerun the experiment")
         results[name] = res
     return results
+
+
+def robot_ref_of(meta: dict, results_dir: Path | None = None) -> RobotRef:
+    """The robot a saved run used, from its ``meta``: the ``[robot]`` table the runner stores
+    (older folders: a name or path with ``frame``, ``axes``, ``lock`` and ``locked``). A relative
+    path that does not exist is also looked up in ``results_dir``.
+
+    Raises:
+        ResultsError: the metadata names no robot.
+    """
+    table = meta.get("robot")
+    if isinstance(table, str) and table:  # results written before the [robot] table was stored
+        lock = meta.get("lock")
+        if not lock:
+            lock = None if meta.get("locked", True) else {}
+        key = "path" if is_urdf_path(table) else "name"
+        table = {key: table, "frame": meta.get("frame"), "axes": meta.get("axes"), "lock": lock}
+    if not isinstance(table, dict) or not (table.get("name") or table.get("path")):
+        raise ResultsError("the run's metadata names no robot; replay needs results written by "
+                           "`ocr run` (meta key 'robot')")
+    table = {k: v for k, v in table.items() if v is not None}
+    path = table.get("path")
+    if path and results_dir is not None and not Path(path).is_absolute():
+        if not Path(path).exists() and (Path(results_dir) / path).exists():
+            table["path"] = str(Path(results_dir) / path)
+    return RobotRef.from_table(table)

@@ -5,16 +5,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from ocr.exceptions import ConfigError
+from ocr import __version__
+from ocr.control.registry import BuildContext, controller_type
+from ocr.exceptions import ConfigError, GainError
 from ocr.experiments.config import ExperimentConfig
-from ocr.experiments.factory import make_controller, make_encoder, make_plant
+from ocr.experiments.factory import make_encoder, make_plant
+from ocr.experiments.schema import SCHEMA, default
 from ocr.experiments.summary import summarize
+from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
-from ocr.robots import RobotModel, load_robot
+from ocr.robots import RobotModel, RobotRef
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
 from ocr.sim.trajectory_spec import make_trajectory
@@ -33,6 +38,7 @@ class ExperimentRun:
         q0: Initial configuration, of shape (nq,).
         results: Time series per controller name.
         summaries: :func:`~ocr.experiments.summary.summarize` per controller name.
+        effective: The TOML of what ran, every default filled in (:func:`effective_config`).
     """
 
     config: ExperimentConfig
@@ -40,6 +46,7 @@ class ExperimentRun:
     q0: np.ndarray
     results: dict[str, SimResult]
     summaries: dict[str, dict]
+    effective: str = ""
 
     @property
     def interrupted(self) -> bool:
@@ -49,11 +56,7 @@ class ExperimentRun:
 
 def build_robot(config: ExperimentConfig) -> RobotModel:
     """The ``[robot]`` table as a :class:`RobotModel`."""
-    table = config.robot
-    lock = table.get("lock")
-    return load_robot(config.robot_ref, frame=table.get("frame"), axes=table.get("axes"),
-                      lock=dict(lock) if isinstance(lock, dict) else lock,
-                      gravity=table.get("gravity"))
+    return RobotRef.from_table(config.robot).load()
 
 
 def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
@@ -96,57 +99,80 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     duration = config.duration if duration is None else float(duration)
     if not (duration > 0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}")
+    plant_table = config.plant
     ensure_reachable(robot, trajectory, duration,
-                     strict=bool(config.plant.get("strict", False) if strict is None else strict))
+                     strict=bool(plant_table.get("strict", default("plant.strict"))
+                                 if strict is None else strict))
     control = config.control
-    sample_time = float(control.get("sample_time", 1e-3))
-    encoder = make_encoder(config.plant)
+    sample_time = float(control.get("sample_time", default("control.sample_time")))
+    context = BuildContext(sample_time, control.get("torque_limit"))
+    encoder = make_encoder(plant_table)
+    seed = int(plant_table.get("seed", default("plant.seed")))
     results: dict[str, SimResult] = {}
+    controllers: list[dict] = []
     for spec in config.controllers:
-        plant = make_plant(robot, config.plant)
-        ctrl = make_controller(robot, spec, sample_time=sample_time,
-                               torque_limit=control.get("torque_limit"))
+        plant = make_plant(robot, plant_table)
+        ctype = controller_type(spec["type"])
+        try:
+            table = {"name": spec["name"], "type": spec["type"],
+                     **ctype.effective(robot, spec)}
+            ctrl = ctype.build(robot, table, context)
+        except (GainError, ConfigError) as exc:
+            raise ConfigError(f"{config.source}: controller {spec['name']!r} ([[controllers]] "
+                              f"or the shared [{'], ['.join(ctype.shared_tables) or 'pid'}]): "
+                              f"{exc}") from None
+        controllers.append(table)
         plant_kin = TaskKinematics(robot, plant.model)
         bar = _progress_bar(ctrl.name, duration, sample_time) if progress else None
         try:
             res = simulate(plant, ctrl, trajectory, duration, q0, task_position=plant_kin.position,
-                           encoder=encoder, seed=int(config.plant.get("seed", 0)),
-                           on_divergence=on_divergence,
+                           encoder=encoder, seed=seed, on_divergence=on_divergence,
                            progress=None if bar is None else bar.update_to)
         finally:
             if bar is not None:
                 bar.close()
-        res.meta.update(_meta(config, robot, q0, spec, sample_time))
+        res.meta.update(_meta(config, robot, q0, table, sample_time))
         results[ctrl.name] = res
         if res.status == "interrupted":
             break
     summaries = {name: summarize(res, robot.axes) for name, res in results.items()}
-    return ExperimentRun(config, robot, q0, results, summaries)
+    effective = effective_config(config, robot, controllers, duration)
+    return ExperimentRun(config, robot, q0, results, summaries, effective)
 
 
-def _meta(config: ExperimentConfig, robot: RobotModel, q0, spec, sample_time) -> dict:
+def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: list[dict],
+                     duration: float) -> str:
+    """The TOML of what ran: every table with the schema's defaults filled in, the robot with
+    the frame, axes and locks it used, each controller with its complete gains."""
+    data: dict[str, Any] = {}
+    for table in ("experiment", "control", "plant", "output"):
+        given = {"experiment": {"name": config.name, "duration": duration},
+                 "control": config.control, "plant": config.plant,
+                 "output": config.output}[table]
+        filled = {k.name: k.default for k in SCHEMA[table]
+                  if k.default is not None and k.kind != "a table"}
+        filled.update(given)
+        data[table] = filled
+    data["robot"] = {**RobotRef.from_table(config.robot).resolved(robot).to_table(),
+                     **{k: v for k, v in config.robot.items() if k in ("q0", "q0_deg")}}
+    data["trajectory"] = config.trajectory
+    data["controllers"] = controllers
+    header = (f"# What ran: {config.source}, with every default filled in (ocr "
+              f"{__version__}).\n# `ocr run` accepts this file as it is.\n\n")
+    return header + dumps_toml({k: data[k] for k in ("experiment", "robot", "control",
+                                                     "trajectory", "plant", "output",
+                                                     "controllers")})
+
+
+def _meta(config: ExperimentConfig, robot: RobotModel, q0, table: dict, sample_time) -> dict:
     return {
-        "experiment": config.name, "robot": config.robot_ref, "frame": robot.frame,
-        "axes": robot.axes, "lock": _applied_locks(config),
-        "locked": list(robot.locked), "q0": np.asarray(q0).tolist(),
+        "experiment": config.name,
+        "robot": RobotRef.from_table(config.robot).resolved(robot).to_table(),
+        "q0": np.asarray(q0).tolist(),
         "controller": {k: (np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray))
-                           else v) for k, v in spec.items()},
+                           else v) for k, v in table.items()},
         "sample_time": sample_time, "torque_limit": config.control.get("torque_limit"),
     }
-
-
-def _applied_locks(config: ExperimentConfig) -> dict[str, float]:
-    """The locks the robot was loaded with: the configuration's, else the built-in's."""
-    lock = config.robot.get("lock")
-    if lock is not None:
-        return {str(k): float(v) for k, v in dict(lock).items()} if isinstance(lock, dict) \
-            else dict.fromkeys(map(str, lock), 0.0)
-    if config.robot.get("path"):
-        return {}
-    from ocr.robots.registry import ROBOTS
-
-    spec = ROBOTS.get(str(config.robot.get("name")))
-    return dict(spec.lock) if spec else {}
 
 
 def _progress_bar(name: str, duration: float, sample_time: float):
@@ -171,7 +197,8 @@ def save_experiment(run: ExperimentRun, out_dir: str | Path, *, overwrite: bool 
     if plots:
         extra = _figures(run)
     return write_results(out_dir, run.results, axes=run.robot.axes,
-                         joint_names=run.robot.joint_names, config_text=run.config.text,
+                         joint_names=run.robot.joint_names,
+                         config_text=run.effective or run.config.text,
                          extra_files=extra, overwrite=overwrite)
 
 

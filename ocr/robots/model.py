@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.exceptions import AxesError, FrameError, RobotError, URDFError
-from ocr.robots.registry import ROBOTS, RobotSpec, get_spec, resolve_urdf_path
+from ocr.robots.registry import RobotSpec, get_spec, is_urdf_path, resolve_urdf_path
 from ocr.robots.urdf_check import check_urdf_file, check_urdf_text
 from ocr.robots.urdf_edit import absolute_mesh_paths, lock_joints, package_dirs_for
 
@@ -88,6 +88,12 @@ class RobotModel:
     def random_configuration(self, rng: np.random.Generator, spread: float = 1.0) -> np.ndarray:
         """A random configuration near home: ``q_home ⊕ u``, ``u`` uniform in ±spread [rad]."""
         return self.integrate(self.q_home, rng.uniform(-spread, spread, self.nv))
+
+    def mass_matrix(self, q: np.ndarray | None = None) -> np.ndarray:
+        """Joint-space inertia M(q) [kg m^2 or kg], symmetric, of shape (nv, nv); q defaults
+        to home. (``pinocchio.crba`` fills only the upper triangle.)"""
+        upper = pin.crba(self.model, self.model.createData(), self.q_home if q is None else q)
+        return np.triu(upper) + np.triu(upper, 1).T
 
     def with_model(self, model: pin.Model) -> RobotModel:
         """The same robot and task with another Pinocchio model (e.g. perturbed inertias)."""
@@ -208,9 +214,7 @@ def load_robot(
     """
     spec: RobotSpec | None = None
     text = str(robot)
-    is_path = isinstance(robot, Path) or text.endswith((".urdf", ".xml")) or "/" in text
-    if not is_path and text not in ROBOTS and Path(text).is_file():
-        is_path = True
+    is_path = is_urdf_path(robot)
     path: Path | None
     if is_path:
         path = Path(text).expanduser()

@@ -19,7 +19,7 @@ from pathlib import Path
 from ocr.exceptions import UnknownRobotError
 
 __all__ = ["GENERATED", "ROBOTS", "RobotSpec", "bundled_robots_dir", "get_spec",
-           "resolve_urdf_path"]
+           "is_urdf_path", "resolve_urdf_path"]
 
 _DEG = math.pi / 180.0
 
@@ -138,6 +138,16 @@ def get_spec(name: str) -> RobotSpec:
         raise UnknownRobotError(
             f"unknown robot {name!r}: not a built-in name nor an existing URDF file; {hint}"
         ) from None
+
+
+def is_urdf_path(ref: str | Path) -> bool:
+    """Whether a robot reference names a file rather than a built-in robot: a
+    :class:`~pathlib.Path`, a name ending in ``.urdf`` or ``.xml``, a name with a ``/``, or a
+    name that is not a built-in but an existing file."""
+    text = str(ref)
+    if isinstance(ref, Path) or text.endswith((".urdf", ".xml")) or "/" in text:
+        return True
+    return text not in ROBOTS and Path(text).is_file()
 
 
 def bundled_robots_dir() -> Path:

@@ -15,7 +15,10 @@ import pinocchio as pin
 from ocr.exceptions import ConfigError
 from ocr.robots.dynamics import RK4Workspace, rk4_step
 
-__all__ = ["Encoder", "Friction", "JointLimits", "Plant"]
+__all__ = ["DEFAULT_SUBSTEPS", "Encoder", "Friction", "JointLimits", "Plant"]
+
+DEFAULT_SUBSTEPS = 4
+"""RK4 steps of the plant per control period, unless a configuration says otherwise."""
 
 
 @dataclass(frozen=True)
@@ -134,8 +137,9 @@ class Plant:
             their limits).
     """
 
-    def __init__(self, model: pin.Model, substeps: int = 4, friction: Friction | None = None,
-                 joint_limits: JointLimits | None = None) -> None:
+    def __init__(self, model: pin.Model, substeps: int = DEFAULT_SUBSTEPS,
+                 friction: Friction | None = None, joint_limits: JointLimits | None = None
+                 ) -> None:
         if substeps < 1:
             raise ConfigError(f"plant substeps must be >= 1, got {substeps}")
         self.model = model

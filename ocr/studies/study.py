@@ -22,7 +22,6 @@ parameters and of its full experiment, so editing the base gives new ids.
 from __future__ import annotations
 
 import copy
-import difflib
 import hashlib
 import itertools
 import json
@@ -33,37 +32,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from ocr.control.registry import CONTROLLERS
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import ExperimentConfig, parse_config
-from ocr.experiments.factory import CONTROLLER_TYPES
 from ocr.experiments.toml_writer import dumps_toml
+from ocr.studies.study_keys import GAMMA_SCALE, assign, base_controllers, canonical
 
-__all__ = ["DISTRIBUTIONS", "EXPERIMENT_TABLES", "GridAxis", "MonteCarlo", "RunSpec", "Study"]
-
-STUDY_KEYS = ("name", "description", "base", "overrides", "grid", "monte_carlo")
-EXPERIMENT_TABLES = ("experiment", "robot", "control", "pid", "optimal", "trajectory", "plant",
-                     "output")
-GAMMA_SCALE = "optimal.gamma_scale"
-DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
-
-
-def _suggest(word: str, options) -> str:
-    close = difflib.get_close_matches(word, sorted(options), n=1, cutoff=0.5)
-    return f"did you mean {close[0]!r}?" if close else f"valid: {', '.join(sorted(options))}"
-
-
-def _canonical(value: Any) -> str:
-    """JSON with sorted keys and every number as a float (1 and 1.0 hash the same)."""
-    def norm(v):
-        if isinstance(v, dict):
-            return {str(k): norm(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [norm(x) for x in v]
-        if isinstance(v, (int, float, np.number)) and not isinstance(v, bool):
-            return float(v)
-        return v
-    return json.dumps(norm(value), sort_keys=True, separators=(",", ":"))
-
+__all__ = ["GridAxis", "MonteCarlo", "RunSpec", "Study"]
 
 class GridAxis(NamedTuple):
     """One dimension of the grid.
@@ -119,7 +94,7 @@ class RunSpec:
         params: Varied parameters, by CSV column (a group gives its label).
         robot: Robot name or URDF path.
         controller: Controller name.
-        controller_type: Its type (one of ``CONTROLLER_TYPES``).
+        controller_type: Its type (a registered type, :data:`ocr.control.registry.CONTROLLERS`).
         config_text: The run's complete experiment TOML, named ``<study>-<run_id>``
             (``ocr run`` accepts it).
         source: Name for messages.
@@ -182,7 +157,7 @@ class Study:
         """
         axes = list(self.grid)
         if not any(a.kind == "controller" for a in axes):
-            axes.append(GridAxis("controller", "controller", _base_controllers(self.base)))
+            axes.append(GridAxis("controller", "controller", base_controllers(self.base)))
         mc = self.monte_carlo
         samples = [mc.draw(i) for i in range(mc.samples)] if mc else [None]
         out: list[RunSpec] = []
@@ -220,19 +195,19 @@ class Study:
         for key, value in sets:
             scale = value if key == GAMMA_SCALE else scale
             if key != GAMMA_SCALE:
-                _assign(data, key, value, self.base_dir)
+                assign(data, key, value, self.base_dir)
         if duration is not None:
             data.setdefault("experiment", {})["duration"] = float(duration)
         data["controllers"] = [ctrl]
         source = f"{self.source} run {index}"
-        if scale is not None and ctrl.get("type", "pid+oc") == "pid+oc":
+        if scale is not None and "gamma" in CONTROLLERS[ctrl.get("type", "pid+oc")].key_names:
             ctrl["gamma"] = _scaled_gamma(data, ctrl, float(scale), source)
         text = dumps_toml(data)
         config = parse_config(text, source=source)
         hashed = {k: v for k, v in data.items() if k != "output"}
         hashed["experiment"] = {k: v for k, v in data.get("experiment", {}).items()
                                 if k not in ("name", "description")}
-        run_id = hashlib.sha256(_canonical({"params": params, "experiment": hashed}).encode()
+        run_id = hashlib.sha256(canonical({"params": params, "experiment": hashed}).encode()
                                 ).hexdigest()[:12]
         data.setdefault("experiment", {})["name"] = f"{self.name}-{run_id}"
         spec = config.controllers[0]
@@ -240,59 +215,13 @@ class Study:
                        str(spec["type"]), dumps_toml(data), source)
 
 
-def _base_controllers(base: dict) -> tuple[dict, ...]:
-    tables = base.get("controllers") or [{"type": "pid+oc"}]
-    return tuple(_named(dict(t)) for t in tables)
-
-
-def _named(table: dict) -> dict:
-    table.setdefault("type", "pid+oc")
-    table.setdefault("name", table["type"])
-    return table
-
-
-def _controller(value: Any, base: dict, where: str) -> dict:
-    if isinstance(value, dict):
-        return _named(dict(value))
-    by_name = {c["name"]: c for c in _base_controllers(base)}
-    if value in by_name:
-        return dict(by_name[value])
-    if value in CONTROLLER_TYPES:
-        return {"name": value, "type": value}
-    options = set(by_name) | set(CONTROLLER_TYPES)
-    raise ConfigError(f"{where}: controller {value!r} is neither a [[controllers]] name of the "
-                      f"base nor a type; {_suggest(str(value), options)}")
-
-
-def _assign(data: dict, key: str, value: Any, base_dir: Path | None) -> None:
-    parts = key.split(".")
-    table = data
-    for part in parts[:-1]:
-        table = table.setdefault(part, {})
-        if not isinstance(table, dict):
-            raise ConfigError(f"study key {key!r}: {part!r} is not a table of the experiment")
-    if parts == ["robot", "path"] and base_dir is not None:
-        value = str((base_dir / value).resolve())
-    table[parts[-1]] = copy.deepcopy(value)
-
-
-def _check_target(key: str, where: str, virtual: tuple[str, ...] = ()) -> None:
-    if key in virtual:
-        return
-    head = key.split(".")[0]
-    if head not in EXPERIMENT_TABLES or "" in key.split("."):
-        options = set(EXPERIMENT_TABLES) | set(virtual)
-        raise ConfigError(f"{where}: {key!r} is not a dotted key into the experiment "
-                          f"(table.key, e.g. 'robot.name'); {_suggest(head, options)}")
-
-
 @cache
 def _default_gamma(robot_table: str) -> tuple[float, ...]:
-    from ocr.control.defaults import default_optimal_gains
     from ocr.experiments.runner import build_robot
 
     config = parse_config(dumps_toml({"robot": json.loads(robot_table)}), source="[robot]")
-    return tuple(default_optimal_gains(build_robot(config)).gamma.tolist())
+    gamma = CONTROLLERS["pid+oc"].defaults(build_robot(config))["gamma"]
+    return tuple(float(g) for g in gamma)
 
 
 def _scaled_gamma(data: dict, ctrl: dict, scale: float, source: str):

@@ -12,20 +12,18 @@ from typing import Any
 
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import parse_config, tomllib
+from ocr.experiments.schema import TABLES
 from ocr.experiments.toml_writer import dumps_toml
-from ocr.studies.study import (
+from ocr.keys import suggest
+from ocr.studies.study import GridAxis, MonteCarlo, Study
+from ocr.studies.study_keys import (
     DISTRIBUTIONS,
-    EXPERIMENT_TABLES,
     GAMMA_SCALE,
     STUDY_KEYS,
-    GridAxis,
-    MonteCarlo,
-    Study,
-    _assign,
-    _canonical,
-    _check_target,
-    _controller,
-    _suggest,
+    assign,
+    canonical,
+    check_target,
+    controller_table,
 )
 
 __all__ = ["bundled_studies", "load_study", "parse_study", "resolve_study"]
@@ -58,12 +56,12 @@ def _grid_axis(key: str, values: Any, base: dict, source: str) -> GridAxis:
     if not isinstance(values, list) or not values:
         raise ConfigError(f"{where}: give a non-empty list of values")
     if key == "controller":
-        axis = GridAxis(key, "controller", tuple(_controller(v, base, where) for v in values))
+        axis = GridAxis(key, "controller", tuple(controller_table(v, base, where) for v in values))
         names = [c["name"] for c in axis.values]
-    elif "." not in key and key not in EXPERIMENT_TABLES:
+    elif "." not in key and key not in TABLES:
         if not all(isinstance(v, dict) for v in values):
             raise ConfigError(f"{where}: not a dotted key into the experiment nor a group of "
-                              f"tables; {_suggest(key, set(EXPERIMENT_TABLES) | {'controller'})}")
+                              f"tables; {suggest(key, set(TABLES) | {'controller'})}")
         cases = []
         for i, case in enumerate(values):
             settings = dict(case)
@@ -71,14 +69,14 @@ def _grid_axis(key: str, values: Any, base: dict, source: str) -> GridAxis:
             if not isinstance(label, str) or not label:
                 raise ConfigError(f"{where}: case {i + 1} needs a label (a string)")
             for target in settings:
-                _check_target(target, f"{where} case {label!r}", (GAMMA_SCALE,))
+                check_target(target, f"{where} case {label!r}", (GAMMA_SCALE,))
             cases.append((label, settings))
         axis = GridAxis(key, "group", tuple(cases))
         names = [c[0] for c in cases]
     else:
-        _check_target(key, where, (GAMMA_SCALE,))
+        check_target(key, where, (GAMMA_SCALE,))
         axis = GridAxis(key, "target", tuple(values))
-        names = [_canonical(v) for v in values]
+        names = [canonical(v) for v in values]
     dup = [n for n in names if names.count(n) > 1]
     if dup:
         raise ConfigError(f"{where}: the value {dup[0]} appears twice; give each value once")
@@ -97,13 +95,13 @@ def _monte_carlo(table: Any, source: str) -> MonteCarlo:
     for key, spec in table.items():
         if key in ("samples", "seed"):
             continue
-        _check_target(key, f"{where} {key!r}", (GAMMA_SCALE,))
+        check_target(key, f"{where} {key!r}", (GAMMA_SCALE,))
         if spec != "sample-index":
             kind = next(iter(spec)) if isinstance(spec, dict) and len(spec) == 1 else None
             if kind not in DISTRIBUTIONS:
                 raise ConfigError(f"{where} {key!r}: give \"sample-index\" or one of "
                                   + ", ".join(f"{{{d} = [...]}}" for d in DISTRIBUTIONS)
-                                  + (f"; {_suggest(str(kind), DISTRIBUTIONS)}" if kind else ""))
+                                  + (f"; {suggest(str(kind), DISTRIBUTIONS)}" if kind else ""))
             args = spec[kind]
             if not isinstance(args, list) or not args or (kind != "choice" and len(args) != 2):
                 raise ConfigError(f"{where} {key!r}: {kind} needs "
@@ -132,15 +130,15 @@ def parse_study(text: str, source: str = "<study>", base_dir: Path | None = None
         raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
     for key in data:
         if key not in STUDY_KEYS:
-            raise ConfigError(f"{source}: unknown study key {key!r}; {_suggest(key, STUDY_KEYS)}")
+            raise ConfigError(f"{source}: unknown study key {key!r}; {suggest(key, STUDY_KEYS)}")
     if "base" not in data:
         raise ConfigError(f"{source}: a study needs a base experiment: base = \"paper\", a "
                           "path, or a [base] table")
     base, folder = _load_base(data["base"], base_dir, source)
     for key in base:
-        if key not in EXPERIMENT_TABLES and key != "controllers":
+        if key not in TABLES and key != "controllers":
             raise ConfigError(f"{source}: unknown key {key!r} in the base experiment; "
-                              f"{_suggest(key, EXPERIMENT_TABLES + ('controllers',))}")
+                              f"{suggest(key, (*TABLES, 'controllers'))}")
     robot = base.get("robot", {})
     if isinstance(robot, dict) and robot.get("path") and folder is not None:
         robot["path"] = str((folder / robot["path"]).resolve())
@@ -151,8 +149,8 @@ def parse_study(text: str, source: str = "<study>", base_dir: Path | None = None
         if key == GAMMA_SCALE:
             raise ConfigError(f"{source} [overrides]: {GAMMA_SCALE} is for [grid] and "
                               "[monte_carlo]; set optimal.gamma here instead")
-        _check_target(key, f"{source} [overrides]")
-        _assign(base, key, value, base_dir)
+        check_target(key, f"{source} [overrides]")
+        assign(base, key, value, base_dir)
     parse_config(dumps_toml(base), source=f"{source} (base)")
     grid = data.get("grid", {})
     if not isinstance(grid, dict):
@@ -204,6 +202,6 @@ def resolve_study(ref: str | Path) -> Study:
     names = bundled_studies()
     if str(ref) not in names:
         raise ConfigError(f"unknown study {str(ref)!r}: not a file nor a bundled study; "
-                          f"{_suggest(str(ref), names)} (see `ocr sweep --list`)")
+                          f"{suggest(str(ref), names)} (see `ocr sweep --list`)")
     text = files("ocr.studies").joinpath("configs", f"{ref}.toml").read_text(encoding="utf-8")
     return parse_study(text, source=f"{ref}.toml")

@@ -66,18 +66,21 @@ class IKPDGains:
 
     @classmethod
     def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 30.0, damping_ratio: float = 1.0,
-                       ik_gain=20.0, damping=0.01, null_gain=1.0) -> IKPDGains:
+                       ik_gain=20.0, damping=0.01, null_gain=None) -> IKPDGains:
         """Joint gains scaled by the inertia at home: ``K_p = ω² M_ii``, ``K_d = 2 ζ ω M_ii``.
 
         Args:
             robot: The arm; the diagonal of M(q_home) [kg m^2] sets the joint scales.
             bandwidth: Joint natural frequency ω [rad/s], positive.
             damping_ratio: ζ, non-negative.
-            ik_gain, damping, null_gain: As in :meth:`create`.
+            ik_gain, damping: As in :meth:`create`.
+            null_gain: As in :meth:`create`; default 1 on a redundant arm (n > m), else 0.
         """
         w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
         zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
-        diag = np.diag(pin.crba(robot.model, robot.model.createData(), robot.q_home)).copy()
+        diag = np.diag(robot.mass_matrix()).copy()
+        if null_gain is None:
+            null_gain = 1.0 if robot.nv > robot.m else 0.0
         return cls.create(robot.m, robot.nv, w * w * diag, 2.0 * zeta * w * diag, ik_gain,
                           damping, null_gain)
 
@@ -127,15 +130,16 @@ class DifferentialIKPD(Controller):
         model: The controller's own Pinocchio model (default ``robot.model``).
         q_home: Posture the null-space term pulls the reference toward, of shape (nq,);
             default ``robot.q_home``.
+        name: Name in logs and tables (default the type's).
     """
 
     name = "ik+pd"
 
     def __init__(self, robot: RobotModel, gains: IKPDGains, sample_time: float = 1e-3,
                  torque_limit: float | np.ndarray | None = None, model=None,
-                 q_home: np.ndarray | None = None) -> None:
+                 q_home: np.ndarray | None = None, name: str | None = None) -> None:
         check_gain_sizes("IK+PD", gains, robot)
-        self._setup(robot, sample_time, torque_limit, model)
+        super().__init__(robot, sample_time, torque_limit, model, name)
         self.gains = gains
         self._ref_kin = TaskKinematics(robot, self.model)  # its own data, for q_r
         self.q_home = check_posture(q_home, robot, self.model)

@@ -65,7 +65,7 @@ class OSCGains:
                    float(as_vector(regularisation, 1, "regularisation", sign="positive")[0]))
 
     @classmethod
-    def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 20.0,
+    def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 25.0,
                        damping_ratio: float = 1.0, null_bandwidth: float = 5.0,
                        regularisation=1e-3) -> OSCGains:
         """Task gains ``K_p = ω²``, ``K_d = 2 ζ ω``; null-space gains scaled by the inertia at
@@ -81,7 +81,7 @@ class OSCGains:
         w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
         zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
         wn = float(as_vector(null_bandwidth, 1, "null_bandwidth", sign="nonnegative")[0])
-        diag = np.diag(pin.crba(robot.model, robot.model.createData(), robot.q_home)).copy()
+        diag = np.diag(robot.mass_matrix()).copy()
         return cls.create(robot.m, robot.nv, w * w, 2.0 * zeta * w, wn * wn * diag,
                           2.0 * zeta * wn * diag, regularisation)
 
@@ -113,15 +113,16 @@ class OperationalSpaceController(Controller):
         torque_limit: Per-joint bound [N m] (scalar or (n,)); default the model's effort limits.
         model: The controller's own Pinocchio model (default ``robot.model``).
         q_home: Posture of the null-space term, of shape (nq,); default ``robot.q_home``.
+        name: Name in logs and tables (default ``"osc"``).
     """
 
     name = "osc"
 
     def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = 1e-3,
                  torque_limit: float | np.ndarray | None = None, model=None,
-                 q_home: np.ndarray | None = None) -> None:
+                 q_home: np.ndarray | None = None, name: str | None = None) -> None:
         check_gain_sizes("OSC", gains, robot)
-        self._setup(robot, sample_time, torque_limit, model)
+        super().__init__(robot, sample_time, torque_limit, model, name)
         self.gains = gains
         self.data = self.model.createData()
         self.q_home = check_posture(q_home, robot, self.model)

@@ -1,0 +1,50 @@
+"""``ocr controllers``: the controller types, their gain keys, units and defaults."""
+
+from __future__ import annotations
+
+import argparse
+
+from ocr.control.registry import CONTROLLERS, controller_type
+from ocr.tables import format_table
+
+__all__ = ["register"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``controllers``."""
+    p = sub.add_parser("controllers", help="list the controller types, or one type's gains "
+                       "(with the defaults it takes on an arm)")
+    p.add_argument("type", nargs="?", metavar="TYPE", help="a controller type: show its keys")
+    p.add_argument("--robot", metavar="ROBOT|URDF",
+                   help="show the defaults TYPE takes on this arm (built-in name or URDF)")
+    p.set_defaults(func=cmd_controllers)
+
+
+def cmd_controllers(args: argparse.Namespace) -> int:
+    if args.type is None:
+        rows = [(c.name, c.description) for c in CONTROLLERS.values()]
+        print(format_table(("type", "description"), rows))
+        print("`ocr controllers TYPE` shows a type's keys, units and defaults")
+        return 0
+    ctype = controller_type(args.type)
+    on_arm: dict = {}
+    if args.robot:
+        from ocr.robots import RobotRef
+
+        on_arm = ctype.effective(RobotRef.create(args.robot).load(), {})
+    rows = []
+    for key in ctype.keys:
+        row = [key.name, key.unit or "-", key.describe_default(), key.doc]
+        if args.robot:
+            value = on_arm.get(key.name, "-")
+            if isinstance(value, list):
+                value = " ".join(f"{v:.4g}" for v in value)
+            row.insert(3, value)
+        rows.append(row)
+    header = ["key", "unit", "default"] + ([f"on {args.robot}"] if args.robot else []) + \
+        ["meaning"]
+    print(f"{ctype.name}: {ctype.description}")
+    if ctype.shared_tables:
+        print(f"shares the experiment tables {', '.join(f'[{t}]' for t in ctype.shared_tables)}")
+    print(format_table(header, rows))
+    return 0
