@@ -23,6 +23,10 @@ CASES: dict[str, list[str]] = {
                        "--controller", "pid,pid+g,pid+oc,ik+pd,osc"],
     "planar-3dof-all-1s": ["run", "planar-3dof", "--duration", "1.0",
                            "--controller", "pid,pid+g,pid+oc,ik+pd,osc"],
+    # Continuous joints (nq != nv): the Lie-group paths of the plant and of the sensitivities.
+    "kinova-0.4s": ["run", "kinova", "--duration", "0.4", "--controller", "pid,pid+oc,osc"],
+    # Friction, end stops, mismatch and encoder: the plant's extra-torque path.
+    "plant-options": ["run", str(Path(__file__).resolve().parent / "data" / "golden_plant.toml")],
 }
 
 

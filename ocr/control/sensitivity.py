@@ -12,13 +12,9 @@ equation together; for an explicit Runge-Kutta method this is exactly the deriva
 RK4 step map, so S matches the finite-difference sensitivity of a plant integrated the same way
 to rounding. The finite-difference reference differentiates that step map numerically.
 
-Hot path (see docs/performance.md): when the configuration space is a vector space
-(``nq == nv``, no continuous joints, so ``pinocchio.integrate`` is plain addition) each RK4 stage
-lives in one preallocated vector laid out ``[q, S_q, v, S_v, q̈, Ṡ_v]`` (blocks of n and n²
-entries): its first two thirds are the stage value y = (q, S_q, v, S_v) and its last two thirds
-the stage derivative k = (v, S_v, q̈, Ṡ_v), both contiguous, so every RK4 update is one
-operation on the whole stage, with the same element-wise arithmetic, in the same order, as the
-direct formulas (so the same results, bit for bit, on this machine's BLAS).
+Both schemes run on :class:`ocr.robots.dynamics.RK4`, the integrator the plant uses: the state
+and the sensitivities are one second-order system ``(q, S_q)`` with velocities ``(v, S_v)``,
+integrated on stacked, preallocated stages.
 """
 
 from __future__ import annotations
@@ -26,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ocr.robots.dynamics import rk4_step
+from ocr.robots.dynamics import RK4, rk4_step
 
 __all__ = ["SCHEMES", "SensitivityPropagator"]
 
@@ -50,16 +46,7 @@ class SensitivityPropagator:
         self.data = model.createData()
         self.scheme = scheme
         self.substeps = int(substeps)
-        self._flat = model.nq == model.nv
-        if self._flat:
-            self._stages = _Stages(model.nv)
-
-    def _rates(self, q, v, tau, s_q, s_v, d):
-        pin.computeABADerivatives(self.model, self.data, q, v, tau)
-        data = self.data
-        a = data.ddq.copy()
-        ds_v = data.ddq_dq @ s_q + data.ddq_dv @ s_v + data.Minv @ d
-        return a, ds_v
+        self._rk4 = RK4(model, extra=model.nv * model.nv)
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, s_q: np.ndarray,
              s_v: np.ndarray, d: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -74,50 +61,21 @@ class SensitivityPropagator:
         """
         if self.scheme == "finite-difference":
             return self._step_fd(q, v, tau, s_q, s_v, d, dt)
-        if self._flat:
-            return self._step_flat(q, v, tau, s_q, s_v, d, dt)
-        model = self.model
-        h = dt / self.substeps
-        for _ in range(self.substeps):
-            a1, r1 = self._rates(q, v, tau, s_q, s_v, d)
-            q2, v2 = pin.integrate(model, q, 0.5 * h * v), v + 0.5 * h * a1
-            sq2, sv2 = s_q + 0.5 * h * s_v, s_v + 0.5 * h * r1
-            a2, r2 = self._rates(q2, v2, tau, sq2, sv2, d)
-            q3, v3 = pin.integrate(model, q, 0.5 * h * v2), v + 0.5 * h * a2
-            sq3, sv3 = s_q + 0.5 * h * sv2, s_v + 0.5 * h * r2
-            a3, r3 = self._rates(q3, v3, tau, sq3, sv3, d)
-            q4, v4 = pin.integrate(model, q, h * v3), v + h * a3
-            sq4, sv4 = s_q + h * sv3, s_v + h * r3
-            a4, r4 = self._rates(q4, v4, tau, sq4, sv4, d)
-            q_next = pin.integrate(model, q, (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4))
-            v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            s_q, s_v = (s_q + (h / 6.0) * (s_v + 2.0 * sv2 + 2.0 * sv3 + sv4),
-                        s_v + (h / 6.0) * (r1 + 2.0 * r2 + 2.0 * r3 + r4))
-            q = q_next
-        return s_q, s_v
+        model, data, n = self.model, self.data, self.model.nv
+        derivatives = pin.computeABADerivatives
 
-    def _step_flat(self, q, v, tau, s_q, s_v, d, dt):
-        """RK4 on the stacked stages (nq == nv): the arithmetic of :meth:`step`, bit for bit."""
-        model, data, st = self.model, self.data, self._stages
-        derivatives, multiply, add = pin.computeABADerivatives, np.multiply, np.add
-        y1, (k1, k2, k3, k4), t1, t2, two = st.y[0], st.k, st.t1, st.t2, st.two
-        st.q[0][:], st.sq[0][:], st.v[0][:], st.sv[0][:] = q, s_q, v, s_v
-        scales = st.scales(dt, self.substeps)
-        for _ in range(self.substeps):
-            for q_i, v_i, a_i, sq_i, sv_i, r_i, k_i, y_next, which in st.plan:
-                dq, dv, minv = derivatives(model, data, q_i, v_i, tau)
-                a_i[:] = data.ddq
-                dq.dot(sq_i, out=r_i)
-                r_i += dv.dot(sv_i)
-                r_i += minv.dot(d)
-                if y_next is not None:  # the next stage: y1 + (h/2 or h) k_i
-                    add(y1, multiply(scales[which], k_i, out=t1), out=y_next)
-            # y1 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right as in the direct formula.
-            add(k1, multiply(two, k2, out=t1), out=t1)
-            add(t1, multiply(two, k3, out=t2), out=t1)
-            add(t1, k4, out=t1)
-            add(y1, multiply(scales[2], t1, out=t1), out=y1)
-        return st.sq[0].copy(), st.sv[0].copy()
+        def rates(q_i, v_i, sq_i, sv_i, a_i, r_i):
+            dq, dv, minv = derivatives(model, data, q_i, v_i, tau)
+            a_i[:] = data.ddq
+            r_i = r_i.reshape(n, n)
+            dq.dot(sq_i.reshape(n, n), out=r_i)
+            r_i += dv.dot(sv_i.reshape(n, n))
+            r_i += minv.dot(d)
+
+        rk4 = self._rk4
+        rk4.load(q, v, s_q, s_v)
+        rk4.step(rates, dt, self.substeps)
+        return rk4.x_extra.reshape(n, n), rk4.v_extra.reshape(n, n)
 
     def _step_fd(self, q, v, tau, s_q, s_v, d, dt, h: float = 1e-6):
         """Reference: central differences of the RK4 step map in q (tangent), v and τ."""
@@ -145,35 +103,3 @@ class SensitivityPropagator:
             phi[:, k] = (out[0] - out[1]) / (2.0 * h)
         s = phi[:, :n] @ s_q + phi[:, n:2 * n] @ s_v + phi[:, 2 * n:] @ d
         return s[:n], s[n:]
-
-
-class _Stages:
-    """Preallocated RK4 stages of the state and sensitivities, with named views into them."""
-
-    def __init__(self, n: int) -> None:
-        size = n + n * n  # one block: a vector and a matrix
-        self.buffer = np.zeros((4, 3 * size))
-        self.y = [b[:2 * size] for b in self.buffer]
-        self.k = [b[size:] for b in self.buffer]
-        self.q = [b[:n] for b in self.buffer]
-        self.sq = [b[n:size].reshape(n, n) for b in self.buffer]
-        self.v = [b[size:size + n] for b in self.buffer]
-        self.sv = [b[size + n:2 * size].reshape(n, n) for b in self.buffer]
-        self.a = [b[2 * size:2 * size + n] for b in self.buffer]
-        self.r = [b[2 * size + n:].reshape(n, n) for b in self.buffer]
-        # Per stage: its views, the next stage's value, and which scale (h/2, h) leads there.
-        self.plan = [(self.q[i], self.v[i], self.a[i], self.sq[i], self.sv[i], self.r[i],
-                      self.k[i], self.y[i + 1] if i < 3 else None, (0, 0, 1, None)[i])
-                     for i in range(4)]
-        self.t1, self.t2 = np.zeros(2 * size), np.zeros(2 * size)
-        self.two = np.array(2.0)
-        self._key: tuple[float, int] | None = None
-        self._scales: tuple[np.ndarray, np.ndarray, np.ndarray] = ()
-
-    def scales(self, dt: float, substeps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(h/2, h, h/6)`` for h = dt / substeps, as 0-d arrays (cheaper to broadcast)."""
-        if self._key != (dt, substeps):
-            h = dt / substeps
-            self._key = (dt, substeps)
-            self._scales = (np.array(0.5 * h), np.array(h), np.array(h / 6.0))
-        return self._scales

@@ -1,16 +1,18 @@
-"""Forward dynamics of a model, integrated with classical RK4 on the configuration manifold.
+"""Classical RK4 for second-order systems on the configuration manifold: the one integrator.
 
-Used by the simulated plant and by the controller's finite-difference reference. Stages move the
-configuration with ``pinocchio.integrate``, so continuous joints (nq ≠ nv) are handled; for the
-1-dof joints ocr supports, the tangent space is flat and ``q̇ = v`` holds in tangent coordinates.
+Both the plant (q, v) and the controller's sensitivity propagation (q, S_q, v, S_v) are
+second-order systems ``ẍ = f(x, ẋ)`` with the torque held over the step; :class:`RK4` integrates
+any of them from a rates callback and the sizes of its blocks.
 
-Hot path (see docs/performance.md): when the configuration space is a vector space
-(``nq == nv``: revolute and prismatic joints only, where ``pinocchio.integrate`` is exactly
-``q + v``), the plant steps with an :class:`RK4Workspace`, which keeps each stage as one
-preallocated vector ``[q, v, q̈]`` whose first 2n entries are the stage state and last 2n its
-derivative, so each RK4 update is a single in-place operation with the same element-wise
-arithmetic, in the same order, as the direct formulas: the results are bit for bit those of
-:func:`rk4_step`.
+Layout: each of the four stages is one preallocated vector ``[x | ẋ | ẍ]`` of three blocks of
+``s`` entries (``s = nv + extra``): the configuration (as ``q`` itself when ``nq == nv``, or as
+its tangent offset from the step's start when the model has continuous joints) with the extra
+position-like entries, then the velocities, then the accelerations. Its first two blocks are the
+stage value y and its last two the stage derivative k, both contiguous, so every RK4 update is
+one operation on the whole stage, with the arithmetic, in the order, of the textbook formulas.
+The configuration of a stage is ``q_0 ⊕ δ`` (``pinocchio.integrate``) on a Lie group, which
+handles continuous joints (nq ≠ nv); for the 1-dof joints ocr supports the tangent space is flat
+and ``q̇ = v`` holds in tangent coordinates.
 """
 
 from __future__ import annotations
@@ -20,61 +22,112 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["RK4Workspace", "rk4_step"]
+__all__ = ["RK4", "Rates", "rk4_step"]
+
+Rates = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
+"""``rates(q, v, x_extra, v_extra, a_out, extra_out)``: write the stage's accelerations ``q̈``
+(n,) into ``a_out`` and those of the extra block into ``extra_out``; every array is a view."""
 
 
-class RK4Workspace:
-    """Preallocated stage buffers for :func:`rk4_step` on an n-dof vector-space model.
+class RK4:
+    """Preallocated RK4 stages for a second-order system on a Pinocchio model's configuration.
 
-    Made once and reused by the plant; :func:`rk4_step` stays the general reference (any
-    model, extra torque) for one-off calls.
+    Load a state with :meth:`load`, advance it with :meth:`step`, read it back from
+    :attr:`q`, :attr:`v`, :attr:`x_extra` and :attr:`v_extra`.
 
     Args:
-        nv: Number of velocity coordinates n (= nq).
+        model: The model whose configuration space the first block lives on.
+        extra: Size of the extra position-like block (e.g. n² for S_q), default 0.
     """
 
-    def __init__(self, nv: int) -> None:
-        n = int(nv)
-        self.nv = n
-        stages = np.zeros((4, 3 * n))
-        self._y = [z[:2 * n] for z in stages]
-        self._k = [z[n:] for z in stages]
-        self._q = [z[:n] for z in stages]
-        self._v = [z[n:2 * n] for z in stages]
-        self._a = [z[2 * n:] for z in stages]
-        self._t1, self._t2 = np.zeros(2 * n), np.zeros(2 * n)
+    def __init__(self, model: pin.Model, extra: int = 0) -> None:
+        n, e = model.nv, int(extra)
+        s = n + e
+        self.model, self.n, self.extra = model, n, e
+        self.flat = model.nq == model.nv
+        buffer = np.zeros((4, 3 * s))
+        self._buffer = buffer
+        self._y = [b[:2 * s] for b in buffer]
+        self._k = [b[s:] for b in buffer]
+        self._x = [b[:n] for b in buffer]  # q itself (flat) or the tangent offset δ
+        self._xe = [b[n:s] for b in buffer]
+        self._v = [b[s:s + n] for b in buffer]
+        self._ve = [b[s + n:2 * s] for b in buffer]
+        self._a = [b[2 * s:2 * s + n] for b in buffer]
+        self._ae = [b[2 * s + n:] for b in buffer]
+        self._q0 = np.zeros(model.nq)  # start of the substep (Lie-group case)
+        self._t1, self._t2 = np.zeros(2 * s), np.zeros(2 * s)
         self._two = np.array(2.0)
         self._key: tuple[float, int] | None = None
         self._scales: tuple[np.ndarray, ...] = ()
 
-    def step(self, model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
-             tau: np.ndarray, dt: float, substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
-        """:func:`rk4_step` without extra torque, for ``model.nq == model.nv == self.nv``."""
-        aba, multiply, add = pin.aba, np.multiply, np.add
-        (q1, q2, q3, q4), (v1, v2, v3, v4), (a1, a2, a3, a4) = self._q, self._v, self._a
-        y1, y2, y3, y4 = self._y
-        k1, k2, k3, k4 = self._k
-        t1, t2, two = self._t1, self._t2, self._two
+    def load(self, q: np.ndarray, v: np.ndarray, x_extra: np.ndarray | None = None,
+             v_extra: np.ndarray | None = None) -> None:
+        """Set the state: configuration (nq,), velocity (nv,), and the extra blocks (any shape
+        with ``extra`` entries)."""
+        if self.flat:
+            self._x[0][:] = q
+        else:
+            self._q0[:] = q
+        self._v[0][:] = v
+        if self.extra:
+            self._xe[0][:] = np.reshape(x_extra, -1)
+            self._ve[0][:] = np.reshape(v_extra, -1)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Configuration of the loaded or advanced state, of shape (nq,) (a copy)."""
+        return self._x[0].copy() if self.flat else self._q0.copy()
+
+    @property
+    def v(self) -> np.ndarray:
+        """Velocity, of shape (nv,) (a copy)."""
+        return self._v[0].copy()
+
+    @property
+    def x_extra(self) -> np.ndarray:
+        """Extra position-like block, flat (a copy)."""
+        return self._xe[0].copy()
+
+    @property
+    def v_extra(self) -> np.ndarray:
+        """Extra velocity-like block, flat (a copy)."""
+        return self._ve[0].copy()
+
+    def _stage_q(self, i: int) -> np.ndarray:
+        if self.flat:
+            return self._x[i]
+        # The first stage is the start itself (q0 ⊕ 0 may renormalise a continuous joint).
+        return self._q0 if i == 0 else pin.integrate(self.model, self._q0, self._x[i])
+
+    def step(self, rates: Rates, dt: float, substeps: int = 1) -> None:
+        """Advance the loaded state by ``dt`` in ``substeps`` RK4 steps (the rates' inputs,
+        such as a torque, are held)."""
         if self._key != (dt, substeps):  # scales as 0-d arrays: cheaper to broadcast
             h = dt / substeps
             self._key, self._scales = (dt, substeps), (np.array(0.5 * h), np.array(h),
                                                        np.array(h / 6.0))
         half, full, sixth = self._scales
-        q1[:], v1[:] = q, v
+        add, multiply = np.add, np.multiply
+        y, k, t1, t2, two = self._y, self._k, self._t1, self._t2, self._two
+        x, v, xe, ve, a, ae = self._x, self._v, self._xe, self._ve, self._a, self._ae
         for _ in range(substeps):
-            a1[:] = aba(model, data, q1, v1, tau)
-            add(y1, multiply(half, k1, out=t1), out=y2)
-            a2[:] = aba(model, data, q2, v2, tau)
-            add(y1, multiply(half, k2, out=t1), out=y3)
-            a3[:] = aba(model, data, q3, v3, tau)
-            add(y1, multiply(full, k3, out=t1), out=y4)
-            a4[:] = aba(model, data, q4, v4, tau)
+            if not self.flat:
+                x[0][:] = 0.0  # the offset from this substep's start
+            rates(self._stage_q(0), v[0], xe[0], ve[0], a[0], ae[0])
+            add(y[0], multiply(half, k[0], out=t1), out=y[1])
+            rates(self._stage_q(1), v[1], xe[1], ve[1], a[1], ae[1])
+            add(y[0], multiply(half, k[1], out=t1), out=y[2])
+            rates(self._stage_q(2), v[2], xe[2], ve[2], a[2], ae[2])
+            add(y[0], multiply(full, k[2], out=t1), out=y[3])
+            rates(self._stage_q(3), v[3], xe[3], ve[3], a[3], ae[3])
             # y + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right as in the direct formula.
-            add(k1, multiply(two, k2, out=t1), out=t1)
-            add(t1, multiply(two, k3, out=t2), out=t1)
-            add(t1, k4, out=t1)
-            add(y1, multiply(sixth, t1, out=t1), out=y1)
-        return q1.copy(), v1.copy()
+            add(k[0], multiply(two, k[1], out=t1), out=t1)
+            add(t1, multiply(two, k[2], out=t2), out=t1)
+            add(t1, k[3], out=t1)
+            add(y[0], multiply(sixth, t1, out=t1), out=y[0])
+            if not self.flat:
+                self._q0[:] = pin.integrate(self.model, self._q0, x[0])
 
 
 def rk4_step(
@@ -87,7 +140,8 @@ def rk4_step(
     substeps: int = 1,
     extra_torque: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Advance ``M q̈ + C q̇ + g = τ (+ extra_torque(q, v))`` by ``dt`` with τ held.
+    """Advance ``M q̈ + C q̇ + g = τ (+ extra_torque(q, v))`` by ``dt`` with τ held (one-off
+    calls; the plant keeps an :class:`RK4` of its own).
 
     Args:
         model: Pinocchio model.
@@ -102,32 +156,21 @@ def rk4_step(
     Returns:
         ``(q, v)`` at ``t + dt``.
     """
-    h = dt / substeps
+    rk4 = RK4(model)
+    rk4.load(q, v)
+    rk4.step(forward_dynamics(model, data, tau, extra_torque), dt, substeps)
+    return rk4.q, rk4.v
+
+
+def forward_dynamics(model: pin.Model, data: pin.Data, tau: np.ndarray,
+                     extra_torque: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+                     ) -> Rates:
+    """The rates of ``M q̈ + C q̇ + g = τ (+ extra_torque(q, v))`` (Pinocchio's ABA), τ held."""
     aba = pin.aba
-    integrate = pin.integrate
-    for _ in range(substeps):
-        if extra_torque is None:
-            a1 = aba(model, data, q, v, tau).copy()
-            v2 = v + 0.5 * h * a1
-            q2 = integrate(model, q, 0.5 * h * v)
-            a2 = aba(model, data, q2, v2, tau).copy()
-            v3 = v + 0.5 * h * a2
-            q3 = integrate(model, q, 0.5 * h * v2)
-            a3 = aba(model, data, q3, v3, tau).copy()
-            v4 = v + h * a3
-            q4 = integrate(model, q, h * v3)
-            a4 = aba(model, data, q4, v4, tau).copy()
-        else:
-            a1 = aba(model, data, q, v, tau + extra_torque(q, v)).copy()
-            v2 = v + 0.5 * h * a1
-            q2 = integrate(model, q, 0.5 * h * v)
-            a2 = aba(model, data, q2, v2, tau + extra_torque(q2, v2)).copy()
-            v3 = v + 0.5 * h * a2
-            q3 = integrate(model, q, 0.5 * h * v2)
-            a3 = aba(model, data, q3, v3, tau + extra_torque(q3, v3)).copy()
-            v4 = v + h * a3
-            q4 = integrate(model, q, h * v3)
-            a4 = aba(model, data, q4, v4, tau + extra_torque(q4, v4)).copy()
-        q = integrate(model, q, (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4))
-        v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-    return q, v
+    if extra_torque is None:
+        def rates(q, v, _xe, _ve, a, _ae):
+            a[:] = aba(model, data, q, v, tau)
+    else:
+        def rates(q, v, _xe, _ve, a, _ae):
+            a[:] = aba(model, data, q, v, tau + extra_torque(q, v))
+    return rates

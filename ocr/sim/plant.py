@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.exceptions import ConfigError
-from ocr.robots.dynamics import RK4Workspace, rk4_step
+from ocr.robots.dynamics import RK4, forward_dynamics
 
 __all__ = ["DEFAULT_SUBSTEPS", "Encoder", "Friction", "JointLimits", "Plant"]
 
@@ -147,15 +147,12 @@ class Plant:
         self.substeps = int(substeps)
         self.friction = friction if friction is not None and friction.active else None
         self._stops = None if joint_limits is None else joint_limits.torque_function(model)
-        # Preallocated RK4 stages for vector-space models without friction (the hot path).
-        self._workspace = RK4Workspace(model.nv) if model.nq == model.nv else None
+        self._rk4 = RK4(model)
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
              ) -> tuple[np.ndarray, np.ndarray]:
         """State after ``dt`` with τ held [N m]."""
         friction, stops = self.friction, self._stops
-        if friction is None and stops is None and self._workspace is not None:
-            return self._workspace.step(self.model, self.data, q, v, tau, dt, self.substeps)
         if stops is None:
             extra = None if friction is None else (lambda _q, vv: friction.torque(vv))
         elif friction is None:
@@ -163,7 +160,10 @@ class Plant:
         else:
             def extra(qq, vv):
                 return friction.torque(vv) + stops(qq, vv)
-        return rk4_step(self.model, self.data, q, v, tau, dt, self.substeps, extra)
+        rk4 = self._rk4
+        rk4.load(q, v)
+        rk4.step(forward_dynamics(self.model, self.data, tau, extra), dt, self.substeps)
+        return rk4.q, rk4.v
 
     def energy(self, q: np.ndarray, v: np.ndarray) -> float:
         """Kinetic plus potential energy [J]."""
