@@ -32,8 +32,8 @@ import pinocchio as pin
 from ocr.exceptions import ConfigError, URDFError
 from ocr.robots.model import RobotModel
 
-__all__ = ["INSTALL_HINT", "StateMap", "build_mujoco_model", "import_mujoco", "mujoco_urdf_text",
-           "set_inertias"]
+__all__ = ["INSTALL_HINT", "StateMap", "build_mujoco_model", "import_mujoco", "mujoco_available",
+           "mujoco_urdf_text", "set_inertias"]
 
 INSTALL_HINT = 'MuJoCo is not installed; install it with `pip install "ocr-control[mujoco]"`'
 """The one-line message of the error raised when ``mujoco`` cannot be imported."""
@@ -56,6 +56,15 @@ def import_mujoco() -> ModuleType:
     except ImportError:
         raise ConfigError(INSTALL_HINT) from None
     return mujoco
+
+
+def mujoco_available() -> bool:
+    """Whether ``mujoco`` can be imported (the optional extra is installed)."""
+    try:
+        import_mujoco()
+    except ConfigError:
+        return False
+    return True
 
 
 def mujoco_urdf_text(urdf_text: str) -> str:
@@ -93,6 +102,7 @@ class StateMap:
         mj_q: MuJoCo qpos address, of shape (n,).
         mj_v: MuJoCo dof address, of shape (n,).
         circle: Whether the joint is continuous (nq = 2 in Pinocchio), boolean of shape (n,).
+        joint_ids: MuJoCo joint id of each Pinocchio joint, of shape (n,).
         nq: Pinocchio nq.
         identity: Same layout in both engines and no continuous joint (copies suffice).
     """
@@ -102,6 +112,7 @@ class StateMap:
     mj_q: np.ndarray
     mj_v: np.ndarray
     circle: np.ndarray
+    joint_ids: np.ndarray
     nq: int
     identity: bool
 
@@ -120,14 +131,14 @@ class StateMap:
                 raise URDFError(f"joint {model.names[j]!r} is missing from the MuJoCo model")
             joint = model.joints[j]
             rows.append((joint.idx_q, joint.idx_v, mj_model.jnt_qposadr[jid],
-                         mj_model.jnt_dofadr[jid], joint.nq == 2))
+                         mj_model.jnt_dofadr[jid], joint.nq == 2, jid))
         if len(rows) != mj_model.nv or mj_model.nq != mj_model.nv:
             raise URDFError(f"MuJoCo model has {mj_model.nv} dof, Pinocchio {model.nv}")
-        pin_q, pin_v, mj_q, mj_v, circle = (np.array(c) for c in zip(*rows, strict=True))
+        pin_q, pin_v, mj_q, mj_v, circle, ids = (np.array(c) for c in zip(*rows, strict=True))
         n = len(rows)
         identity = bool(model.nq == n and not circle.any() and
                         all(np.array_equal(a, np.arange(n)) for a in (pin_q, pin_v, mj_q, mj_v)))
-        return cls(pin_q, pin_v, mj_q, mj_v, circle.astype(bool), model.nq, identity)
+        return cls(pin_q, pin_v, mj_q, mj_v, circle.astype(bool), ids, model.nq, identity)
 
     def to_mujoco(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """MuJoCo ``(qpos, qvel)`` of a Pinocchio state (q of shape (nq,), v of shape (n,))."""
@@ -178,9 +189,8 @@ def set_inertias(mj_model, state_map: StateMap, model: pin.Model) -> None:
         model: Pinocchio model with the same joints.
     """
     mujoco = import_mujoco()
-    by_address = {int(a): jid for jid, a in enumerate(mj_model.jnt_dofadr)}
     for k, j in enumerate(range(1, model.njoints)):
-        body = mj_model.jnt_bodyid[by_address[int(state_map.mj_v[k])]]
+        body = mj_model.jnt_bodyid[state_map.joint_ids[k]]
         inertia = model.inertias[j]
         moments, axes = np.linalg.eigh(np.array(inertia.inertia))
         if np.linalg.det(axes) < 0:
@@ -231,9 +241,8 @@ def build_mujoco_model(robot: RobotModel, model: pin.Model | None = None, *,
     mj_model.dof_armature[:] = 0.0
     mj_model.dof_frictionloss[:] = 0.0
     mj_model.dof_damping[:] = 0.0 if damping is None else state_map.torque_to_mujoco(damping)
-    by_address = {int(a): jid for jid, a in enumerate(mj_model.jnt_dofadr)}
     for k, j in enumerate(range(1, pin_model.njoints)):
-        jid = by_address[int(state_map.mj_v[k])]
+        jid = state_map.joint_ids[k]
         lower = pin_model.lowerPositionLimit[pin_model.joints[j].idx_q]
         upper = pin_model.upperPositionLimit[pin_model.joints[j].idx_q]
         bounded = (joint_limits and not state_map.circle[k] and lower < upper
