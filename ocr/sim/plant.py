@@ -135,16 +135,26 @@ class Plant:
         friction: Joint friction, or None.
         joint_limits: End stops at the model's position limits, or None (joints pass through
             their limits).
+        urdf_damping: Add the URDF's ``<dynamics damping>`` (``model.damping``) [N m s/rad]
+            as viscous friction, as MuJoCo does (:class:`ocr.sim.mujoco_plant.MujocoPlant`);
+            off by default (Pinocchio's ABA ignores it), and results are then unchanged.
     """
 
     def __init__(self, model: pin.Model, substeps: int = DEFAULT_SUBSTEPS,
-                 friction: Friction | None = None, joint_limits: JointLimits | None = None
-                 ) -> None:
+                 friction: Friction | None = None, joint_limits: JointLimits | None = None,
+                 urdf_damping: bool = False) -> None:
         if substeps < 1:
             raise ConfigError(f"plant substeps must be >= 1, got {substeps}")
         self.model = model
         self.data = model.createData()
         self.substeps = int(substeps)
+        if urdf_damping and np.any(np.asarray(model.damping)):
+            viscous = np.asarray(model.damping, dtype=float)
+            if friction is not None:
+                viscous = viscous + np.asarray(friction.viscous, dtype=float)
+                friction = Friction(tuple(viscous), friction.coulomb, friction.v_eps)
+            else:
+                friction = Friction(viscous=tuple(viscous))
         self.friction = friction if friction is not None and friction.active else None
         self._stops = None if joint_limits is None else joint_limits.torque_function(model)
         # Preallocated RK4 stages for vector-space models without friction (the hot path).
