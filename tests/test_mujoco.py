@@ -113,10 +113,11 @@ def test_mismatch_friction_and_urdf_damping_like_for_like():
     assert abs(theirs - ours) <= 1e-6 * ours
     assert abs(nominal - ours) > 1e-3 * ours  # the options change the loop
     # Coulomb friction is held per substep in MuJoCo (inside RK4 in ours): close, not equal.
-    coulomb = Friction(coulomb=0.5, v_eps=1e-2)
+    coulomb = Friction(coulomb=2.0, v_eps=1e-2)
     ours, _ = _loop(Plant(arm.model, friction=coulomb), arm, duration=1.0)
     theirs, _ = _loop(MujocoPlant(arm, joint_limits=False, friction=coulomb), arm, duration=1.0)
-    assert abs(theirs - ours) <= 1e-2 * ours
+    assert abs(theirs - ours) <= 1e-2 * ours  # measured 0.7 %
+    assert abs(nominal - ours) > 0.1 * ours  # friction matters here (50 %)
 
 
 def test_urdf_damping_off_leaves_our_plant_bit_identical(rng):
@@ -169,11 +170,14 @@ def test_continuous_joints_and_options_are_validated():
         MujocoPlant(arm, mismatch=0.1)
 
 
-def test_runaway_is_a_divergence_error():
+def test_runaway_is_a_divergence_error(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo logs its warning to MUJOCO_LOG.TXT there
     arm = robot("paper-arm")
     plant = MujocoPlant(arm, joint_limits=False)
-    with pytest.raises(DivergenceError):
+    with pytest.raises(DivergenceError, match="non-finite torque"):
         plant.step(arm.q_home, np.zeros(arm.nv), np.array([np.nan, 0.0]), 1e-3)
+    with pytest.raises(DivergenceError, match="MuJoCo"):  # not a silent reset to q = 0
+        plant.step(arm.q_home, np.zeros(arm.nv), np.array([1e300, 0.0]), 1e-3)
 
 
 def test_invalid_inertia_is_refused_not_balanced():

@@ -120,6 +120,8 @@ class MujocoPlant:
                 reset the simulation silently).
         """
         m, d, smap = self.mj_model, self.mj_data, self.state_map
+        if not np.isfinite(np.sum(tau)):
+            raise DivergenceError(f"non-finite torque {np.asarray(tau)} sent to the plant")
         m.opt.timestep = dt / self.substeps
         d.qpos[:], d.qvel[:] = smap.to_mujoco(q, v)
         applied = smap.torque_to_mujoco(tau)
