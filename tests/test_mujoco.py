@@ -17,6 +17,7 @@ if os.environ.get("OCR_NO_MUJOCO"):
     pytest.importorskip("mujoco")
 
 import mujoco  # noqa: E402
+from conftest import REPO, robot  # noqa: E402
 
 from ocr.control import CartesianPID, OnlineOptimalController  # noqa: E402
 from ocr.control.defaults import (  # noqa: E402
@@ -30,7 +31,6 @@ from ocr.sim import Friction, Mismatch, Plant, make_trajectory, scale_masses, si
 from ocr.sim.engine_check import compare_engines, verify_engines  # noqa: E402
 from ocr.sim.mujoco_model import INSTALL_HINT, build_mujoco_model  # noqa: E402
 from ocr.sim.mujoco_plant import MujocoPlant  # noqa: E402
-from conftest import REPO, robot  # noqa: E402
 
 ARMS = ("paper-arm", "planar-3dof", "planar-7", "panda", "ur3", "ur5", "ur10", "kinova", "z1",
         "so100", "xarm7", "talos_arm", "double_pendulum")

@@ -25,7 +25,7 @@ from ocr.exceptions import ConfigError, DivergenceError
 from ocr.robots.model import RobotModel
 from ocr.sim.mismatch import Mismatch
 from ocr.sim.mujoco_model import build_mujoco_model, import_mujoco
-from ocr.sim.plant import Friction
+from ocr.sim.plant import DEFAULT_SUBSTEPS, Friction
 
 __all__ = ["INTEGRATORS", "MujocoPlant"]
 
@@ -64,7 +64,7 @@ class MujocoPlant:
     """
 
     def __init__(self, robot: RobotModel, *, mismatch: Mismatch | pin.Model | None = None,
-                 substeps: int = 4, friction: Friction | None = None,
+                 substeps: int = DEFAULT_SUBSTEPS, friction: Friction | None = None,
                  joint_limits: bool = True, urdf_damping: bool = False,
                  integrator: str = "RK4") -> None:
         mujoco = import_mujoco()
