@@ -17,7 +17,7 @@ if os.environ.get("OCR_NO_MUJOCO"):
     pytest.importorskip("mujoco")
 
 import mujoco  # noqa: E402
-from conftest import REPO, robot  # noqa: E402
+from conftest import DATA, REPO, robot  # noqa: E402
 
 from ocr.control import CartesianPID, OnlineOptimalController  # noqa: E402
 from ocr.control.defaults import (  # noqa: E402
@@ -29,14 +29,15 @@ from ocr.exceptions import ConfigError, DivergenceError, URDFError  # noqa: E402
 from ocr.kinematics import TaskKinematics  # noqa: E402
 from ocr.sim import Friction, Mismatch, Plant, make_trajectory, scale_masses, simulate  # noqa: E402
 from ocr.sim.engine_check import compare_engines, verify_engines  # noqa: E402
-from ocr.sim.mujoco_model import INSTALL_HINT, build_mujoco_model  # noqa: E402
+from ocr.sim.mujoco_model import INSTALL_HINT, StateMap, build_mujoco_model  # noqa: E402
 from ocr.sim.mujoco_plant import MujocoPlant  # noqa: E402
 
 ARMS = ("paper-arm", "planar-3dof", "planar-7", "panda", "ur3", "ur5", "ur10", "kinova", "z1",
         "so100", "xarm7", "talos_arm", "double_pendulum")
+MIXED = str(DATA / "mixed_joints.urdf")  # continuous, prismatic, a branch, a tilted axis
 
 
-@pytest.mark.parametrize("name", ARMS)
+@pytest.mark.parametrize("name", [*ARMS, MIXED])
 def test_mass_matrix_bias_and_forward_dynamics_match_pinocchio(name):
     cmp = compare_engines(robot(name), states=8, seed=1)
     assert cmp.ok, cmp
@@ -52,7 +53,7 @@ def test_engine_check_detects_a_wrong_model():
     assert not all(row.ok for row in cmp.checks())
 
 
-@pytest.mark.parametrize("name", ["kinova", "panda", "talos_arm"])
+@pytest.mark.parametrize("name", ["kinova", "panda", "talos_arm", MIXED])
 def test_state_map_round_trips_and_places_the_bodies(name, rng):
     arm = robot(name)
     mj_model, smap = build_mujoco_model(arm, joint_limits=False)
@@ -72,7 +73,7 @@ def test_state_map_round_trips_and_places_the_bodies(name, rng):
             np.testing.assert_allclose(mj_data.xpos[body], data.oMi[j].translation, atol=1e-12)
             np.testing.assert_allclose(mj_data.xmat[body].reshape(3, 3), data.oMi[j].rotation,
                                        atol=1e-12)
-    assert smap.circle.sum() == (3 if name == "kinova" else 0)
+    assert smap.circle.sum() == {"kinova": 3, MIXED: 1}.get(name, 0)
 
 
 def _loop(plant, arm, controller="pid", duration=2.0):
@@ -201,3 +202,23 @@ def test_missing_mujoco_gives_the_install_hint():
                          cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == INSTALL_HINT
+
+
+def test_state_map_permutes_joints_both_ways(rng):
+    # Two engines may order a branched tree differently: a synthetic permutation round-trips.
+    smap = StateMap(pin_q=np.array([0, 2, 3]), pin_v=np.array([0, 1, 2]),
+                    mj_q=np.array([2, 0, 1]), mj_v=np.array([2, 0, 1]),
+                    circle=np.array([True, False, False]), joint_ids=np.array([2, 0, 1]),
+                    nq=4, identity=False)
+    angle = 2.5
+    q, v = np.array([np.cos(angle), np.sin(angle), 0.3, -0.2]), np.array([1.0, 2.0, 3.0])
+    qpos, qvel = smap.to_mujoco(q, v)
+    np.testing.assert_allclose(qpos, [0.3, -0.2, angle])
+    np.testing.assert_array_equal(qvel, [2.0, 3.0, 1.0])
+    np.testing.assert_array_equal(smap.torque_to_mujoco(v), qvel)
+    back = smap.from_mujoco(qpos, qvel)
+    np.testing.assert_allclose(back[0], q, atol=1e-15)
+    np.testing.assert_array_equal(back[1], v)
+    mj_matrix = np.arange(9.0).reshape(3, 3)
+    pin_matrix = smap.matrix_from_mujoco(mj_matrix)
+    assert pin_matrix[0, 1] == mj_matrix[2, 0] and pin_matrix[2, 2] == mj_matrix[1, 1]
