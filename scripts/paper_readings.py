@@ -60,10 +60,10 @@ def run_variant(args: tuple[str, dict[str, str], float]) -> tuple[str, dict]:
     return label, run.summaries
 
 
-def _cell(summary: dict, axis: str) -> str:
-    if summary["status"] != "completed":
-        return summary["status"]
-    return f"{summary['error'][axis]['rms_second_half'] * 1e3:.2f}"
+def _cell(summary, axis: str) -> str:
+    if not summary.completed:
+        return summary.status
+    return f"{summary.error[axis].rms_second_half * 1e3:.2f}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,8 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|")
     for label, summaries in outcomes:
         pid, oc = summaries["pid"], summaries["pid+oc"]
-        tau_o = ", ".join(f"{v:.3f}" for v in oc["tau_o_final"]) if oc["status"] == \
-            "completed" else "-"
+        tau_o = ", ".join(f"{v:.3f}" for v in oc.tau_o_final) if oc.completed else "-"
         print(f"| {label} | {_cell(pid, 'x')} | {_cell(pid, 'z')} | {_cell(oc, 'x')} | "
               f"{_cell(oc, 'z')} | {tau_o} |")
     print(f"\nSecond-half RMS of the true error x_d - x [mm], {args.duration:g} s runs.")

@@ -162,7 +162,7 @@ def test_reproduce_end_to_end_on_a_short_horizon(tmp_path, capsys):
     out = tmp_path / "paper"
     assert main(["reproduce", "--out", str(out), "--duration", "1.0", "--quiet"]) == 0
     text = capsys.readouterr().out
-    assert "pid+oc" in text and "Improvement over pid" in text
+    assert "pid+oc" in text and "vs pid" in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["controllers"]["pid+oc"]["status"] == "completed"
     figures = sorted(p.name for p in (out / "figures").iterdir())

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from conftest import BUILTINS, robot
 
+from ocr.checks.closed_loop import compare_sensitivities
 from ocr.control import (
     CartesianPID,
     OnlineOptimalController,
@@ -21,7 +22,6 @@ from ocr.control.defaults import (
 from ocr.exceptions import DivergenceError, GainError
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, simulate
-from ocr.sim.sensitivity_check import compare_sensitivities
 
 
 def _rel(value, reference):

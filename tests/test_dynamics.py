@@ -11,7 +11,7 @@ import pinocchio as pin
 import pytest
 from conftest import robot
 
-from ocr.kinematics.finite_diff import fd_derivative
+from ocr.checks.finite_diff import fd_derivative
 
 
 @pytest.mark.parametrize("name", ["paper-arm", "planar-3dof", "panda", "kinova", "ur5"])

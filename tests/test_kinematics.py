@@ -7,8 +7,8 @@ import pinocchio as pin
 import pytest
 from conftest import BUILTINS, DATA, robot
 
+from ocr.checks.finite_diff import fd_task_derivatives
 from ocr.kinematics import TaskKinematics
-from ocr.kinematics.finite_diff import fd_task_derivatives
 
 # Built-ins with their default locks, plus variants: Panda with its fingers free (9 dof, the
 # fingers move no frame on the hand), planar arms on one axis, a mixed continuous/prismatic tree.
@@ -92,7 +92,7 @@ def test_paper_arm_closed_form_jacobian(rng):
 @pytest.mark.parametrize("name", BUILTINS + [str(DATA / "mixed_joints.urdf")])
 def test_second_parser_agrees_on_the_frame_position(name):
     """yourdfpy's forward kinematics of the same (locked) URDF text matches Pinocchio's."""
-    from ocr.kinematics.crosscheck import crosscheck_forward_kinematics
+    from ocr.checks.crosscheck import crosscheck_forward_kinematics
 
     check = crosscheck_forward_kinematics(robot(name), samples=3)
     if name == "double_pendulum":  # its tip is a frame the registry adds, not a URDF link

@@ -19,6 +19,7 @@ if os.environ.get("OCR_NO_MUJOCO"):
 import mujoco  # noqa: E402
 from conftest import DATA, REPO, robot  # noqa: E402
 
+from ocr.checks.engines import compare_engines, verify_engines  # noqa: E402
 from ocr.control import CartesianPID, OnlineOptimalController  # noqa: E402
 from ocr.control.defaults import (  # noqa: E402
     default_joint_damping,
@@ -28,7 +29,6 @@ from ocr.control.defaults import (  # noqa: E402
 from ocr.exceptions import ConfigError, DivergenceError, URDFError  # noqa: E402
 from ocr.kinematics import TaskKinematics  # noqa: E402
 from ocr.sim import Friction, Mismatch, Plant, make_trajectory, scale_masses, simulate  # noqa: E402
-from ocr.sim.engine_check import compare_engines, verify_engines  # noqa: E402
 from ocr.sim.mujoco_model import INSTALL_HINT, StateMap, build_mujoco_model  # noqa: E402
 from ocr.sim.mujoco_plant import MujocoPlant  # noqa: E402
 
@@ -193,7 +193,7 @@ def test_missing_mujoco_gives_the_install_hint():
     code = ("import sys; sys.modules['mujoco'] = None\n"
             "from ocr.robots import load_robot\n"
             "from ocr.sim.mujoco_plant import MujocoPlant\n"
-            "from ocr.sim.engine_check import mujoco_available\n"
+            "from ocr.checks.engines import mujoco_available\n"
             "from ocr.exceptions import OcrError\n"
             "assert not mujoco_available()\n"
             "try:\n    MujocoPlant(load_robot('paper-arm'))\n"

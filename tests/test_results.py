@@ -14,7 +14,13 @@ from ocr.control import CartesianPID, PIDGains, Target
 from ocr.exceptions import ResultsError
 from ocr.experiments import results as results_mod
 from ocr.experiments.results import read_results, read_summary, safe_names, write_results
-from ocr.experiments.summary import comparison_table, second_half, summarize
+from ocr.experiments.summary import (
+    comparison_table,
+    detail_table,
+    format_ratio,
+    second_half,
+    summarize,
+)
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, SimResult, simulate
 
@@ -62,7 +68,7 @@ def leftovers(parent: Path) -> list[str]:
 
 def test_summary_matches_numpy(rng):
     res = make_result(rng, k=201, duration=3.0)
-    s = summarize(res, "xz")
+    s = summarize(res, "xz").to_dict()
     json.dumps(s, allow_nan=False)  # plain, strict JSON
     err = res.x_d - res.x
     half = res.t >= res.t[-1] / 2
@@ -85,7 +91,7 @@ def test_summary_matches_numpy(rng):
 def test_summary_uses_true_error_not_measured(rng):
     res = make_result(rng)
     res.e = 1e3 * np.ones_like(res.e)  # what the controller saw: must not matter
-    assert summarize(res, "xz")["error"]["x"]["max"] == pytest.approx(
+    assert summarize(res, "xz").error["x"].max == pytest.approx(
         np.max(np.abs(res.x_d[:, 0] - res.x[:, 0])))
 
 
@@ -93,7 +99,7 @@ def test_second_half_includes_midpoint_and_excludes_transient(rng):
     res = make_result(rng, k=5, duration=2.0)  # t = 0, .5, 1, 1.5, 2
     res.x = res.x_d - np.array([[9.0, 1.0], [9.0, 1.0], [2.0, 1.0], [2.0, 1.0], [2.0, 1.0]])
     np.testing.assert_array_equal(second_half(res.t), [False, False, True, True, True])
-    s = summarize(res, "xz")["error"]
+    s = summarize(res, "xz").to_dict()["error"]
     assert s["x"]["rms_second_half"] == pytest.approx(2.0)
     assert s["x"]["max_second_half"] == pytest.approx(2.0)
     assert s["x"]["max"] == pytest.approx(9.0)
@@ -105,14 +111,14 @@ def test_saturation_fraction(rng):
     res.saturated = np.zeros((10, 2), dtype=bool)
     res.saturated[[0, 1, 2], 0] = True
     res.saturated[[2, 7], 1] = True
-    s = summarize(res, "xz")
+    s = summarize(res, "xz").to_dict()
     assert s["saturation_fraction"] == pytest.approx([0.3, 0.2])
     assert s["saturation_any"] == pytest.approx(0.4)
 
 
 def test_summary_of_empty_and_bad_axes(rng):
     empty = make_result(rng, k=0, status="interrupted")
-    s = summarize(empty, "xz")
+    s = summarize(empty, "xz").to_dict()
     json.dumps(s, allow_nan=False)
     assert s["error"]["x"]["rms"] is None and s["samples"] == 0 and s["status"] == "interrupted"
     with pytest.raises(ResultsError, match="axes"):
@@ -125,13 +131,37 @@ def test_comparison_table_ratio(rng):
     oc.x = oc.x_d - (pid.x_d - pid.x) / 4.0  # errors four times smaller
     summaries = {"pid": summarize(pid, "xz"), "pid+oc": summarize(oc, "xz")}
     table = comparison_table(summaries, "xz")
-    assert "pid/this rms_x" in table and "saturated [%]" in table
+    assert "vs pid" in table and "sat [%]" in table
+    assert max(len(line) for line in table.splitlines()) <= 100
     row = [line for line in table.splitlines() if line.startswith("pid+oc")][-1]
-    assert row.split()[1:] == ["4.00"] * 4
-    rms_row = [line for line in table.splitlines() if line.startswith("pid+oc")][0]
-    assert f"{1e3 * summaries['pid+oc']['error']['z']['rms']:.3f}" in rms_row
+    assert row.split()[-1] == "4.00x"
+    assert f"{1e3 * summaries['pid+oc'].worst_rms_second_half:.3f}" in row
+    detail = detail_table(summaries, "xz")
+    assert f"{1e3 * summaries['pid+oc'].error['z'].rms:.3f}" in detail
     with pytest.raises(ResultsError):
         comparison_table({}, "xz")
+
+
+def test_a_run_that_did_not_complete_gets_no_ratio(rng):
+    """A diverged run's early samples are no score: a dash, never an improvement."""
+    pid = make_result(rng, name="pid")
+    oc = make_result(rng, name="pid+oc", status="diverged")
+    oc.x = oc.x_d - (pid.x_d - pid.x) / 1e6
+    summaries = {"pid": summarize(pid, "xz"), "pid+oc": summarize(oc, "xz")}
+    assert format_ratio(summaries["pid"], summaries["pid+oc"], "worst_rms_second_half") == "-"
+    row = [line for line in comparison_table(summaries, "xz").splitlines()
+           if line.startswith("pid+oc")][0]
+    assert row.split()[-1] == "-" and "diverged" in row
+
+
+@pytest.mark.parametrize(("factor", "text"), [(4.0, "4.00x"), (250.0, "250x"),
+                                              (3.8e15, "3.8e+15x")])
+def test_large_ratios_are_readable(rng, factor, text):
+    pid = make_result(rng, name="pid")
+    oc = make_result(rng, name="pid+oc")
+    oc.x = oc.x_d - (pid.x_d - pid.x) / factor
+    assert format_ratio(summarize(pid, "xz"), summarize(oc, "xz"),
+                        "worst_rms_second_half") == text
 
 
 # --------------------------------------------------------------------------- results folder
@@ -154,8 +184,9 @@ def test_round_trip_and_layout(tmp_path, rng):
     summary = read_summary(out)
     assert summary["files"]["pid+oc"] == {"npz": "pid_oc.npz", "csv": "pid_oc.csv"}
     assert summary["joints"] == JOINTS and summary["axes"] == "xz"
-    assert summary["controllers"]["pid+oc"] == json.loads(json.dumps(summarize(runs["pid+oc"],
-                                                                               "xz")))
+    assert summary["controllers"]["pid+oc"] == json.loads(json.dumps(
+        summarize(runs["pid+oc"], "xz").to_dict()))
+    assert summary["units"]["error"] == "m" and summary["partial"] == []
     header = (out / "pid_oc.csv").read_text().splitlines()[0].split(",")
     assert header == (["t", "q_joint1", "q_joint2", "v_joint1", "v_joint2", "x_x", "x_z",
                        "x_d_x", "x_d_z", "e_x", "e_z"]

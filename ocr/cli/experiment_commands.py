@@ -52,6 +52,8 @@ def _add_output_arguments(p: argparse.ArgumentParser, default_out: str | None = 
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--strict", action="store_true", help="refuse an unreachable trajectory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--detail", action="store_true", help="also print the per-axis errors "
+                   "(every figure is in summary.json)")
     add_viz_arguments(p)
 
 
@@ -83,14 +85,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
     from ocr.experiments.results import check_writable
     from ocr.experiments.runner import run_experiment, save_experiment
-    from ocr.experiments.summary import comparison_table
+    from ocr.experiments.summary import comparison_table, detail_table
+    from ocr.studies.metrics import joint_limit_margin
 
     check_writable(out, overwrite=args.overwrite)  # fail before a long run, not after
     run = run_experiment(config, duration=args.duration, progress=not args.quiet,
                          strict=args.strict or None)
     print(f"{config.name}: {run.robot.name}, axes {run.robot.axes}, frame {run.robot.frame}, "
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")
-    print(comparison_table(run.summaries, run.robot.axes))
+    margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
+               if len(res.t)}
+    print(comparison_table(run.summaries, run.robot.axes, margins))
+    if args.detail:
+        print(detail_table(run.summaries, run.robot.axes))
     path = save_experiment(run, out, overwrite=args.overwrite,
                            plots=not args.no_plots and config.output.get("plots", True))
     print(f"results written to {path}")

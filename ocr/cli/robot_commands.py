@@ -73,8 +73,13 @@ def default_frame_of(args: argparse.Namespace) -> str:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from ocr.kinematics.crosscheck import crosscheck_forward_kinematics
-    from ocr.kinematics.verify import verify_kinematics
+    from ocr.checks import (
+        crosscheck_forward_kinematics,
+        mujoco_available,
+        verify_closed_loop,
+        verify_engines,
+        verify_kinematics,
+    )
 
     robot = robot_from_args(args)  # loading runs the URDF sanity checks
     print(f"{robot.name}: URDF sane; nq = {robot.nq}, nv = {robot.nv}, frame {robot.frame!r}, "
@@ -84,9 +89,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if second is not None:
         checks.append(second)
     if not args.no_closed_loop:
-        from ocr.sim.sensitivity_check import verify_closed_loop
-
         checks += verify_closed_loop(robot, seed=args.seed)
+    if mujoco_available():  # the optional second engine: M, bias and forward dynamics
+        checks += verify_engines(robot, seed=args.seed)
     rows = [(c.quantity, f"{c.abs_error:.2e}", f"{c.rel_error:.2e}", f"{c.tolerance:.0e}",
              "ok" if c.ok else "FAIL") for c in checks]
     print(format_table(("quantity", "max abs error", "max rel error", "tolerance", ""), rows))

@@ -3,7 +3,8 @@
 Layout of a results folder::
 
     summary.json     {"format", "axes", "joints", "files": {name: {"npz", "csv"}},
-                      "controllers": {name: summarize(...)}, "extra_files": [...]}
+                      "units": {...}, "controllers": {name: summarize(...).to_dict()},
+                      "partial": [names of runs that did not complete], "extra_files": [...]}
     <file>.npz       every series of one run, plus controller, status, message, wall_time
                      and meta (a JSON string): the exact record, read back by read_results
     <file>.csv       t, q, v, x, x_d, e, tau, tau_task, tau_o, saturated, cost for other tools
@@ -30,7 +31,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from ocr.exceptions import ResultsError
-from ocr.experiments.summary import summarize
+from ocr.experiments.summary import UNITS, summarize
 from ocr.robots import RobotRef, is_urdf_path
 from ocr.sim.simulate import SimResult
 
@@ -158,8 +159,11 @@ def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[st
         target.write_bytes(bytes(payload))
     if config_text is not None:
         (stage / "config.toml").write_text(config_text, encoding="utf-8")
+    summaries = {name: summarize(res, axes) for name, res in results.items()}
     summary = {"format": FORMAT, "axes": axes, "joints": list(joints), "files": files,
-               "controllers": {name: summarize(res, axes) for name, res in results.items()},
+               "units": UNITS,
+               "controllers": {name: s.to_dict() for name, s in summaries.items()},
+               "partial": [name for name, s in summaries.items() if not s.completed],
                "extra_files": sorted(extra_files)}
     (stage / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n",
                                         encoding="utf-8")

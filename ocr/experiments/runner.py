@@ -16,7 +16,7 @@ from ocr.exceptions import ConfigError, GainError
 from ocr.experiments.config import ExperimentConfig
 from ocr.experiments.factory import make_encoder, make_plant
 from ocr.experiments.schema import SCHEMA, default
-from ocr.experiments.summary import summarize
+from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, RobotRef
@@ -37,7 +37,7 @@ class ExperimentRun:
         robot: The arm and task.
         q0: Initial configuration, of shape (nq,).
         results: Time series per controller name.
-        summaries: :func:`~ocr.experiments.summary.summarize` per controller name.
+        summaries: :class:`~ocr.experiments.summary.RunSummary` per controller name.
         effective: The TOML of what ran, every default filled in (:func:`effective_config`).
     """
 
@@ -45,7 +45,7 @@ class ExperimentRun:
     robot: RobotModel
     q0: np.ndarray
     results: dict[str, SimResult]
-    summaries: dict[str, dict]
+    summaries: dict[str, RunSummary]
     effective: str = ""
 
     @property

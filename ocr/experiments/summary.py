@@ -8,6 +8,8 @@ the error the controller saw through its encoders. "Second half" means the sampl
 from __future__ import annotations
 
 import math
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +17,11 @@ from ocr.exceptions import ResultsError
 from ocr.sim.simulate import SimResult
 from ocr.tables import format_table
 
-__all__ = ["comparison_table", "second_half", "summarize"]
+__all__ = ["UNITS", "AxisError", "RunSummary", "comparison_table", "detail_table", "format_ratio",
+           "second_half", "summarize"]
+
+UNITS = {"error": "m", "torque": "N m", "time": "s", "saturation": "fraction of samples"}
+"""Units of the summary's values (the terminal tables show errors in mm)."""
 
 
 def second_half(t: np.ndarray) -> np.ndarray:
@@ -54,21 +60,90 @@ def _mean(a: np.ndarray, axis: int = 0) -> np.ndarray:
     return np.mean(a, axis=axis)
 
 
-def summarize(result: SimResult, axes: str) -> dict:
-    """Figures of merit of one run, as a JSON-serialisable dict of plain floats and lists.
+@dataclass(frozen=True)
+class AxisError:
+    """Statistics of the true error on one task axis [m]; None where there are no samples."""
+
+    rms: float | None
+    """RMS over the run [m]."""
+    max: float | None
+    """Largest |error| over the run [m]."""
+    rms_second_half: float | None
+    """RMS over the second half [m]."""
+    max_second_half: float | None
+    """Largest |error| over the second half [m]."""
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """Figures of merit of one run. :meth:`to_dict` is its ``summary.json`` entry.
+
+    Quantities that do not exist (no samples, zero wall time) are None. A run that did not
+    complete (``status`` other than ``"completed"``) has *partial* figures: they describe the
+    samples before it stopped, and no ratio is ever formed from them.
+    """
+
+    controller: str
+    """Controller name."""
+    status: str
+    """``"completed"``, ``"interrupted"`` or ``"diverged"``."""
+    message: str
+    """Why the run stopped early, or empty."""
+    samples: int
+    """Number of samples."""
+    duration: float
+    """Simulated time covered [s]."""
+    error: dict[str, AxisError]
+    """Per task-axis letter, statistics of the true error [m]."""
+    torque_rms: list[float | None]
+    """RMS torque per joint [N m], of length n."""
+    torque_peak: list[float | None]
+    """Peak |torque| per joint [N m], of length n."""
+    saturation_fraction: list[float | None]
+    """Fraction of samples in saturation, per joint."""
+    saturation_any: float | None
+    """Fraction of samples with any joint saturated."""
+    tau_o_final: list[float | None]
+    """Final optimal torque τ_o [N m], of length n."""
+    wall_time: float
+    """Wall-clock duration [s]."""
+    real_time_factor: float | None
+    """Simulated time / wall time (above 1 is faster than real time)."""
+
+    @property
+    def completed(self) -> bool:
+        """Whether the run covered its whole duration."""
+        return self.status == "completed"
+
+    @property
+    def worst_rms_second_half(self) -> float | None:
+        """Largest second-half RMS error over the task axes [m]."""
+        values = [e.rms_second_half for e in self.error.values()]
+        return None if not values or None in values else max(values)
+
+    @property
+    def worst_max_second_half(self) -> float | None:
+        """Largest second-half |error| over the task axes [m]."""
+        values = [e.max_second_half for e in self.error.values()]
+        return None if not values or None in values else max(values)
+
+    @property
+    def torque_rms_max(self) -> float | None:
+        """Largest RMS torque over the joints [N m]."""
+        values = [v for v in self.torque_rms if v is not None]
+        return max(values, default=None)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-serialisable record of ``summary.json`` (plain floats and lists)."""
+        return asdict(self)
+
+
+def summarize(result: SimResult, axes: str) -> RunSummary:
+    """Figures of merit of one run.
 
     Args:
         result: The run.
         axes: Its task axes, one letter per column of ``result.x`` (e.g. ``"xz"``).
-
-    Returns:
-        A dict with ``controller``, ``status``, ``message``, ``samples``, ``duration`` [s],
-        ``error`` (per axis letter: ``rms``, ``max``, ``rms_second_half``, ``max_second_half``
-        of the true error [m]), per joint lists ``torque_rms`` and ``torque_peak`` [N m] and
-        ``saturation_fraction`` (fraction of samples in saturation), ``saturation_any`` (fraction
-        with any joint saturated), ``tau_o_final`` [N m], ``wall_time`` [s] and
-        ``real_time_factor`` (simulated time / wall time, above 1 is faster than real time).
-        Quantities that do not exist (no samples, zero wall time) are ``None``.
 
     Raises:
         ResultsError: ``axes`` does not match the number of task columns.
@@ -86,91 +161,106 @@ def summarize(result: SimResult, axes: str) -> dict:
     error = {}
     for i, letter in enumerate(axes):
         col = err[:, i]
-        error[letter] = {
-            "rms": _num(_rms(col)),
-            "max": _num(_max_abs(col)),
-            "rms_second_half": _num(_rms(col[half])),
-            "max_second_half": _num(_max_abs(col[half])),
-        }
+        error[letter] = AxisError(_num(_rms(col)), _num(_max_abs(col)), _num(_rms(col[half])),
+                                  _num(_max_abs(col[half])))
     tau_o_final = (np.asarray(result.tau_o, dtype=float)[-1] if len(result.tau_o)
                    else np.full(tau.shape[1], np.nan))
     wall = float(result.wall_time)
-    return {
-        "controller": str(result.controller),
-        "status": str(result.status),
-        "message": str(result.message),
-        "samples": int(t.size),
-        "duration": duration,
-        "error": error,
-        "torque_rms": [_num(v) for v in _rms(tau)],
-        "torque_peak": [_num(v) for v in _max_abs(tau)],
-        "saturation_fraction": [_num(v) for v in _mean(sat.astype(float))],
-        "saturation_any": _num(_mean(np.any(sat, axis=1).astype(float))) if sat.ndim == 2
+    return RunSummary(
+        controller=str(result.controller), status=str(result.status),
+        message=str(result.message), samples=int(t.size), duration=duration, error=error,
+        torque_rms=[_num(v) for v in _rms(tau)],
+        torque_peak=[_num(v) for v in _max_abs(tau)],
+        saturation_fraction=[_num(v) for v in _mean(sat.astype(float))],
+        saturation_any=_num(_mean(np.any(sat, axis=1).astype(float))) if sat.ndim == 2
         else None,
-        "tau_o_final": [_num(v) for v in tau_o_final],
-        "wall_time": wall,
-        "real_time_factor": _num(duration / wall) if wall > 0 else None,
-    }
+        tau_o_final=[_num(v) for v in tau_o_final], wall_time=wall,
+        real_time_factor=_num(duration / wall) if wall > 0 else None,
+    )
 
 
 def _mm(value: float | None) -> str:
     return "-" if value is None else f"{1e3 * value:.3f}"
 
 
-def _ratio(reference: float | None, value: float | None) -> str:
-    if reference is None or value is None or value == 0:
+def format_ratio(reference: RunSummary, run: RunSummary, value: str) -> str:
+    """``reference / run`` of a figure (a :class:`RunSummary` attribute, e.g.
+    ``"worst_rms_second_half"``), as ``"12.3x"``: only where both runs completed (a diverged
+    run's early samples are no score), ``"-"`` otherwise; large ratios in powers of ten."""
+    a, b = getattr(reference, value), getattr(run, value)
+    if not (reference.completed and run.completed) or a is None or b is None or b == 0:
         return "-"
-    return f"{reference / value:.2f}"
+    ratio = a / b
+    return f"{ratio:.2f}x" if ratio < 100 else (f"{ratio:.0f}x" if ratio < 1e4
+                                                 else f"{ratio:.1e}x")
 
 
-def comparison_table(summaries: dict[str, dict], axes: str) -> str:
-    """A plain-text table comparing controllers, one row each.
+def _check(summaries: dict[str, RunSummary], axes: str) -> None:
+    if not summaries:
+        raise ResultsError("no results to compare; run at least one controller")
+    for name, summary in summaries.items():
+        missing = [a for a in axes if a not in summary.error]
+        if missing:
+            raise ResultsError(f"summary of {name!r} has no axis {missing[0]!r}; "
+                               f"pass the axes of the run (it has {''.join(summary.error)!r})")
 
-    Columns: status; per axis the RMS of the true error over the whole run and its second half
-    and the max |error| [mm]; the RMS torque of each joint [N m]; the time in saturation (any
-    joint) [%]; then per axis the improvement ratio of the first controller over this one on the
-    RMS error (whole run and second half, e.g. ``pid/pid+oc rms_x``: above 1 means this
-    controller tracks better than the first).
+
+def comparison_table(summaries: dict[str, RunSummary], axes: str,
+                     margins: dict[str, float | None] | None = None) -> str:
+    """A table comparing controllers, one row each, for a 100-column terminal.
+
+    Columns: status; over the second half (the steady state) the worst-axis RMS and max of the
+    true error [mm]; the largest joint RMS torque [N m]; the time with any joint saturated
+    [%]; optionally the smallest joint-limit margin [rad] (``margins``, by name); and the
+    improvement of this controller over the first (the first's worst-axis second-half RMS over
+    this one's: above 1 is better), only where both runs completed.
 
     Args:
-        summaries: Controller name → :func:`summarize` output; the first is the reference.
+        summaries: Controller name → :func:`summarize`; the first is the reference.
         axes: Task axes, e.g. ``"xz"``.
+        margins: Smallest joint-limit margin per controller [rad] (negative: past a limit).
 
     Raises:
         ResultsError: no summaries, or a summary lacks one of the axes.
     """
-    if not summaries:
-        raise ResultsError("no results to compare; run at least one controller")
-    for name, summary in summaries.items():
-        missing = [a for a in axes if a not in summary.get("error", {})]
-        if missing:
-            raise ResultsError(f"summary of {name!r} has no axis {missing[0]!r}; "
-                               f"pass the axes of the run (it has {''.join(summary['error'])!r})")
+    _check(summaries, axes)
     names = list(summaries)
     ref_name, ref = names[0], summaries[names[0]]
-    header = ["controller", "status"]
-    for a in axes:
-        header += [f"rms_{a} [mm]", f"rms_{a} 2nd half [mm]", f"max_{a} [mm]"]
-    header += ["tau_rms [N m]", "saturated [%]"]
-    ratio_header = []
-    for a in axes:
-        ratio_header += [f"{ref_name}/this rms_{a}", f"{ref_name}/this rms_{a} 2nd half"]
+    header = ["controller", "status", "rms [mm]", "max [mm]", "tau_rms [N m]", "sat [%]"]
+    if margins is not None:
+        header.append("limit margin [rad]")
+    header.append(f"vs {ref_name}")
     rows = []
     for name in names:
         s = summaries[name]
-        row: list[object] = [name, s.get("status", "?")]
-        for a in axes:
-            e = s["error"][a]
-            row += [_mm(e["rms"]), _mm(e["rms_second_half"]), _mm(e["max"])]
-        row.append(" ".join("-" if v is None else f"{v:.3f}" for v in s.get("torque_rms", [])))
-        sat = s.get("saturation_any")
-        row.append("-" if sat is None else f"{100 * sat:.1f}")
-        for a in axes:
-            e, r = s["error"][a], ref["error"][a]
-            row += [_ratio(r["rms"], e["rms"]), _ratio(r["rms_second_half"], e["rms_second_half"])]
+        sat = s.saturation_any
+        tau = s.torque_rms_max
+        row: list[object] = [name, s.status, _mm(s.worst_rms_second_half),
+                             _mm(s.worst_max_second_half), "-" if tau is None else f"{tau:.3f}",
+                             "-" if sat is None else f"{100 * sat:.1f}"]
+        if margins is not None:
+            margin = margins.get(name)
+            row.append("-" if margin is None else f"{margin:+.3f}")
+        row.append(format_ratio(ref, s, "worst_rms_second_half"))
         rows.append(row)
-    main = format_table(header, [r[:len(header)] for r in rows])
-    ratios = format_table(["controller"] + ratio_header,
-                           [[r[0]] + r[len(header):] for r in rows])
-    return (f"{main}\n\nImprovement over {ref_name} (ratio of RMS true errors, above 1 is "
-            f"better):\n{ratios}")
+    note = (f"errors: second half of the run, worst task axis ({axes}); vs {ref_name}: its RMS\n"
+            "over this one's (above 1 is better; only between completed runs)")
+    return f"{format_table(header, rows)}\n{note}"
+
+
+def detail_table(summaries: dict[str, RunSummary], axes: str) -> str:
+    """Per-axis detail: RMS over the run and its second half, and the max over the second half
+    of the true error on each axis [mm], one row per controller and axis.
+
+    Raises:
+        ResultsError: no summaries, or a summary lacks one of the axes.
+    """
+    _check(summaries, axes)
+    rows = []
+    for name, s in summaries.items():
+        for a in axes:
+            e = s.error[a]
+            rows.append([name, a, _mm(e.rms), _mm(e.rms_second_half), _mm(e.max_second_half),
+                         _mm(e.max)])
+    return format_table(["controller", "axis", "rms [mm]", "rms 2nd half [mm]",
+                         "max 2nd half [mm]", "max [mm]"], rows)

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ocr.exceptions import DivergenceError, OcrError, ResultsError
+from ocr.experiments.summary import RunSummary
 from ocr.studies.executors import Executor, make_executor
 from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
 from ocr.studies.study import RunSpec, Study
@@ -61,24 +62,25 @@ def _cell(value: Any) -> str:
     return " ".join(str(value).split())  # one line, no stray whitespace
 
 
-def _metrics(summary: dict, result, robot) -> dict[str, Any]:
+def _metrics(summary: RunSummary, result, robot) -> dict[str, Any]:
     from ocr.studies.metrics import redundancy_metrics
 
-    row: dict[str, Any] = {k: summary[k] for k in ("status", "message", "samples", "duration",
-                                                   "wall_time", "real_time_factor")}
+    row: dict[str, Any] = {k: getattr(summary, k) for k in (
+        "status", "message", "samples", "duration", "wall_time", "real_time_factor")}
     for half in ("", "_2nd_half"):
-        rms = [summary["error"][a]["rms" + (half and "_second_half")] for a in summary["error"]]
+        stat_names = ("rms", "max") if not half else ("rms_second_half", "max_second_half")
+        rms = [getattr(e, stat_names[0]) for e in summary.error.values()]
         row[f"rms_error{half}"] = (math.sqrt(sum(r * r for r in rms))
                                    if all(r is not None for r in rms) else None)
-        for a, stats in summary["error"].items():
-            for stat in ("rms", "max"):
-                row[f"{stat}_{a}{half}"] = stats[stat + (half and "_second_half")]
-    tau_rms = [v for v in summary["torque_rms"] if v is not None]
-    peaks = [v for v in summary["torque_peak"] if v is not None]
+        for a, stats in summary.error.items():
+            for stat, attr in zip(("rms", "max"), stat_names, strict=True):
+                row[f"{stat}_{a}{half}"] = getattr(stats, attr)
+    tau_rms = [v for v in summary.torque_rms if v is not None]
+    peaks = [v for v in summary.torque_peak if v is not None]
     row["tau_rms_max"] = max(tau_rms, default=None)
     row["tau_rms_mean"] = sum(tau_rms) / len(tau_rms) if tau_rms else None
     row["tau_peak_max"] = max(peaks, default=None)
-    row["saturation_fraction"] = summary["saturation_any"]
+    row["saturation_fraction"] = summary.saturation_any
     extra = redundancy_metrics(result, robot)
     row.update({k: v for k, v in extra.items() if k not in ("controller", "status")})
     return row

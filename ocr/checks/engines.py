@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ocr.kinematics.verify import Check
+from ocr.checks.kinematics import Check
 from ocr.robots.model import RobotModel
 from ocr.sim.mujoco_model import build_mujoco_model, import_mujoco, mujoco_available
 

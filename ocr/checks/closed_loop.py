@@ -12,10 +12,10 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from ocr.checks.kinematics import Check
 from ocr.control import OnlineOptimalController, OptimalGains, PIDGains, Target
 from ocr.control.defaults import default_joint_damping, default_pid_gains
 from ocr.kinematics import TaskKinematics
-from ocr.kinematics.verify import Check
 from ocr.robots.model import RobotModel
 from ocr.sim.plant import Plant
 from ocr.sim.simulate import simulate

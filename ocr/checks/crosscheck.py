@@ -12,8 +12,8 @@ import io
 import numpy as np
 import pinocchio as pin
 
+from ocr.checks.kinematics import Check
 from ocr.kinematics.task import TaskKinematics
-from ocr.kinematics.verify import Check
 from ocr.robots.model import RobotModel
 
 __all__ = ["crosscheck_forward_kinematics"]

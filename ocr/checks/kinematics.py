@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ocr.kinematics.finite_diff import fd_task_derivatives
+from ocr.checks.finite_diff import fd_task_derivatives
 from ocr.kinematics.task import TaskKinematics
 from ocr.robots.model import RobotModel
 
