@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ocr.checks.kinematics import Check
 from ocr.control import OnlineOptimalController, OptimalGains, PIDGains, Target
@@ -55,9 +56,10 @@ def _wiggle(robot: RobotModel, amplitude: float, omega: float = 2.0):
 
 def compare_sensitivities(
     robot: RobotModel, *, pid: PIDGains | None = None, optimal: OptimalGains | None = None,
-    duration: float = 0.5, torque_limit=None, q0: np.ndarray | None = None,
+    duration: float = 0.5, torque_limit: ArrayLike | None = None, q0: np.ndarray | None = None,
     amplitude: float = 0.03, h: float = 1e-5, sensitivity: str = "closed-loop",
-    scheme: str = "rk4", substeps: int = 1, plant_substeps: int = 1, joint_damping=None,
+    scheme: str = "rk4", substeps: int = 1, plant_substeps: int = 1,
+    joint_damping: ArrayLike | None = None,
 ) -> SensitivityComparison:
     """Run the frozen closed loop nominally and at τ_o = ±h e_j; compare at the last sample."""
     pid = pid or default_pid_gains(robot)

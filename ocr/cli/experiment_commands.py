@@ -4,6 +4,7 @@ paper's experiment)."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 from ocr.cli.common import add_robot_arguments, parse_floats, robot_ref_from_args
@@ -11,7 +12,7 @@ from ocr.cli.viz_args import add_viz_arguments
 from ocr.control.registry import CONTROLLERS
 from ocr.experiments.config import ExperimentConfig, load_config
 from ocr.experiments.presets import TRAJECTORIES, default_config, paper_config
-from ocr.experiments.schema import default
+from ocr.experiments.schema import ENGINES, default
 
 __all__ = ["register"]
 
@@ -35,14 +36,29 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"(default {default('control.sample_time'):g})")
     p.add_argument("--torque-limit", type=float, default=None, help="torque bound [N m] "
                    "(default the URDF's effort limits)")
+    _add_plant_argument(p)
     _add_output_arguments(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("reproduce", help="the paper's experiment: PID alone and PID + optimal "
                        "control on the 2-dof arm, comparison table, figures and summary")
     p.add_argument("--duration", type=float, help="simulated time [s] (default 20, the paper's)")
+    _add_plant_argument(p)
     _add_output_arguments(p, default_out="results/paper")
     p.set_defaults(func=cmd_reproduce)
+
+
+def _add_plant_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plant", choices=ENGINES, help="plant engine (default the configuration's, "
+                   "else pinocchio; mujoco needs `pip install \"ocr-control[mujoco]\"`, and "
+                   "enforces joint limits)")
+
+
+def with_engine(config: ExperimentConfig, engine: str | None) -> ExperimentConfig:
+    """The configuration with ``[plant] engine`` replaced (None: unchanged)."""
+    if engine is None:
+        return config
+    return dataclasses.replace(config, plant={**config.plant, "engine": engine})
 
 
 def _add_output_arguments(p: argparse.ArgumentParser, default_out: str | None = None) -> None:
@@ -73,13 +89,13 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
+    config = with_engine(config_from_args(args), args.plant)
     out = args.out or config.output.get("dir") or f"results/{config.name}"
     return _run_and_report(config, args, out)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    return _run_and_report(paper_config(), args, args.out)
+    return _run_and_report(with_engine(paper_config(), args.plant), args, args.out)
 
 
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:

@@ -7,8 +7,12 @@ import argparse
 import statistics
 import sys
 from collections import Counter
+from typing import TYPE_CHECKING
 
 from ocr.tables import format_table
+
+if TYPE_CHECKING:
+    from ocr.studies.runner import StudyResult
 
 __all__ = ["register", "summary_table"]
 
@@ -40,7 +44,7 @@ def _floats(rows: list[dict[str, str]], column: str) -> list[float]:
     return [float(r[column]) for r in rows if r.get(column)]
 
 
-def summary_table(result) -> str:
+def summary_table(result: StudyResult) -> str:
     """One line per grid point (Monte Carlo samples pooled): status counts, then over the
     completed runs the mean RMS of the true error |x_d - x| over the run and its second half
     [mm] (and the worst run's), the mean of the largest joint RMS torque [N m] and the mean

@@ -5,8 +5,13 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
 
 from ocr.exceptions import VisualizationError
+
+if TYPE_CHECKING:
+    from ocr.robots import RobotModel
+    from ocr.sim import SimResult
 
 __all__ = ["add_viz_arguments", "check_port", "positive_speed", "visualize_from_args"]
 
@@ -52,7 +57,8 @@ def add_viz_arguments(parser: argparse.ArgumentParser, *, live_flag: bool = True
                        "one if taken)")
 
 
-def visualize_from_args(args: argparse.Namespace, robot, result) -> None:
+def visualize_from_args(args: argparse.Namespace, robot: RobotModel, result: SimResult
+                        ) -> None:
     """Do what ``--viz``/``--html`` ask for one run: write the recording, then serve live.
 
     ``--html`` refuses to replace a file unless ``args.overwrite`` is set. ``--viz`` blocks until

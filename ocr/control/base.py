@@ -10,7 +10,7 @@ explicit inverse-kinematics baseline.
 from __future__ import annotations
 
 import abc
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -135,14 +135,15 @@ class Controller(abc.ABC):
         return self._signals
 
 
-def check_gain_sizes(label: str, gains, robot) -> None:
+def check_gain_sizes(label: str, gains: Any, robot: RobotModel) -> None:
     """Raise GainError unless ``gains`` (with ``m`` and ``n``) fit the robot's task and joints."""
     if gains.m != robot.m or gains.n != robot.nv:
         raise GainError(f"{label} gains are sized for m = {gains.m}, n = {gains.n}; the arm "
                         f"has m = {robot.m} ({robot.axes}), n = {robot.nv}")
 
 
-def check_posture(q_home: np.ndarray | None, robot, model) -> np.ndarray:
+def check_posture(q_home: np.ndarray | None, robot: RobotModel, model: pin.Model
+                  ) -> np.ndarray:
     """A posture of shape (nq,) for null-space terms: ``q_home`` or the robot's home.
 
     Raises:

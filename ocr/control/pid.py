@@ -38,7 +38,7 @@ class CartesianPID(Controller):
     name = "pid"
 
     def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = 1e-3,
-                 torque_limit: float | np.ndarray | None = None, model=None,
+                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  gravity_compensation: bool = False, joint_damping: float | np.ndarray = 0.0,
                  name: str | None = None) -> None:
         if gains.m != robot.m:

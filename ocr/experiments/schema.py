@@ -14,10 +14,15 @@ from typing import Any
 from ocr.control.registry import COMMON_KEYS, CONTROLLERS
 from ocr.exceptions import ConfigError
 from ocr.keys import BOOL, INT, LOCK, NUMBER, NUMBERS, STR, TABLE, Key, suggest
+from ocr.sim.mujoco_plant import INTEGRATORS
 from ocr.sim.plant import DEFAULT_SUBSTEPS
 
-__all__ = ["FREE_TABLES", "SCHEMA", "TABLES", "check_document", "controller_keys", "default",
-           "markdown_tables", "shared_table_keys"]
+__all__ = ["ENGINES", "FREE_TABLES", "SCHEMA", "TABLES", "check_document", "controller_keys",
+           "default", "markdown_tables", "shared_table_keys"]
+
+ENGINES = ("pinocchio", "mujoco")
+"""Plant engines."""
+MUJOCO_INTEGRATORS = tuple(INTEGRATORS)
 
 SCHEMA: dict[str, tuple[Key, ...]] = {
     "experiment": (
@@ -50,13 +55,20 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
     ),
     "trajectory": (),  # keys per trajectory type: ocr.sim.trajectory_spec
     "plant": (
-        Key("substeps", INT, "", DEFAULT_SUBSTEPS, "RK4 steps of the plant per control period"),
+        Key("engine", STR, "", "pinocchio", "the simulator: ocr's own (Pinocchio's ABA, RK4) or "
+            "MuJoCo (needs `pip install \"ocr-control[mujoco]\"`; docs/plants.md)",
+            choices=ENGINES),
+        Key("substeps", INT, "", DEFAULT_SUBSTEPS, "integration steps of the plant per control "
+            "period"),
+        Key("urdf_damping", BOOL, "", False, "apply the URDF's joint `<dynamics damping>` "
+            "(both engines)"),
+        Key("mujoco", TABLE, "", None, "MuJoCo engine options (keys below)", "see below"),
         Key("mismatch", TABLE, "", None, "the plant's bodies differ from the controller's model "
             "(keys below)", "none"),
         Key("friction", TABLE, "", None, "joint friction (keys below)", "none"),
         Key("encoder", TABLE, "", None, "what the controller measures (keys below)", "exact"),
-        Key("joint_limits", TABLE, "", None, "end stops at the position limits (keys below)",
-            "none (joints pass their limits)"),
+        Key("joint_limits", TABLE, "", None, "spring-damper end stops at the position limits, "
+            "pinocchio engine (keys below)", "none (joints pass their limits)"),
         Key("seed", INT, "", 0, "seed of the measurement noise"),
         Key("strict", BOOL, "", False, "refuse an unreachable trajectory"),
     ),
@@ -80,6 +92,11 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("velocity_noise", NUMBER, "rad/s", 0.0, "std of white noise on q̇"),
         Key("velocity_from_positions", BOOL, "", False, "estimate q̇ by differencing the "
             "measured positions"),
+    ),
+    "plant.mujoco": (
+        Key("joint_limits", BOOL, "", True, "enforce the URDF's position limits as MuJoCo "
+            "constraints (soft: see docs/plants.md)"),
+        Key("integrator", STR, "", "RK4", "MuJoCo's integrator", choices=MUJOCO_INTEGRATORS),
     ),
     "plant.joint_limits": (
         Key("stiffness", NUMBER, "N m/rad", 1000.0, "end-stop stiffness"),
@@ -182,10 +199,14 @@ def _rows(keys) -> list[str]:
 
 def markdown_tables() -> dict[str, str]:
     """The key tables of docs/configuration.md, by table name (``experiment``, ...,
-    ``controller:pid+oc``), as Markdown."""
+    ``controller:pid+oc``; types with the same keys share the first one's table), as
+    Markdown."""
     out = {t: "\n".join(_rows(keys)) for t, keys in SCHEMA.items() if keys}
+    seen: list[tuple[Key, ...]] = []
     for name, ctype in CONTROLLERS.items():
-        out[f"controller:{name}"] = "\n".join(_rows(ctype.keys))
+        if ctype.keys not in seen:  # types with the same keys (pid, pid+g) share a table
+            seen.append(ctype.keys)
+            out[f"controller:{name}"] = "\n".join(_rows(ctype.keys))
     types = ["| `type` | what | shared tables |", "|---|---|---|"]
     types += [f"| `{c.name}` | {c.description} | "
               f"{', '.join(f'[{t}]' for t in c.shared_tables) or '-'} |"

@@ -24,6 +24,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from types import ModuleType
+from typing import Any
 
 import defusedxml.ElementTree as SafeET
 import numpy as np
@@ -117,7 +118,7 @@ class StateMap:
     identity: bool
 
     @classmethod
-    def build(cls, model: pin.Model, mj_model) -> StateMap:
+    def build(cls, model: pin.Model, mj_model: Any) -> StateMap:
         """Match the joints of a Pinocchio model and of its MuJoCo compilation by name.
 
         Raises:
@@ -176,7 +177,7 @@ class StateMap:
         return out
 
 
-def set_inertias(mj_model, state_map: StateMap, model: pin.Model) -> None:
+def set_inertias(mj_model: Any, state_map: StateMap, model: pin.Model) -> None:
     """Overwrite the MuJoCo bodies' mass, centre of mass and inertia by a Pinocchio model's.
 
     Used to give the MuJoCo plant a perturbed model (:class:`ocr.sim.mismatch.Mismatch`):
@@ -205,7 +206,8 @@ def set_inertias(mj_model, state_map: StateMap, model: pin.Model) -> None:
 
 
 def build_mujoco_model(robot: RobotModel, model: pin.Model | None = None, *,
-                       joint_limits: bool = True, damping: np.ndarray | None = None):
+                       joint_limits: bool = True, damping: np.ndarray | None = None
+                       ) -> tuple[Any, StateMap]:
     """Compile the MuJoCo model of a robot and map its state to Pinocchio's.
 
     Args:

@@ -7,6 +7,7 @@ The controller's torque is held over each control period (zero-order hold) and t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,7 +73,8 @@ class JointLimits:
         if not (self.stiffness > 0 and self.damping >= 0):
             raise ConfigError("joint_limits needs stiffness > 0 and damping >= 0")
 
-    def torque_function(self, model: pin.Model):
+    def torque_function(self, model: pin.Model
+                        ) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
         """``τ(q, v)`` of the stops for a model, or None when it has no bounded joint."""
         bounded = [j for j in range(1, model.njoints)
                    if model.joints[j].nq == model.joints[j].nv]

@@ -11,6 +11,7 @@ import abc
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ocr.control.base import Target
 from ocr.exceptions import TrajectoryError
@@ -112,7 +113,7 @@ def _plane(plane: Sequence[int], m: int, what: str) -> tuple[int, int]:
 class _PlanarCurve(TaskTrajectory):
     """A curve in the plane of task axes (a, b) about a centre; the other axes stay put."""
 
-    def __init__(self, center, plane: Sequence[int], what: str) -> None:
+    def __init__(self, center: ArrayLike, plane: Sequence[int], what: str) -> None:
         self.center = _vector(center, "center")
         self.m = self.center.size
         self.plane = _plane(plane, self.m, what)
@@ -142,7 +143,8 @@ class Circle(_PlanarCurve):
         phase: Phase φ [rad]; with 0 the motion starts at ``center + radius e_a``.
     """
 
-    def __init__(self, center, radius: float, omega: float, plane: Sequence[int] = (0, 1),
+    def __init__(self, center: ArrayLike, radius: float, omega: float,
+                 plane: Sequence[int] = (0, 1),
                  phase: float = 0.0) -> None:
         super().__init__(center, plane, "circle")
         self.radius = _number(radius, "radius", positive=True)
@@ -168,7 +170,8 @@ class TiltedCircle(TaskTrajectory):
         phase: Phase φ [rad]; with 0 the motion starts at ``center + radius u``.
     """
 
-    def __init__(self, center, radius: float, omega: float, normal, phase: float = 0.0
+    def __init__(self, center: ArrayLike, radius: float, omega: float, normal: ArrayLike,
+                 phase: float = 0.0
                  ) -> None:
         self.center = _vector(center, "center", 3)
         self.m = 3
@@ -202,7 +205,8 @@ class FigureEight(_PlanarCurve):
         plane: Indices (a, b) of the two task axes spanned.
     """
 
-    def __init__(self, center, size: float, omega: float, plane: Sequence[int] = (0, 1)) -> None:
+    def __init__(self, center: ArrayLike, size: float, omega: float,
+                 plane: Sequence[int] = (0, 1)) -> None:
         super().__init__(center, plane, "figure eight")
         self.size, self.omega = _number(size, "size", positive=True), _number(omega, "omega")
 
@@ -230,7 +234,7 @@ class MinimumJerk(TaskTrajectory):
         duration: ``sum(durations) + k * hold`` [s]; the last waypoint is held after it too.
     """
 
-    def __init__(self, waypoints, durations, hold: float = 0.0) -> None:
+    def __init__(self, waypoints: ArrayLike, durations: ArrayLike, hold: float = 0.0) -> None:
         try:
             points = np.array(waypoints, dtype=float)
         except (TypeError, ValueError):
@@ -315,7 +319,7 @@ class FunctionTrajectory(TaskTrajectory):
 class Constant(TaskTrajectory):
     """A set point: ``x`` [m] of shape (m,), zero velocity and acceleration."""
 
-    def __init__(self, x) -> None:
+    def __init__(self, x: ArrayLike) -> None:
         self.x = _vector(x, "set point")
         self.m = self.x.size
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ocr.control.base import (
     Controller,
@@ -55,8 +56,8 @@ class IKPDGains:
     null_gain: np.ndarray
 
     @classmethod
-    def create(cls, m: int, n: int, kp, kd, ik_gain=20.0, damping=0.01, null_gain=1.0
-               ) -> IKPDGains:
+    def create(cls, m: int, n: int, kp: ArrayLike, kd: ArrayLike, ik_gain: ArrayLike = 20.0,
+               damping: float = 0.01, null_gain: ArrayLike = 1.0) -> IKPDGains:
         """Validated gains for an m-axis task on an n-joint arm (scalars broadcast)."""
         return cls(as_vector(ik_gain, m, "ik_gain", sign="positive"),
                    float(as_vector(damping, 1, "damping", sign="nonnegative")[0]),
@@ -66,7 +67,8 @@ class IKPDGains:
 
     @classmethod
     def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 30.0, damping_ratio: float = 1.0,
-                       ik_gain=20.0, damping=0.01, null_gain=None) -> IKPDGains:
+                       ik_gain: ArrayLike = 20.0, damping: float = 0.01,
+                       null_gain: ArrayLike | None = None) -> IKPDGains:
         """Joint gains scaled by the inertia at home: ``K_p = ω² M_ii``, ``K_d = 2 ζ ω M_ii``.
 
         Args:
@@ -136,7 +138,7 @@ class DifferentialIKPD(Controller):
     name = "ik+pd"
 
     def __init__(self, robot: RobotModel, gains: IKPDGains, sample_time: float = 1e-3,
-                 torque_limit: float | np.ndarray | None = None, model=None,
+                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  q_home: np.ndarray | None = None, name: str | None = None) -> None:
         check_gain_sizes("IK+PD", gains, robot)
         super().__init__(robot, sample_time, torque_limit, model, name)

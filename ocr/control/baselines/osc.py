@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ocr.control.base import (
     Controller,
@@ -55,8 +56,9 @@ class OSCGains:
     regularisation: float
 
     @classmethod
-    def create(cls, m: int, n: int, kp=400.0, kd=40.0, null_kp=0.0, null_kd=0.0,
-               regularisation=1e-3) -> OSCGains:
+    def create(cls, m: int, n: int, kp: ArrayLike = 400.0, kd: ArrayLike = 40.0,
+               null_kp: ArrayLike = 0.0, null_kd: ArrayLike = 0.0,
+               regularisation: float = 1e-3) -> OSCGains:
         """Validated gains for an m-axis task on an n-joint arm (scalars broadcast)."""
         return cls(as_vector(kp, m, "kp", sign="positive"),
                    as_vector(kd, m, "kd", sign="nonnegative"),
@@ -67,7 +69,7 @@ class OSCGains:
     @classmethod
     def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 25.0,
                        damping_ratio: float = 1.0, null_bandwidth: float = 5.0,
-                       regularisation=1e-3) -> OSCGains:
+                       regularisation: float = 1e-3) -> OSCGains:
         """Task gains ``K_p = ω²``, ``K_d = 2 ζ ω``; null-space gains scaled by the inertia at
         home, ``k_p,null = ω_n² M_ii``, ``k_d,null = 2 ζ ω_n M_ii``.
 
@@ -119,7 +121,7 @@ class OperationalSpaceController(Controller):
     name = "osc"
 
     def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = 1e-3,
-                 torque_limit: float | np.ndarray | None = None, model=None,
+                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  q_home: np.ndarray | None = None, name: str | None = None) -> None:
         check_gain_sizes("OSC", gains, robot)
         super().__init__(robot, sample_time, torque_limit, model, name)
