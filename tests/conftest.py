@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from functools import cache
 from pathlib import Path
 
@@ -48,3 +49,50 @@ def paper_circle_run(duration: float = 1.0):
                    task_position=kin.position)
     res.meta.update(robot="paper-arm", frame=arm.frame, axes=arm.axes, lock={}, locked=[])
     return arm, res
+
+
+NOBODY = 65534
+"""uid and gid of the unprivileged user that read-only cases run as (root ignores permissions)."""
+
+
+def demote_to_nobody() -> None:
+    """``preexec_fn`` of a subprocess that must run as the unprivileged user."""
+    os.setgroups([])
+    os.setgid(NOBODY)
+    os.setuid(NOBODY)
+
+
+@pytest.fixture(scope="session")
+def unprivileged():
+    """Check that this interpreter and checkout can run as the unprivileged user, and return
+    the ``preexec_fn`` that demotes a subprocess. Fails (never skips) with the way out when the
+    interpreter's folders are closed to other users (``.ci/run`` opens them)."""
+    if os.geteuid() != 0:
+        pytest.fail("read-only cases need root to demote a subprocess to an unprivileged user")
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", f"import sys; sys.path.insert(0, {str(REPO)!r})"
+                           "; import ocr"], capture_output=True, text=True,
+                          preexec_fn=demote_to_nobody, cwd="/")
+    if done.returncode != 0:
+        pytest.fail(f"{sys.executable} and {REPO} must be readable by an unprivileged user "
+                    "(uid 65534); open their parent folders with `chmod o+x` as .ci/run does: "
+                    f"{done.stderr.strip().splitlines()[-1] if done.stderr.strip() else ''}")
+    return demote_to_nobody
+
+
+@pytest.fixture
+def open_tmp():
+    """A temporary folder that the unprivileged user can enter and write (pytest's own
+    ``tmp_path`` sits under a folder only its owner may enter)."""
+    import shutil
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="ocr-test-", dir="/tmp")
+    os.chmod(folder, 0o777)
+    yield Path(folder)
+    for root, dirs, _files in os.walk(folder):
+        for d in dirs:
+            os.chmod(os.path.join(root, d), 0o777)
+    shutil.rmtree(folder, ignore_errors=True)

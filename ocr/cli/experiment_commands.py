@@ -7,12 +7,13 @@ import argparse
 import dataclasses
 import sys
 
-from ocr.cli.common import add_robot_arguments, parse_floats, robot_ref_from_args
+from ocr.cli.common import add_robot_arguments, parse_floats, positive_int, robot_ref_from_args
 from ocr.cli.viz_args import add_viz_arguments
 from ocr.control.registry import CONTROLLERS
 from ocr.experiments.config import ExperimentConfig, load_config
 from ocr.experiments.presets import TRAJECTORIES, default_config, paper_config
 from ocr.experiments.schema import ENGINES, default
+from ocr.sim.budget import MAX_SAMPLES
 
 __all__ = ["register"]
 
@@ -68,6 +69,8 @@ def _add_output_arguments(p: argparse.ArgumentParser, default_out: str | None = 
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--strict", action="store_true", help="refuse an unreachable trajectory")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--max-samples", type=positive_int, metavar="N", help="raise the cap on a "
+                   f"run's samples (default {MAX_SAMPLES:.0e}, with its log's memory)")
     p.add_argument("--detail", action="store_true", help="also print the per-axis errors "
                    "(every figure is in summary.json)")
     add_viz_arguments(p)
@@ -99,14 +102,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
+    from ocr.experiments.outputs import check_output_file
     from ocr.experiments.results import check_writable
     from ocr.experiments.runner import run_experiment, save_experiment
     from ocr.experiments.summary import comparison_table, detail_table
     from ocr.studies.metrics import joint_limit_margin
 
     check_writable(out, overwrite=args.overwrite)  # fail before a long run, not after
+    if args.html:
+        check_output_file(args.html, overwrite=args.overwrite)
     run = run_experiment(config, duration=args.duration, progress=not args.quiet,
-                         strict=args.strict or None)
+                         strict=args.strict or None, max_samples=args.max_samples)
     print(f"{config.name}: {run.robot.name}, axes {run.robot.axes}, frame {run.robot.frame}, "
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()

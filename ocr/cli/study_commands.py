@@ -77,7 +77,8 @@ def summary_table(result: StudyResult) -> str:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from ocr.exceptions import ConfigError
-    from ocr.studies.runner import run_study
+    from ocr.experiments.outputs import probe_folder
+    from ocr.studies.runner import default_out, run_study
     from ocr.studies.study_file import bundled_studies, resolve_study
 
     if args.list:
@@ -89,6 +90,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError("ocr sweep needs a study file or a bundled study name; "
                           "see `ocr sweep --list`")
     study = resolve_study(args.study)
+    probe_folder(args.out or default_out(study))  # a read-only --out fails now, in one line
     result = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
                        duration=args.duration, limit=args.limit, progress=not args.quiet)
     print(f"study {study.name}: {len(result.rows)} runs ({result.skipped} already done, "

@@ -27,12 +27,16 @@ from ocr.control.gains import GAMMA_UNITS, OptimalGains, PIDGains
 from ocr.control.optimal import SENSITIVITY_MODELS, OnlineOptimalController
 from ocr.control.pid import CartesianPID
 from ocr.control.sensitivity import SCHEMES
-from ocr.exceptions import ConfigError
+from ocr.exceptions import ConfigError, GainError
 from ocr.keys import BOOL, INT, NUMBER, NUMBERS, STR, Key, suggest
 from ocr.robots.model import RobotModel
 
 __all__ = ["COMMON_KEYS", "CONTROLLERS", "BuildContext", "ControllerType", "build_controller",
            "controller_type"]
+
+
+MAX_SENSITIVITY_SUBSTEPS = 1000
+"""Cap on the RK4 steps of the sensitivities per control period."""
 
 
 @dataclass(frozen=True)
@@ -190,6 +194,9 @@ def _optimal_defaults(robot: RobotModel) -> dict[str, Any]:
 
 
 def _make_optimal(robot, t, ctx: BuildContext, name: str) -> Controller:
+    if not 1 <= int(t["substeps"]) <= MAX_SENSITIVITY_SUBSTEPS:
+        raise GainError(f"sensitivity substeps = {t['substeps']!r} must be in "
+                        f"1..{MAX_SENSITIVITY_SUBSTEPS}")
     optimal = OptimalGains.create(robot.m, robot.nv, t["k_o"], t["alpha"], t["gamma"],
                                   t["gamma_units"])
     return OnlineOptimalController(

@@ -39,6 +39,7 @@ class ExperimentConfig:
         trajectory: The ``[trajectory]`` table.
         plant: The ``[plant]`` table.
         output: The ``[output]`` table.
+        experiment: The ``[experiment]`` table.
         text: The configuration's TOML text, saved with the results.
         source: Where it came from.
     """
@@ -51,6 +52,7 @@ class ExperimentConfig:
     trajectory: dict[str, Any]
     plant: dict[str, Any] = field(default_factory=dict)
     output: dict[str, Any] = field(default_factory=dict)
+    experiment: dict[str, Any] = field(default_factory=dict)
     text: str = ""
     source: str = "<config>"
 
@@ -58,6 +60,12 @@ class ExperimentConfig:
     def robot_ref(self) -> str:
         """Built-in name or URDF path of the robot."""
         return str(self.robot.get("path") or self.robot["name"])
+
+    @property
+    def max_samples(self) -> int | None:
+        """The ``[experiment] max_samples`` cap on a run's samples, or None for the default."""
+        value = self.experiment.get("max_samples")
+        return None if value is None else int(value)
 
 
 def parse_config(text: str, source: str = "<config>", base_dir: Path | None = None
@@ -119,7 +127,7 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
         robot=robot, control=dict(data.get("control", {})), controllers=tuple(merged),
         trajectory=dict(data.get("trajectory", {"type": "circle"})),
         plant=dict(data.get("plant", {})), output=dict(data.get("output", {})),
-        text=text, source=source,
+        experiment=dict(experiment), text=text, source=source,
     )
 
 

@@ -31,6 +31,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from ocr.exceptions import ResultsError
+from ocr.experiments.outputs import probe_folder
 from ocr.experiments.summary import UNITS, summarize
 from ocr.robots import RobotRef, is_urdf_path
 from ocr.sim.simulate import SimResult
@@ -182,7 +183,7 @@ def check_writable(out_dir: str | os.PathLike, *, overwrite: bool = False) -> Pa
 
     Raises:
         ResultsError: the path is a file, or a non-empty folder and ``overwrite`` is false, or a
-            non-empty folder that is not an ocr results folder.
+            non-empty folder that is not an ocr results folder, or it cannot be written.
     """
     out = Path(out_dir).absolute()
     if out.is_file() or (out.is_symlink() and not out.exists()):
@@ -194,6 +195,7 @@ def check_writable(out_dir: str | os.PathLike, *, overwrite: bool = False) -> Pa
         if not _is_results_folder(out):
             raise ResultsError(f"{out} is not an ocr results folder (no valid summary.json); "
                                "refusing to replace it: choose another --out")
+    probe_folder(out)
     return out
 
 

@@ -20,6 +20,7 @@ from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, RobotRef
+from ocr.sim.budget import check_budget
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
 from ocr.sim.trajectory_spec import make_trajectory
@@ -76,7 +77,7 @@ def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
 
 def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                    progress: bool = False, strict: bool | None = None,
-                   on_divergence: str = "stop") -> ExperimentRun:
+                   on_divergence: str = "stop", max_samples: int | None = None) -> ExperimentRun:
     """Simulate every controller of the configuration.
 
     Args:
@@ -88,6 +89,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         on_divergence: ``"stop"``: a controller whose loop diverges keeps its samples so far
             with status ``"diverged"`` and the others still run; ``"raise"``: raise
             :class:`~ocr.exceptions.DivergenceError`.
+        max_samples: Cap on each run's samples (default the configuration's
+            ``experiment.max_samples``, else :data:`ocr.sim.budget.MAX_SAMPLES`).
 
     Ctrl-C stops the current controller's run; what was computed is kept and the remaining
     controllers are skipped.
@@ -100,11 +103,16 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     if not (duration > 0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}")
     plant_table = config.plant
+    control = config.control
+    sample_time = float(control.get("sample_time", default("control.sample_time")))
+    if max_samples is None:
+        max_samples = config.max_samples
+    check_budget(duration, sample_time, nq=robot.nq, nv=robot.nv, m=robot.m,
+                 substeps=int(plant_table.get("substeps", default("plant.substeps"))),
+                 max_samples=max_samples)  # before any work: refuse absurd runs in one line
     ensure_reachable(robot, trajectory, duration,
                      strict=bool(plant_table.get("strict", default("plant.strict"))
                                  if strict is None else strict))
-    control = config.control
-    sample_time = float(control.get("sample_time", default("control.sample_time")))
     context = BuildContext(sample_time, control.get("torque_limit"))
     encoder = make_encoder(plant_table)
     seed = int(plant_table.get("seed", default("plant.seed")))
@@ -127,6 +135,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         try:
             res = simulate(plant, ctrl, trajectory, duration, q0, task_position=plant_kin.position,
                            encoder=encoder, seed=seed, on_divergence=on_divergence,
+                           max_samples=max_samples,
                            progress=None if bar is None else bar.update_to)
         finally:
             if bar is not None:
@@ -146,7 +155,7 @@ def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: l
     the frame, axes and locks it used, each controller with its complete gains."""
     data: dict[str, Any] = {}
     for table in ("experiment", "control", "plant", "output"):
-        given = {"experiment": {"name": config.name, "duration": duration},
+        given = {"experiment": {**config.experiment, "name": config.name, "duration": duration},
                  "control": config.control, "plant": config.plant,
                  "output": config.output}[table]
         filled = {k.name: k.default for k in SCHEMA[table]

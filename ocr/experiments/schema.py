@@ -30,6 +30,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
             "the file name"),
         Key("description", STR, "", None, "one line"),
         Key("duration", NUMBER, "s", 10.0, "simulated time (--duration overrides)"),
+        Key("max_samples", INT, "", None, "cap on a run's samples, with its log's memory "
+            "(--max-samples overrides)", "10000000 (4 GiB of log)"),
     ),
     "robot": (
         Key("name", STR, "", None, "a built-in (`ocr robots`), or a generated `planar-N`"),

@@ -45,7 +45,8 @@ def _num(value: float) -> float | None:
 def _rms(a: np.ndarray, axis: int = 0) -> np.ndarray:
     if a.shape[axis] == 0:
         return np.full(a.shape[1:], np.nan)
-    return np.sqrt(np.mean(np.square(a), axis=axis))
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run: inf, reported as None
+        return np.sqrt(np.mean(np.square(a), axis=axis))
 
 
 def _max_abs(a: np.ndarray, axis: int = 0) -> np.ndarray:

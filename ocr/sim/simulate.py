@@ -16,15 +16,13 @@ import pinocchio as pin
 
 from ocr.control.base import Controller, Target
 from ocr.exceptions import ConfigError, DivergenceError
+from ocr.sim.budget import check_budget
 from ocr.sim.plant import Encoder, Plant
 
 __all__ = ["SimResult", "Trajectory", "simulate"]
 
 Trajectory = Callable[[float], Target]
 """A desired task motion: time [s] → :class:`~ocr.control.base.Target`."""
-
-_SERIES = ("q", "v", "x", "x_d", "xd_d", "e", "edot", "tau", "tau_task", "tau_o", "saturated",
-           "cost")
 
 
 @dataclass
@@ -125,6 +123,7 @@ def simulate(
     on_divergence: str = "raise",
     max_velocity: float = 1e3,
     progress: Callable[[int, int], None] | None = None,
+    max_samples: int | None = None,
 ) -> SimResult:
     """Run the closed loop for ``duration`` seconds.
 
@@ -143,16 +142,28 @@ def simulate(
             samples so far with status ``"diverged"``.
         max_velocity: Joint speed [rad/s] above which the run is declared runaway.
         progress: Called as ``progress(k, K)`` every few hundred samples.
+        max_samples: Cap on the run's samples (default :data:`ocr.sim.budget.MAX_SAMPLES`),
+            checked with the log's memory before anything is allocated.
 
-    Ctrl-C stops the run and returns what was computed with status ``"interrupted"``.
+    Ctrl-C stops the run and returns what was computed with status ``"interrupted"``. A
+    non-finite value anywhere in the loop is a divergence, reported once with the time and the
+    quantity (numpy's floating-point warnings are silenced inside the loop).
+
+    Raises:
+        ConfigError: bad arguments, or a run beyond the caps of :mod:`ocr.sim.budget`.
     """
     if on_divergence not in ("raise", "stop"):
         raise ConfigError(f"on_divergence {on_divergence!r} must be 'raise' or 'stop'")
     if not (duration >= 0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be a number of seconds >= 0, got {duration!r}")
     dt = controller.sample_time
-    steps = int(round(duration / dt)) + 1
     n, m, nq = controller.n, controller.m, plant.model.nq
+    if duration > 0:
+        steps = check_budget(duration, dt, nq=nq, nv=n, m=m,
+                             substeps=int(getattr(plant, "substeps", 1)),
+                             max_samples=max_samples).samples
+    else:
+        steps = 1
     log = {
         "t": np.zeros(steps), "q": np.zeros((steps, nq)), "v": np.zeros((steps, n)),
         "x": np.zeros((steps, m)), "x_d": np.zeros((steps, m)), "xd_d": np.zeros((steps, m)),
@@ -175,6 +186,8 @@ def simulate(
     exact, model = encoder.exact, plant.model
     ctrl_step, plant_step = controller.step, plant.step
     start = time.perf_counter()
+    floating = np.errstate(all="ignore")  # non-finite values are caught as divergence below
+    floating.__enter__()
     try:
         for k in range(steps):
             t = k * dt
@@ -209,6 +222,8 @@ def simulate(
         status, message = "diverged", str(exc)
     except KeyboardInterrupt:
         status, message = "interrupted", "interrupted by the user (Ctrl-C)"
+    finally:
+        floating.__exit__(None, None, None)
     wall = time.perf_counter() - start
     return SimResult(controller=controller.name, wall_time=wall, status=status, message=message,
                      **{key: value[:done] for key, value in log.items()})

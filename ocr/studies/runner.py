@@ -25,7 +25,8 @@ from ocr.studies.executors import Executor, make_executor
 from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
 from ocr.studies.study import RunSpec, Study
 
-__all__ = ["METRIC_COLUMNS", "TIMING_COLUMNS", "StudyResult", "execute_run", "read_results",
+__all__ = ["METRIC_COLUMNS", "TIMING_COLUMNS", "StudyResult", "default_out", "execute_run",
+           "read_results",
            "result_columns", "run_study"]
 
 TIMING_COLUMNS = ("run_time", "wall_time", "real_time_factor")
@@ -223,6 +224,11 @@ def _describe(params: dict) -> str:
     return ", ".join(f"{k} = {v}" for k, v in params.items())
 
 
+def default_out(study: Study) -> Path:
+    """The results folder of a study when none is given: ``results/studies/<name>``."""
+    return Path("results", "studies", study.name)
+
+
 def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int = 1,
               scheduler: str | None = None, executor: Executor | None = None,
               duration: float | None = None, limit: int | None = None,
@@ -248,7 +254,7 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
     runs = study.runs(duration=duration)
     if limit is not None:
         runs = runs[:max(int(limit), 0)]
-    out = Path(out_dir if out_dir is not None else Path("results", "studies", study.name))
+    out = Path(out_dir if out_dir is not None else default_out(study))
     out.mkdir(parents=True, exist_ok=True)
     # Open (and check) the CSV first: a folder holding another study's results is refused
     # before anything in it is touched.
