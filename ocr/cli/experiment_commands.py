@@ -115,6 +115,8 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
                          strict=args.strict or None, max_samples=args.max_samples)
     print(f"{config.name}: {run.robot.name}, axes {run.robot.axes}, frame {run.robot.frame}, "
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")
+    if config.source.endswith("(generated)") and config.experiment.get("description"):
+        print(f"path: {config.experiment['description']}")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
                if len(res.t)}
     print(comparison_table(run.summaries, run.robot.axes, margins))

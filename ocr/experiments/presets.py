@@ -9,13 +9,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from importlib.resources import files
 
+import numpy as np
+
 from ocr.control.registry import CONTROLLERS
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import ExperimentConfig, parse_config
 from ocr.experiments.schema import default
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.keys import suggest
-from ocr.robots import RobotRef
+from ocr.robots import RobotModel, RobotRef
 
 __all__ = ["PRESET_SUBSTEPS", "TRAJECTORIES", "default_config", "paper_config"]
 
@@ -78,20 +80,65 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
         q_start = initial_configuration(arm, robot_table)
     x_start = TaskKinematics(arm).position(q_start)
     size = radius or round(0.1 * estimate_workspace(arm).r_max, 4)
+    duration = default("experiment.duration") if duration is None else duration
     path = _trajectory(trajectory, list(x_start), size, arm.m)
+    description = f"{trajectory} through the start position"
+    if trajectory == "circle" and arm.m >= 2 and radius is None:
+        path, description = fit_circle(arm, x_start, size, float(duration))
     control: dict = {"sample_time": default("control.sample_time") if sample_time is None
                      else sample_time}
     if torque_limit is not None:
         control["torque_limit"] = torque_limit
     data = {
-        "experiment": {"name": arm.name,
-                       "duration": default("experiment.duration") if duration is None
-                       else duration},
+        "experiment": {"name": arm.name, "description": description, "duration": duration},
         "robot": robot_table, "control": control,
         "controllers": [{"name": name, "type": name} for name in controllers],
         "trajectory": path, "plant": {"substeps": PRESET_SUBSTEPS},
     }
     return parse_config(dumps_toml(data), source=f"{arm.name} (generated)")
+
+
+def fit_circle(robot: RobotModel, x_start: np.ndarray, radius: float, duration: float
+               ) -> tuple[dict, str]:
+    """The default circle, fitted inside the arm's estimated workspace.
+
+    The circle passes through the start position in the plane of the first and last task
+    axes. Its centre is tried first at ``-radius`` along the first axis (the historical
+    default), then towards the workspace's centre, then along the other plane directions; if
+    no direction keeps the whole circle reachable, the radius is halved (three times at most)
+    and the first circle found is kept with its warning.
+
+    Returns:
+        The ``[trajectory]`` table and a one-line description of what was chosen.
+    """
+    from ocr.sim.reach import check_reachable, estimate_workspace
+    from ocr.sim.trajectory_spec import make_trajectory
+
+    a, b = 0, robot.m - 1
+    to_origin = np.asarray(estimate_workspace(robot).origin - x_start)[[a, b]]
+    candidates = [np.array([-1.0, 0.0])]
+    if np.linalg.norm(to_origin) > 1e-9:
+        candidates.append(to_origin / np.linalg.norm(to_origin))
+    candidates += [np.array(d) for d in ((1.0, 0.0), (0.0, -1.0), (0.0, 1.0))]
+    first = None
+    for size in (radius, radius / 2, radius / 4, radius / 8):
+        for d in candidates:
+            center = np.array(x_start, dtype=float)
+            center[[a, b]] += size * d
+            table = {"type": "circle", "center": center.tolist(), "radius": round(size, 6),
+                     "plane": [a, b], "omega": 1.0}
+            phase = float(np.arctan2(-d[1], -d[0]))
+            if abs(phase) > 1e-12:
+                table["phase"] = phase
+            first = first or table
+            if not check_reachable(robot, make_trajectory(table, robot.m, x_start), duration):
+                where = "" if (d == candidates[0]).all() else \
+                    f", centred {size:.3g} m along ({d[0]:+.2f}, {d[1]:+.2f}) of axes " \
+                    f"{robot.axes[a]}{robot.axes[b]} to stay in reach"
+                return table, (f"circle of radius {size:.4g} m through the start position"
+                               f"{where}")
+    return first, (f"circle of radius {radius:.4g} m through the start position (no circle "
+                   "of this size stays inside the estimated workspace)")
 
 
 def _trajectory(kind: str, x_start: list[float], size: float, m: int) -> dict:

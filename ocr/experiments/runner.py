@@ -3,6 +3,8 @@ same plant and trajectory, summarise, and save."""
 
 from __future__ import annotations
 
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -184,7 +186,28 @@ def _meta(config: ExperimentConfig, robot: RobotModel, q0, table: dict, sample_t
     }
 
 
-def _progress_bar(name: str, duration: float, sample_time: float):
+class _LogProgress:
+    """Progress off the terminal (a log, a pipe): one line per run when it ends, instead of a
+    bar's carriage-return frames."""
+
+    def __init__(self, name: str, duration: float, stream) -> None:
+        self.name, self.duration, self.stream = name, duration, stream
+        self.done, self.total, self.start = 0, 0, time.perf_counter()
+
+    def update_to(self, k: int, total: int) -> None:
+        self.done, self.total = k, total
+
+    def close(self) -> None:
+        share = self.done / self.total if self.total else 0.0
+        print(f"{self.name}: {share * self.duration:.2f} of {self.duration:g} s simulated in "
+              f"{time.perf_counter() - self.start:.1f} s", file=self.stream, flush=True)
+
+
+def _progress_bar(name: str, duration: float, sample_time: float, stream=None):
+    """A tqdm bar on a terminal, else one line per run (see :class:`_LogProgress`)."""
+    stream = sys.stderr if stream is None else stream
+    if not (hasattr(stream, "isatty") and stream.isatty()):
+        return _LogProgress(name, duration, stream)
     from tqdm import tqdm
 
     class _Bar(tqdm):
@@ -194,7 +217,7 @@ def _progress_bar(name: str, duration: float, sample_time: float):
 
     steps = int(round(duration / sample_time)) + 1
     return _Bar(desc=f"{name:>8s}", total=steps, unit=" samples", leave=False,
-                dynamic_ncols=True)
+                dynamic_ncols=True, file=stream)
 
 
 def save_experiment(run: ExperimentRun, out_dir: str | Path, *, overwrite: bool = False,
