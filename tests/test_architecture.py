@@ -189,3 +189,17 @@ def test_the_public_face_loads_lazily_and_completely():
             "assert set(ocr.__all__) - {'OcrError', '__version__'} == set(ocr._LAZY)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize(("kind", "key", "power"), [("pid", "kp", 2), ("pid", "kd", 1),
+                                                    ("osc", "kp", 2), ("ik+pd", "ik_gain", 1),
+                                                    ("pid+oc", "gamma", 1)])
+def test_a_gain_scale_scales_the_main_gains_from_the_arm_defaults(kind, key, power):
+    import numpy as np
+
+    study = parse_study(f'base = {{robot = {{name = "planar-3dof"}}}}\n[grid]\n'
+                        f'controller = ["{kind}"]\n"controller.gain_scale" = [1.0, 3.0]\n')
+    one, three = (parse_config(r.config_text).controllers[0] for r in study.runs())
+    np.testing.assert_allclose(np.asarray(three[key]), 3.0**power * np.asarray(one[key]))
+    defaults = CONTROLLERS[kind].effective(robot("planar-3dof"), {})
+    np.testing.assert_allclose(np.asarray(one[key]), np.asarray(defaults[key]))

@@ -68,6 +68,8 @@ class ControllerType:
         defaults: Arm-scaled default of every key that has one: ``defaults(robot)`` → table.
         make: Builds the controller from a complete table: ``make(robot, table, context,
             name)``.
+        scale: The type's main gains scaled by one factor s (the knob a tuning search turns):
+            ``scale(table, s)`` → table, from a complete table.
     """
 
     name: str
@@ -76,6 +78,7 @@ class ControllerType:
     shared_tables: tuple[str, ...]
     defaults: Callable[[RobotModel], dict[str, Any]]
     make: Callable[[RobotModel, Mapping[str, Any], BuildContext, str], Controller]
+    scale: Callable[[dict[str, Any], float], dict[str, Any]]
 
     @property
     def key_names(self) -> tuple[str, ...]:
@@ -96,6 +99,13 @@ class ControllerType:
         out = {k: _plain(v) for k, v in self.defaults(robot).items()}
         out.update({k: v for k, v in table.items() if k not in COMMON_NAMES})
         return out
+
+    def scaled(self, robot: RobotModel, table: Mapping[str, Any], s: float) -> dict[str, Any]:
+        """The complete table with the main gains scaled by ``s`` > 0 (see :attr:`scale`)."""
+        if not (s > 0 and np.isfinite(s)):
+            raise ConfigError(f"gain scale {s!r} must be a positive number")
+        out = self.scale(self.effective(robot, table), float(s))
+        return {k: _plain(v) for k, v in out.items()}
 
     def build(self, robot: RobotModel, table: Mapping[str, Any],
               context: BuildContext | None = None) -> Controller:
@@ -168,6 +178,19 @@ _OSC_KEYS = (
 )
 
 
+def _times(table: dict[str, Any], factors: Mapping[str, float]) -> dict[str, Any]:
+    """``table`` with each key of ``factors`` multiplied by its factor."""
+    out = dict(table)
+    for key, factor in factors.items():
+        out[key] = (np.asarray(out[key], dtype=float) * factor).tolist()
+    return out
+
+
+def _bandwidth(kp: str, kd: str, *extra: str):
+    """Scaling by a bandwidth factor s: stiffnesses by s², dampings (and ``extra``) by s."""
+    return lambda t, s: _times(t, {kp: s * s, kd: s, **dict.fromkeys(extra, s)})
+
+
 def _pid_defaults(robot: RobotModel) -> dict[str, Any]:
     gains = default_pid_gains(robot)
     return {"kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
@@ -231,18 +254,25 @@ def _make_osc(robot, t, ctx: BuildContext, name: str) -> Controller:
                                       ctx.model, name=name)
 
 
+def _pid_scale(t: dict[str, Any], s: float) -> dict[str, Any]:
+    """The PID's bandwidth: K_p and K_i by s² (the integral time stays), K_d by s."""
+    return _times(t, {"kp": s * s, "kd": s, "ki": s * s})
+
 CONTROLLERS: dict[str, ControllerType] = {c.name: c for c in (
     ControllerType("pid", "Cartesian PID through J^T, no model (the paper's stabilising part "
-                   "alone)", _PID_KEYS, ("pid",), _pid_defaults, _make_pid(False)),
+                   "alone)", _PID_KEYS, ("pid",), _pid_defaults, _make_pid(False),
+                   _pid_scale),
     ControllerType("pid+g", "Cartesian PID through J^T plus the model's gravity compensation "
-                   "g(q)", _PID_KEYS, ("pid",), _pid_defaults, _make_pid(True)),
+                   "g(q)", _PID_KEYS, ("pid",), _pid_defaults, _make_pid(True), _pid_scale),
     ControllerType("pid+oc", "the paper's Cartesian PID plus on-line optimal control "
                    "(gradient flow)", _PID_KEYS + _OPTIMAL_KEYS, ("pid", "optimal"),
-                   _optimal_defaults, _make_optimal),
+                   _optimal_defaults, _make_optimal, lambda t, s: _times(t, {"gamma": s})),
     ControllerType("ik+pd", "closed-loop differential IK (damped least squares) then joint "
-                   "PD + g(q)", _IKPD_KEYS, (), _ikpd_defaults, _make_ikpd),
+                   "PD + g(q)", _IKPD_KEYS, (), _ikpd_defaults, _make_ikpd,
+                   _bandwidth("joint_kp", "joint_kd", "ik_gain")),
     ControllerType("osc", "operational-space control (Khatib): task-space computed torque, "
-                   "null-space posture", _OSC_KEYS, (), _osc_defaults, _make_osc),
+                   "null-space posture", _OSC_KEYS, (), _osc_defaults, _make_osc,
+                   _bandwidth("kp", "kd")),
 )}
 """Every controller type, by name, in the order tables list them."""
 

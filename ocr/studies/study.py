@@ -36,7 +36,14 @@ from ocr.control.registry import CONTROLLERS
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import ExperimentConfig, parse_config
 from ocr.experiments.toml_writer import dumps_toml
-from ocr.studies.study_keys import GAMMA_SCALE, assign, base_controllers, canonical
+from ocr.studies.study_keys import (
+    GAIN_SCALE,
+    GAMMA_SCALE,
+    VIRTUAL_KEYS,
+    assign,
+    base_controllers,
+    canonical,
+)
 
 __all__ = ["GridAxis", "MonteCarlo", "RunSpec", "Study"]
 
@@ -191,10 +198,11 @@ class Study:
             params["sample"] = sample_index
             params.update(sample)
             sets += list(sample.items())
-        scale = None
+        scale = gain_scale = None
         for key, value in sets:
             scale = value if key == GAMMA_SCALE else scale
-            if key != GAMMA_SCALE:
+            gain_scale = value if key == GAIN_SCALE else gain_scale
+            if key not in VIRTUAL_KEYS:
                 assign(data, key, value, self.base_dir)
         if duration is not None:
             data.setdefault("experiment", {})["duration"] = float(duration)
@@ -202,6 +210,9 @@ class Study:
         source = f"{self.source} run {index}"
         if scale is not None and "gamma" in CONTROLLERS[ctrl.get("type", "pid+oc")].key_names:
             ctrl["gamma"] = _scaled_gamma(data, ctrl, float(scale), source)
+        if gain_scale is not None:
+            ctrl = _scaled_gains(data, ctrl, float(gain_scale), source)
+            data["controllers"] = [ctrl]
         text = dumps_toml(data)
         config = parse_config(text, source=source)
         hashed = {k: v for k, v in data.items() if k != "output"}
@@ -217,10 +228,7 @@ class Study:
 
 @cache
 def _default_gamma(robot_table: str) -> tuple[float, ...]:
-    from ocr.experiments.runner import build_robot
-
-    config = parse_config(dumps_toml({"robot": json.loads(robot_table)}), source="[robot]")
-    gamma = CONTROLLERS["pid+oc"].defaults(build_robot(config))["gamma"]
+    gamma = CONTROLLERS["pid+oc"].defaults(_robot(robot_table))["gamma"]
     return tuple(float(g) for g in gamma)
 
 
@@ -231,3 +239,21 @@ def _scaled_gamma(data: dict, ctrl: dict, scale: float, source: str):
         gamma = list(_default_gamma(json.dumps(robot, sort_keys=True)))
     scaled = np.asarray(gamma, dtype=float) * scale
     return scaled.tolist() if scaled.ndim else float(scaled)
+
+
+@cache
+def _robot(robot_table: str):
+    from ocr.experiments.runner import build_robot
+
+    return build_robot(parse_config(dumps_toml({"robot": json.loads(robot_table)}),
+                                    source="[robot]"))
+
+
+def _scaled_gains(data: dict, ctrl: dict, scale: float, source: str) -> dict:
+    """The run's controller with its main gains scaled (its complete table on the arm: shared
+    tables merged, defaults filled)."""
+    config = parse_config(dumps_toml(data), source=source)
+    spec = config.controllers[0]
+    ctype = CONTROLLERS[spec["type"]]
+    robot = _robot(json.dumps(config.robot, sort_keys=True))
+    return {"name": spec["name"], "type": spec["type"], **ctype.scaled(robot, spec, scale)}

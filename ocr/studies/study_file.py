@@ -18,8 +18,8 @@ from ocr.keys import suggest
 from ocr.studies.study import GridAxis, MonteCarlo, Study
 from ocr.studies.study_keys import (
     DISTRIBUTIONS,
-    GAMMA_SCALE,
     STUDY_KEYS,
+    VIRTUAL_KEYS,
     assign,
     canonical,
     check_target,
@@ -69,12 +69,12 @@ def _grid_axis(key: str, values: Any, base: dict, source: str) -> GridAxis:
             if not isinstance(label, str) or not label:
                 raise ConfigError(f"{where}: case {i + 1} needs a label (a string)")
             for target in settings:
-                check_target(target, f"{where} case {label!r}", (GAMMA_SCALE,))
+                check_target(target, f"{where} case {label!r}", VIRTUAL_KEYS)
             cases.append((label, settings))
         axis = GridAxis(key, "group", tuple(cases))
         names = [c[0] for c in cases]
     else:
-        check_target(key, where, (GAMMA_SCALE,))
+        check_target(key, where, VIRTUAL_KEYS)
         axis = GridAxis(key, "target", tuple(values))
         names = [canonical(v) for v in values]
     dup = [n for n in names if names.count(n) > 1]
@@ -95,7 +95,7 @@ def _monte_carlo(table: Any, source: str) -> MonteCarlo:
     for key, spec in table.items():
         if key in ("samples", "seed"):
             continue
-        check_target(key, f"{where} {key!r}", (GAMMA_SCALE,))
+        check_target(key, f"{where} {key!r}", VIRTUAL_KEYS)
         if spec != "sample-index":
             kind = next(iter(spec)) if isinstance(spec, dict) and len(spec) == 1 else None
             if kind not in DISTRIBUTIONS:
@@ -146,9 +146,9 @@ def parse_study(text: str, source: str = "<study>", base_dir: Path | None = None
     if not isinstance(overrides, dict):
         raise ConfigError(f"{source}: [overrides] must be a table of dotted keys")
     for key, value in overrides.items():
-        if key == GAMMA_SCALE:
-            raise ConfigError(f"{source} [overrides]: {GAMMA_SCALE} is for [grid] and "
-                              "[monte_carlo]; set optimal.gamma here instead")
+        if key in VIRTUAL_KEYS:
+            raise ConfigError(f"{source} [overrides]: {key} is for [grid] and "
+                              "[monte_carlo]; set the gains themselves here instead")
         check_target(key, f"{source} [overrides]")
         assign(base, key, value, base_dir)
     parse_config(dumps_toml(base), source=f"{source} (base)")

@@ -16,12 +16,17 @@ from ocr.exceptions import ConfigError
 from ocr.experiments.schema import FREE_TABLES, SCHEMA, TABLES, shared_table_keys
 from ocr.keys import suggest
 
-__all__ = ["DISTRIBUTIONS", "DOTTED_KEYS", "GAMMA_SCALE", "STUDY_KEYS", "assign",
+__all__ = ["DISTRIBUTIONS", "DOTTED_KEYS", "GAIN_SCALE", "GAMMA_SCALE", "STUDY_KEYS",
+           "VIRTUAL_KEYS", "assign",
            "base_controllers", "canonical", "check_target", "controller_table"]
 
 STUDY_KEYS = ("name", "description", "base", "overrides", "grid", "monte_carlo")
 GAMMA_SCALE = "optimal.gamma_scale"
 """Virtual key: a factor on the base γ (the arm's default γ when the base gives none)."""
+GAIN_SCALE = "controller.gain_scale"
+"""Virtual key: a factor on the run's controller's main gains, from its complete table on the
+arm (:meth:`ocr.control.registry.ControllerType.scaled`): the knob of a tuning search."""
+VIRTUAL_KEYS = (GAMMA_SCALE, GAIN_SCALE)
 DISTRIBUTIONS = ("uniform", "loguniform", "normal", "integers", "choice")
 
 DOTTED_KEYS: frozenset[str] = frozenset(
