@@ -95,7 +95,7 @@ def test_gamma_scale_multiplies_the_default_gamma_when_the_base_has_none():
     assert runs[0].config().controllers[0]["gamma"] == pytest.approx(default)
     assert runs[2].config().controllers[0]["gamma"] == pytest.approx(10 * default)
     assert "gamma" not in runs[1].config().controllers[0]  # pid: no optimiser, no gamma
-    with pytest.raises(ConfigError, match="set optimal.gamma here instead"):
+    with pytest.raises(ConfigError, match="set the gains themselves here instead"):
         parse_study('base = "paper"\n[overrides]\n"optimal.gamma_scale" = 2\n')
 
 
