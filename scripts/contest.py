@@ -1,0 +1,257 @@
+"""The contest of controllers (docs/comparison.md): every bundled arm x every controller, with
+its arm-scaled defaults and tuned with the same budget, on a nominal and on realistic plants.
+
+Stages (each a resumable study under ``--out``; rerunning skips what is done):
+
+1. ``defaults``: every arm, path (a circle through the start position fitted inside the
+   workspace; a tilted 3-D circle too on 3-axis arms), controller and plant (nominal, realistic
+   with two seeds: ±20 % masses and inertias, joint friction, the paper's encoders; MuJoCo with
+   its joint limits), each controller with its defaults;
+2. ``tuning``: on the nominal plant and the circle, each controller's main gains scaled by the
+   same factors (``controller.gain_scale``: the registry's knob of each type: PID bandwidth,
+   IK/OSC bandwidth, the paper's γ, the new rule's convergence rate); the best factor per arm
+   is the lowest worst-axis second-half RMS among the runs that completed, crossed no joint
+   limit and stayed within the torque budget (twice pid+g's largest joint RMS torque on that
+   arm, defaults, nominal);
+3. ``tuned``: the chosen gains on every path and plant.
+
+``python scripts/contest.py --workers 2`` runs everything (about 40 min on 2 cores) and writes
+the tables and figure of docs/comparison.md; ``--report`` only rewrites them from the CSVs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ocr.control.registry import CONTROLLERS
+from ocr.experiments.presets import fit_circle
+from ocr.experiments.toml_writer import dumps_toml
+from ocr.kinematics import TaskKinematics
+from ocr.robots import ROBOTS, load_robot
+from ocr.sim.reach import check_reachable, estimate_workspace
+from ocr.sim.trajectory_spec import make_trajectory
+from ocr.studies import parse_study, run_study
+
+REPO = Path(__file__).resolve().parents[1]
+ARMS = ["paper-arm", "planar-3dof", "planar-7", *(a for a in ROBOTS
+                                                  if a not in ("paper-arm", "planar-3dof"))]
+CONTESTANTS: dict[str, dict] = {
+    "pid": {"type": "pid"},
+    "pid+g": {"type": "pid+g"},
+    "paper pid+oc": {"type": "pid+oc"},
+    "ik+pd": {"type": "ik+pd"},
+    "osc": {"type": "osc"},
+}
+"""Label → controller table (defaults filled in by the registry); extended with the new rule's
+types where they are registered (see :func:`contestants`)."""
+NEW_RULE = {"pid+oc (new)": "pid+oc-gn", "pid+g+oc (new)": "pid+g+oc"}
+"""The scale-free optimal part, without and with gravity feed-forward: label → type."""
+PLANTS = {
+    "nominal": {},
+    "realistic-1": {"plant.mismatch": {"mass": 0.2, "inertia": 0.2, "seed": 1},
+                    "plant.friction": {"viscous": 0.01, "coulomb": 0.02},
+                    "plant.encoder": {"counts_per_rev": 318000,
+                                      "velocity_from_positions": True}},
+    "realistic-2": {"plant.mismatch": {"mass": 0.2, "inertia": 0.2, "seed": 2},
+                    "plant.friction": {"viscous": 0.01, "coulomb": 0.02},
+                    "plant.encoder": {"counts_per_rev": 318000,
+                                      "velocity_from_positions": True}},
+    "mujoco": {"plant.engine": "mujoco"},
+}
+SCALES = [0.25, 0.5, 2.0, 4.0]
+"""Tuning factors besides 1 (the defaults): the same budget of five runs per arm and controller."""
+
+
+def contestants() -> dict[str, dict]:
+    """Every contestant whose type is registered."""
+    out = dict(CONTESTANTS)
+    for label, kind in NEW_RULE.items():
+        if kind in CONTROLLERS:
+            out[label] = {"type": kind}
+    return {label: {"name": label.replace(" ", "_").replace("(", "").replace(")", ""),
+                    **table} for label, table in out.items()}
+
+
+def _tilted(robot, x_start: np.ndarray, radius: float, duration: float) -> dict | None:
+    """A circle in a 45-degree tilted plane through the start position, fitted by halving."""
+    for size in (radius, radius / 2, radius / 4):
+        probe = make_trajectory({"type": "circle", "center": [0.0, 0.0, 0.0], "radius": size,
+                                 "normal": [1.0, 0.0, 1.0]}, 3, x_start)
+        center = x_start - probe(0.0).x
+        table = {"type": "circle", "center": center.tolist(), "radius": size,
+                 "normal": [1.0, 0.0, 1.0], "omega": 1.0}
+        if not check_reachable(robot, make_trajectory(table, 3, x_start), duration):
+            return table
+    return None
+
+
+def paths(duration: float) -> dict[tuple[str, str], dict]:
+    """(arm, path) → trajectory table."""
+    out = {}
+    for arm in ARMS:
+        robot = load_robot(arm)
+        x_start = TaskKinematics(robot).position(robot.q_home)
+        radius = round(0.1 * estimate_workspace(robot).r_max, 4)
+        if robot.m >= 2:
+            out[(arm, "circle")] = fit_circle(robot, x_start, radius, duration)[0]
+        if robot.m == 3:
+            tilted = _tilted(robot, x_start, radius, duration)
+            if tilted is not None:
+                out[(arm, "tilted")] = tilted
+    return out
+
+
+def _base(duration: float) -> dict:
+    return {"experiment": {"duration": duration}, "control": {"sample_time": 1e-3},
+            "plant": {"substeps": 2}, "robot": {"name": "paper-arm"}}
+
+
+def _case_group(cases: dict[tuple[str, str], dict]) -> list[dict]:
+    return [{"label": f"{arm}/{path}", "robot": {"name": arm}, "trajectory": table}
+            for (arm, path), table in cases.items()]
+
+
+def _plant_group(names) -> list[dict]:
+    return [{"label": name, **PLANTS[name]} for name in names]
+
+
+def study_text(name: str, description: str, duration: float, cases, controllers, plants,
+               scales=None) -> str:
+    """A study file: cases (arm/path) x controllers (x gain scales) x plants."""
+    grid: dict = {"case": _case_group(cases), "controller": list(controllers)}
+    if scales:
+        grid["controller.gain_scale"] = list(scales)
+    grid["plant_kind"] = _plant_group(plants)
+    return dumps_toml({"name": name, "description": description, "base": _base(duration),
+                       "grid": grid})
+
+
+def _float(row: dict, key: str) -> float | None:
+    value = row.get(key, "")
+    return float(value) if value not in ("", None) else None
+
+
+def worst(row: dict) -> float | None:
+    """Worst-axis second-half RMS of the true error [m] of a CSV row."""
+    values = [_float(row, f"rms_{a}_2nd_half") for a in "xyz"]
+    values = [v for v in values if v is not None]
+    return max(values) if values and row["status"] == "completed" else None
+
+
+def feasible(row: dict, budget: float) -> bool:
+    """Completed, no joint limit crossed, within the torque budget."""
+    if row["status"] != "completed" or worst(row) is None:
+        return False
+    margin = _float(row, "limit_margin")
+    tau = _float(row, "tau_rms_max")
+    return (margin is None or margin >= 0.0) and tau is not None and tau <= budget
+
+
+def run(args: argparse.Namespace) -> None:
+    out = Path(args.out)
+    cases = paths(args.duration)
+    people = contestants()
+    circles = {k: v for k, v in cases.items() if k[1] == "circle"}
+    text = study_text("contest-defaults", "every arm x controller x plant, defaults",
+                      args.duration, cases, people.values(), PLANTS)
+    defaults = run_study(parse_study(text, source="contest-defaults"), out / "defaults",
+                         workers=args.workers, progress=not args.quiet)
+    text = study_text("contest-tuning", "gain scales per controller, nominal plant, circle",
+                      args.duration, circles, people.values(), ["nominal"], SCALES)
+    tuning = run_study(parse_study(text, source="contest-tuning"), out / "tuning",
+                       workers=args.workers, progress=not args.quiet)
+    choice = choose(defaults.rows, tuning.rows)
+    (out / "choice.json").write_text(json.dumps(choice, indent=1, sort_keys=True) + "\n")
+    for arm in ARMS:
+        arm_cases = {k: v for k, v in cases.items() if k[0] == arm}
+        if not arm_cases:
+            continue
+        robot = load_robot(arm)
+        tables = []
+        for label, table in people.items():
+            entry = choice[arm][label]
+            ctype = CONTROLLERS[table["type"]]
+            gains = ctype.scaled(robot, {}, entry["scale"])
+            tables.append({"name": table["name"], "type": table["type"], **gains})
+        text = study_text(f"contest-tuned-{arm}", f"tuned gains on {arm}", args.duration,
+                          arm_cases, tables, PLANTS)
+        run_study(parse_study(text, source=f"contest-tuned-{arm}"), out / "tuned" / arm,
+                  workers=args.workers, progress=not args.quiet)
+
+
+def choose(defaults: list[dict], tuning: list[dict]) -> dict:
+    """The tuned scale per arm and controller label (see the module docstring)."""
+    labels = {t["name"]: label for label, t in contestants().items()}
+    out: dict = {}
+    nominal = [r for r in defaults
+               if r["plant_kind"] == "nominal" and r["case"].endswith("/circle")]
+    for arm in ARMS:
+        rows = [r for r in nominal if r["case"] == f"{arm}/circle"]
+        ref = [r for r in rows if r["controller"] == "pid+g"]
+        tau_ref = _float(ref[0], "tau_rms_max") if ref else None
+        budget = 2.0 * tau_ref if tau_ref else math.inf
+        for name, label in labels.items():
+            candidates = [(1.0, r) for r in rows if r["controller"] == name]
+            candidates += [(float(r["controller.gain_scale"]), r) for r in tuning
+                           if r["case"] == f"{arm}/circle" and r["controller"] == name]
+            ok = [(worst(r), s) for s, r in candidates if feasible(r, budget)]
+            best = min(ok) if ok else None
+            out.setdefault(arm, {})[label] = {
+                "scale": best[1] if best else 1.0, "feasible": bool(ok),
+                "budget_tau_rms": None if math.isinf(budget) else budget}
+    return out
+
+
+def _rows(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    with path.open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def cell(rows: list[dict]) -> dict:
+    """Pooled figures of the rows of one arm x controller x plant kind (paths and seeds)."""
+    done = [r for r in rows if r["status"] == "completed"]
+    errs = [worst(r) for r in done]
+    margins = [_float(r, "limit_margin") for r in rows]
+    margins = [m for m in margins if m is not None]
+    return {
+        "runs": len(rows), "diverged": sum(r["status"] != "completed" for r in rows),
+        "rms": max(errs) if errs and len(done) == len(rows) else None,
+        "tau": max((_float(r, "tau_rms_max") or 0.0) for r in done) if done else None,
+        "sat": statistics.fmean(_float(r, "saturation_fraction") or 0.0 for r in done)
+        if done else None,
+        "margin": min(margins) if margins else None,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="results/contest")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--report", action="store_true", help="only rewrite the report")
+    parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--arms", help="comma-separated subset of the arms (a quick check)")
+    args = parser.parse_args(argv)
+    if args.arms:
+        ARMS[:] = [a.strip() for a in args.arms.split(",") if a.strip()]
+    if not args.report:
+        run(args)
+    from contest_report import write_report
+
+    write_report(Path(args.out), REPO / "docs")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    raise SystemExit(main())

@@ -1,0 +1,123 @@
+"""Tables and figure of docs/comparison.md from the contest's CSVs (scripts/contest.py).
+
+Every number in the document comes from ``results/contest``: rerun ``python scripts/contest.py
+--report`` after the studies to rewrite the generated block and the figure.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from contest import ARMS, _rows, cell, contestants
+
+KINDS = {"nominal": ("nominal",), "realistic": ("realistic-1", "realistic-2"),
+         "mujoco": ("mujoco",)}
+
+
+def _mm(value: float | None) -> str:
+    return "-" if value is None else (f"{1e3 * value:.3g}" if value < 1 else "≥1000")
+
+
+def collect(out: Path) -> dict:
+    """(arm, label, column, kind) → :func:`contest.cell` of the rows."""
+    people = contestants()
+    names = {t["name"]: label for label, t in people.items()}
+    table: dict = {}
+    defaults = _rows(out / "defaults" / "results.csv")
+    for column, rows_of in (("defaults", lambda arm: defaults),
+                            ("tuned", lambda arm: _rows(out / "tuned" / arm / "results.csv"))):
+        for arm in ARMS:
+            rows = [r for r in rows_of(arm) if r["case"].startswith(f"{arm}/")]
+            for name, label in names.items():
+                mine = [r for r in rows if r["controller"] == name]
+                for kind, plants in KINDS.items():
+                    table[(arm, label, column, kind)] = cell(
+                        [r for r in mine if r["plant_kind"] in plants])
+    return table
+
+
+def markdown(out: Path) -> str:
+    """The generated block: per arm, one row per controller."""
+    table = collect(out)
+    choice = json.loads((out / "choice.json").read_text()) if (out / "choice.json").is_file() \
+        else {}
+    lines = []
+    for arm in ARMS:
+        if not any(table[(arm, label, "defaults", "nominal")]["runs"]
+                   for label in contestants()):
+            continue
+        lines += [f"### {arm}", "",
+                  "| controller | defaults: nominal | realistic | mujoco | tuned (scale): "
+                  "nominal | realistic | mujoco | τ RMS [N m] | sat [%] | limit margin [rad] |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for label in contestants():
+            d = {k: table[(arm, label, "defaults", k)] for k in KINDS}
+            t = {k: table[(arm, label, "tuned", k)] for k in KINDS}
+            pick = choice.get(arm, {}).get(label, {})
+            scale = pick.get("scale", 1.0)
+            note = "" if pick.get("feasible", True) else " (none feasible)"
+            div = sum(c["diverged"] for c in (*d.values(), *t.values()))
+            margin = min((c["margin"] for c in (*d.values(), *t.values())
+                          if c["margin"] is not None), default=None)
+            sat = d["nominal"]["sat"]
+            tau = d["nominal"]["tau"]
+            lines.append(
+                f"| {label} | {_mm(d['nominal']['rms'])} | {_mm(d['realistic']['rms'])} | "
+                f"{_mm(d['mujoco']['rms'])} | ×{scale:g}{note}: {_mm(t['nominal']['rms'])} | "
+                f"{_mm(t['realistic']['rms'])} | {_mm(t['mujoco']['rms'])} | "
+                f"{'-' if tau is None else f'{tau:.3g}'} | "
+                f"{'-' if sat is None else f'{100 * sat:.1f}'} | "
+                f"{'-' if margin is None else f'{margin:+.2f}'}"
+                f"{f' ({div} diverged)' if div else ''} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def figure(out: Path, path: Path) -> None:
+    """Error vs torque effort per arm (defaults, nominal), one marker per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table = collect(out)
+    arms = [a for a in ARMS if any(table[(a, lab, "defaults", "nominal")]["runs"]
+                                   for lab in contestants())]
+    cols = 4
+    rows = (len(arms) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    markers = "os^vDP*Xh"
+    for ax, arm in zip(axes.flat, arms, strict=False):
+        for i, label in enumerate(contestants()):
+            c = table[(arm, label, "defaults", "nominal")]
+            if c["rms"] is not None and c["tau"] is not None:
+                ax.scatter(c["tau"], 1e3 * c["rms"], marker=markers[i % len(markers)],
+                           label=label)
+        ax.set_yscale("log")
+        ax.set_title(arm, fontsize=9)
+        ax.set_xlabel("max joint RMS torque [N m]", fontsize=7)
+        ax.set_ylabel("worst-axis RMS [mm]", fontsize=7)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(arms):]:
+        ax.axis("off")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower right", fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(out: Path, docs: Path) -> None:
+    """Rewrite the generated block of docs/comparison.md and its figure."""
+    doc = docs / "comparison.md"
+    text = doc.read_text(encoding="utf-8") if doc.is_file() else \
+        "# Contest\n\n<!-- contest:tables -->\n<!-- /contest -->\n"
+    block = markdown(out)
+    text = re.sub(r"(<!-- contest:tables -->\n).*?(<!-- /contest -->)",
+                  lambda m: m.group(1) + block + "\n" + m.group(2), text, flags=re.DOTALL)
+    doc.write_text(text, encoding="utf-8")
+    figure(out, docs / "images" / "comparison.png")
+    print(f"wrote {doc} and docs/images/comparison.png")
