@@ -17,9 +17,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
+from ocr._version import __version__
 from ocr.exceptions import OcrError
-
-__version__ = "0.1.0"
 
 _LAZY = {
     "RobotModel": "ocr.robots", "RobotRef": "ocr.robots", "load_robot": "ocr.robots",

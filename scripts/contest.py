@@ -15,8 +15,8 @@ Stages (each a resumable study under ``--out``; rerunning skips what is done):
    arm, defaults, nominal);
 3. ``tuned``: the chosen gains on every path and plant.
 
-``python scripts/contest.py --workers 2`` runs everything (about 40 min on 2 cores) and writes
-the tables and figure of docs/comparison.md; ``--report`` only rewrites them from the CSVs.
+``python scripts/contest.py --workers 2`` runs everything (about 40 min on 2 cores);
+``python scripts/contest_report.py`` then writes the tables and figure of docs/comparison.md.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import csv
 import json
 import math
 import statistics
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -238,20 +237,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="results/contest")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--duration", type=float, default=10.0)
-    parser.add_argument("--report", action="store_true", help="only rewrite the report")
     parser.add_argument("--quiet", action="store_true")
     parser.add_argument("--arms", help="comma-separated subset of the arms (a quick check)")
     args = parser.parse_args(argv)
     if args.arms:
         ARMS[:] = [a.strip() for a in args.arms.split(",") if a.strip()]
-    if not args.report:
-        run(args)
-    from contest_report import write_report
-
-    write_report(Path(args.out), REPO / "docs")
+    run(args)
+    print(f"done; write the report with `python scripts/contest_report.py --out {args.out}`")
     return 0
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     raise SystemExit(main())

@@ -1,16 +1,17 @@
 """Tables and figure of docs/comparison.md from the contest's CSVs (scripts/contest.py).
 
-Every number in the document comes from ``results/contest``: rerun ``python scripts/contest.py
---report`` after the studies to rewrite the generated block and the figure.
+Every number in the document comes from ``results/contest``: ``python scripts/contest_report.py
+[--out results/contest]`` rewrites the generated block and the figure after the studies.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 from pathlib import Path
 
-from contest import ARMS, _rows, cell, contestants
+from contest import ARMS, REPO, _rows, cell, contestants
 
 KINDS = {"nominal": ("nominal",), "realistic": ("realistic-1", "realistic-2"),
          "mujoco": ("mujoco",)}
@@ -121,3 +122,13 @@ def write_report(out: Path, docs: Path) -> None:
     doc.write_text(text, encoding="utf-8")
     figure(out, docs / "images" / "comparison.png")
     print(f"wrote {doc} and docs/images/comparison.png")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description="docs/comparison.md from the contest's CSVs")
+    parser.add_argument("--out", default="results/contest", help="the contest's folder")
+    parser.add_argument("--arms", help="comma-separated subset of the arms")
+    args = parser.parse_args()
+    if args.arms:
+        ARMS[:] = [a.strip() for a in args.arms.split(",") if a.strip()]
+    write_report(Path(args.out), REPO / "docs")

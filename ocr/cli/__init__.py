@@ -18,7 +18,7 @@ __all__ = ["build_parser", "main"]
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``ocr`` argument parser with every subcommand registered."""
-    from ocr import __version__
+    from ocr._version import __version__
     from ocr.cli import (
         controller_commands,
         experiment_commands,

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ocr import __version__
+from ocr._version import __version__
 from ocr.control.registry import BuildContext, controller_type
 from ocr.exceptions import ConfigError, GainError
 from ocr.experiments.config import ExperimentConfig
