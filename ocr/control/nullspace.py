@@ -1,0 +1,188 @@
+"""Extra terms of the controller's torque τ_c with their exact derivatives: gravity feed-forward,
+null-space posture and joint-limit avoidance.
+
+Every term added to τ_c(q, q̇) (the torque before τ_o) changes the closed-loop sensitivity
+through T_q = ∂τ_c/∂q and T_v = ∂τ_c/∂q̇ (docs/method.md). Each term here returns its torque
+together with those two derivatives, from analytical algorithms only.
+
+Null space (n > m): with A = J Jᵀ + ε I and P = I − Jᵀ A⁻¹ J (ε fixed at construction, relative
+to the arm's scale trace(J Jᵀ)/m at the rest posture),
+
+    τ_n = P u,   u = K_n (q_rest ⊖ q) − B_n q̇ + u_l(q),
+    u_l,i = k_l,i [max(0, lo_i + δ_i − q_i) − max(0, q_i − hi_i + δ_i)],
+
+u_l the negative gradient of a quadratic barrier acting in a band δ_i = β (hi_i − lo_i) inside
+each bounded joint's range. Its derivatives, with dJ_k = ∂J/∂q_k taken from the task Hessian H
+and y = A⁻¹ J u:
+
+    T_q = P (K_n ∂(q_rest ⊖ q)/∂q + ∂u_l/∂q) + [(∂P/∂q_k) u]_k,
+    (∂P/∂q_k) u = −dJ_kᵀ y − Jᵀ A⁻¹ (dJ_k τ_n − J dJ_kᵀ y),
+    T_v = −P B_n.
+
+The projector is differentiated, not frozen, so the sensitivities stay exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ocr.control.gains import as_vector
+from ocr.exceptions import GainError
+
+__all__ = ["GravityTerm", "NullSpaceGains", "NullSpaceTerm", "bounded_joints"]
+
+
+@dataclass(frozen=True)
+class NullSpaceGains:
+    """Gains of the null-space posture and joint-limit terms.
+
+    Attributes:
+        stiffness: Posture stiffness K_n [N m/rad], of shape (n,), non-negative.
+        damping: Posture damping B_n [N m s/rad], of shape (n,), non-negative (projected, so
+            it does not resist task motion, unlike the PID's joint damping).
+        limit_stiffness: Barrier stiffness k_l [N m/rad], of shape (n,), non-negative; acts
+            only within ``limit_band`` of a bounded joint's limits.
+        limit_band: Band β as a fraction of each joint's range, in (0, 0.5).
+        regularisation: ε / (trace(J Jᵀ)/m) of the projector's A = J Jᵀ + ε I, positive.
+    """
+
+    stiffness: np.ndarray
+    damping: np.ndarray
+    limit_stiffness: np.ndarray
+    limit_band: float = 0.1
+    regularisation: float = 1e-3
+
+    @classmethod
+    def create(cls, n: int, stiffness, damping, limit_stiffness=0.0, limit_band: float = 0.1,
+               regularisation: float = 1e-3) -> NullSpaceGains:
+        """Validated gains for an n-joint arm (scalars broadcast to every joint).
+
+        Raises:
+            GainError: wrong sizes, negative gains, a band outside (0, 0.5) or ε <= 0.
+        """
+        band = float(as_vector(limit_band, 1, "limit_band", sign="positive")[0])
+        if not band < 0.5:
+            raise GainError(f"limit_band must be in (0, 0.5), got {band}")
+        reg = float(as_vector(regularisation, 1, "regularisation", sign="positive")[0])
+        return cls(as_vector(stiffness, n, "null_stiffness", sign="nonnegative"),
+                   as_vector(damping, n, "null_damping", sign="nonnegative"),
+                   as_vector(limit_stiffness, n, "limit_stiffness", sign="nonnegative"),
+                   band, reg)
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.stiffness.shape[0]
+
+
+def bounded_joints(model: pin.Model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Joints with finite position limits: (idx_q, idx_v, lower, upper).
+
+    Continuous joints (nq ≠ nv) and joints whose range exceeds 4π (unbounded in practice)
+    are left out.
+    """
+    iq, iv = [], []
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        if joint.nq != 1 or joint.nv != 1:
+            continue
+        lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+        if np.isfinite(lo) and np.isfinite(hi) and 0.0 < hi - lo <= 4.0 * np.pi:
+            iq.append(joint.idx_q)
+            iv.append(joint.idx_v)
+    iq_a, iv_a = np.array(iq, dtype=int), np.array(iv, dtype=int)
+    return iq_a, iv_a, model.lowerPositionLimit[iq_a].copy(), model.upperPositionLimit[iq_a].copy()
+
+
+class GravityTerm:
+    """τ = g(q) from the controller's model, with T_q = ∂g/∂q (tangent space), T_v = 0."""
+
+    def __init__(self, model: pin.Model) -> None:
+        self.model = model
+        self.data = model.createData()
+
+    def evaluate(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(g(q) [N m] of shape (n,), ∂g/∂q [N m/rad] of shape (n, n))."""
+        model, data = self.model, self.data
+        dg = pin.computeGeneralizedGravityDerivatives(model, data, q).copy()
+        g = pin.computeGeneralizedGravity(model, data, q).copy()
+        return g, dg
+
+
+class NullSpaceTerm:
+    """Posture and joint-limit torque projected on the null space of J, with T_q and T_v.
+
+    Args:
+        model: The controller's Pinocchio model.
+        gains: Null-space gains.
+        q_rest: Rest posture, of shape (nq,).
+        jacobian_rest: Task Jacobian at the rest posture [m/rad], of shape (m, n): sets ε.
+    """
+
+    def __init__(self, model: pin.Model, gains: NullSpaceGains, q_rest: np.ndarray,
+                 jacobian_rest: np.ndarray) -> None:
+        if gains.n != model.nv:
+            raise GainError(f"null-space gains are sized for n = {gains.n}; the arm has "
+                            f"n = {model.nv}")
+        self.model, self.gains = model, gains
+        self.q_rest = np.asarray(q_rest, dtype=float).copy()
+        m = jacobian_rest.shape[0]
+        scale = float(np.trace(jacobian_rest @ jacobian_rest.T)) / m
+        self.eps = gains.regularisation * max(scale, 1e-12)
+        self._eye_m = np.eye(m)
+        self._eye_n = np.eye(model.nv)
+        self._flat = model.nq == model.nv
+        iq, iv, lo, hi = bounded_joints(model)
+        band = gains.limit_band * (hi - lo)
+        keep = gains.limit_stiffness[iv] > 0
+        self._iq, self._iv = iq[keep], iv[keep]
+        self._lo_in, self._hi_in = (lo + band)[keep], (hi - band)[keep]
+        self._kl = gains.limit_stiffness[iv][keep]
+
+    def projector(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P, A⁻¹ J): the regularised null-space projector (n, n) and A⁻¹ J (m, n)."""
+        a_inv_j = np.linalg.solve(J.dot(J.T) + self.eps * self._eye_m, J)
+        return self._eye_n - J.T.dot(a_inv_j), a_inv_j
+
+    def limit_torque(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Barrier torque u_l [N m] of shape (n,) and the diagonal of ∂u_l/∂q, of shape (n,)."""
+        n = self.model.nv
+        u, du = np.zeros(n), np.zeros(n)
+        if self._iq.size:
+            qs = q[self._iq]
+            below, above = self._lo_in - qs, qs - self._hi_in
+            u[self._iv] = self._kl * (np.maximum(below, 0.0) - np.maximum(above, 0.0))
+            du[self._iv] = -self._kl * ((below > 0) | (above > 0))
+        return u, du
+
+    def evaluate(self, q: np.ndarray, v: np.ndarray, J: np.ndarray, H: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(τ_n [N m] (n,), T_q = ∂τ_n/∂q (n, n), T_v = ∂τ_n/∂q̇ (n, n)) at one sample.
+
+        Args:
+            q: Configuration, of shape (nq,).
+            v: Joint velocity [rad/s], of shape (n,).
+            J: Task Jacobian at q [m/rad], of shape (m, n).
+            H: Task Hessian ``H[c, k, i] = ∂J[i, c]/∂q_k`` at q, of shape (n, n, m).
+        """
+        g = self.gains
+        proj, a_inv_j = self.projector(J)
+        if self._flat:
+            d = self.q_rest - q
+            dd = -self._eye_n
+        else:
+            d = pin.difference(self.model, q, self.q_rest)
+            dd = pin.dDifference(self.model, q, self.q_rest, pin.ARG0)
+        u_l, du_l = self.limit_torque(q)
+        u = g.stiffness * d - g.damping * v + u_l
+        tau_n = proj.dot(u)
+        y = a_inv_j.dot(u)  # A⁻¹ J u, (m,)
+        hy = H @ y  # column k: dJ_kᵀ y, (n, n)
+        h_tau = np.tensordot(tau_n, H, axes=(0, 0)).T  # [i, k] = (dJ_k τ_n)_i, (m, n)
+        dpu = -hy - a_inv_j.T.dot(h_tau - J.dot(hy))  # A⁻¹ symmetric: Jᵀ A⁻¹ = (A⁻¹ J)ᵀ
+        t_q = proj.dot(g.stiffness[:, None] * dd + np.diag(du_l)) + dpu
+        t_v = -proj * g.damping[None, :]
+        return tau_n, t_q, t_v
