@@ -1,8 +1,12 @@
-"""Default gains for an arm that comes without any: scaled by its task-space inertia at home.
+"""Default gains for an arm that comes without any: scaled by its inertia at the start posture.
 
-The Cartesian PID is tuned per axis as a mass-spring-damper: with Λ = (J M⁻¹ Jᵀ)⁻¹ the
-task-space inertia at the home configuration (a gain-design quantity, computed once; the
-controller itself never inverts a Jacobian), K_p = Λ_ii ω², K_d = 2 ζ Λ_ii ω, K_i = K_p / T_i.
+The Cartesian PID is tuned per axis as a mass-spring-damper: with Λ the task-space inertia at the
+start posture q (a gain-design quantity, computed once; the controller itself never inverts a
+Jacobian), K_p = Λ_ii ω², K_d = 2 ζ Λ_ii ω, K_i = K_p / T_i. Λ is regularised relative to the
+arm's own scale, Λ = (J M⁻¹ Jᵀ + ε I)⁻¹ with ε = ε_rel trace(J M⁻¹ Jᵀ)/m, so that a singular
+posture (an arm straight up) bounds the stiff axis at about 1/ε_rel times a regular one instead of
+producing gains of 1e11. Joint-space gains are scaled by 1/(M⁻¹)_ii, the inertia a joint feels
+with the others free. Every function takes the posture q (default the robot's home).
 """
 
 from __future__ import annotations
@@ -11,50 +15,78 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.nullspace import NullSpaceGains
+from ocr.control.updates import GaussNewtonGains
 from ocr.kinematics import TaskKinematics
 from ocr.robots.model import RobotModel
 
-__all__ = ["default_joint_damping", "default_optimal_gains", "default_pid_gains", "task_inertia"]
+__all__ = ["default_gauss_newton_gains", "default_joint_damping", "default_nullspace_gains",
+           "default_optimal_gains", "default_pid_gains", "joint_inertia", "task_inertia"]
+
+TASK_REGULARISATION = 1e-2
+"""ε_rel of the task-space inertia used for default gains."""
 
 
-def task_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
-    """Diagonal of the task-space inertia Λ [kg] at q (default home), of shape (m,)."""
-    q = robot.q_home if q is None else q
-    data = robot.model.createData()
-    mass = pin.crba(robot.model, data, q)
-    mass = np.triu(mass) + np.triu(mass, 1).T
+def _mass(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    mass = pin.crba(robot.model, robot.model.createData(), q)
+    return np.triu(mass) + np.triu(mass, 1).T
+
+
+def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
+                 regularisation: float = TASK_REGULARISATION) -> np.ndarray:
+    """Diagonal of the regularised task-space inertia Λ [kg] at q (default home), shape (m,).
+
+    Args:
+        robot: The arm and its task.
+        q: Posture, of shape (nq,); default the robot's home.
+        regularisation: ε_rel: ε = ε_rel trace(J M⁻¹ Jᵀ)/m is added to J M⁻¹ Jᵀ.
+    """
+    q = robot.q_home if q is None else np.asarray(q, dtype=float)
     jac = TaskKinematics(robot).jacobian(q)
-    inv_lambda = jac @ np.linalg.solve(mass, jac.T)
-    lam = np.linalg.inv(inv_lambda + 1e-9 * np.eye(robot.m))
+    inv_lambda = jac @ np.linalg.solve(_mass(robot, q), jac.T)
+    eps = regularisation * max(float(np.trace(inv_lambda)) / robot.m, 1e-12)
+    lam = np.linalg.inv(inv_lambda + eps * np.eye(robot.m))
     return np.clip(np.diag(lam), 1e-3, None)
 
 
+def joint_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
+    """1 / (M⁻¹(q))_ii [kg m²], of shape (n,): the inertia joint i feels with the others free."""
+    q = robot.q_home if q is None else np.asarray(q, dtype=float)
+    return 1.0 / np.diag(np.linalg.inv(_mass(robot, q)))
+
+
 def default_pid_gains(robot: RobotModel, bandwidth: float = 25.0, damping: float = 1.0,
-                      integral_time: float = 1.0) -> PIDGains:
-    """PID gains giving each task axis a natural frequency ``bandwidth`` [rad/s].
+                      integral_time: float | None = 1.0, q: np.ndarray | None = None
+                      ) -> PIDGains:
+    """PID gains giving each task axis a natural frequency ``bandwidth`` [rad/s] at q.
 
     The integral gain is K_p / integral_time [1/s], which removes the gravity sag of an arm
-    without gravity compensation in about ``integral_time`` seconds.
+    without gravity compensation in about ``integral_time`` seconds; None gives K_i = 0 (when
+    the Gauss-Newton optimiser owns the steady state).
     """
-    lam = task_inertia(robot)
+    lam = task_inertia(robot, q)
     kp = lam * bandwidth**2
-    return PIDGains.create(robot.m, kp, 2.0 * damping * lam * bandwidth, kp / integral_time)
+    ki = 0.0 if integral_time is None else kp / integral_time
+    return PIDGains.create(robot.m, kp, 2.0 * damping * lam * bandwidth, ki)
 
 
-def default_optimal_gains(robot: RobotModel, gamma: float = 0.1) -> OptimalGains:
+def default_optimal_gains(robot: RobotModel, gamma: float = 0.1, q: np.ndarray | None = None
+                          ) -> OptimalGains:
     """Optimal-part gains in the spirit of Table 4: K_o = α = 10 per axis, γ per joint.
 
-    γ_i = gamma · M_ii(q_home) / (0.05 kg m²): the sensitivities scale like M⁻¹, so scaling
+    γ_i = gamma · M_ii(q) / (0.05 kg m²): the sensitivities scale like M⁻¹, so scaling
     the step by the joint's inertia gives light wrist joints and heavy shoulders comparable
     steps (0.05 kg m² is the paper arm's shoulder inertia at its home).
     """
-    mass = pin.crba(robot.model, robot.model.createData(), robot.q_home)
+    q = robot.q_home if q is None else np.asarray(q, dtype=float)
+    mass = pin.crba(robot.model, robot.model.createData(), q)
     return OptimalGains.create(robot.m, robot.nv, 10.0, 10.0,
                                gamma * np.diag(mass) / 0.05)
 
 
-def default_joint_damping(robot: RobotModel, rate: float = 10.0) -> np.ndarray:
-    """Joint damping B_i = 2 rate / (M⁻¹(q_home))_ii [N m s/rad], of shape (n,).
+def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray | None = None
+                          ) -> np.ndarray:
+    """Joint damping B_i = 2 rate / (M⁻¹(q))_ii [N m s/rad], of shape (n,).
 
     ``1 / (M⁻¹)_ii`` is the inertia joint i feels when the other joints are free, so each
     joint's own velocity decays at about ``2 rate`` [1/s] whatever the chain. (Scaling by
@@ -65,6 +97,28 @@ def default_joint_damping(robot: RobotModel, rate: float = 10.0) -> np.ndarray:
     """
     if robot.nv == robot.m:
         return np.zeros(robot.nv)
-    mass = pin.crba(robot.model, robot.model.createData(), robot.q_home)
-    mass = np.triu(mass) + np.triu(mass, 1).T
-    return 2.0 * rate / np.diag(np.linalg.inv(mass))
+    return 2.0 * rate * joint_inertia(robot, q)
+
+
+def default_gauss_newton_gains() -> GaussNewtonGains:
+    """T_c = 20 ms, λ_rel = 1e-2, ramp on: the same on every arm (docs/method.md)."""
+    return GaussNewtonGains.create(0.02, 1e-2, True)
+
+
+def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
+                            bandwidth: float = 5.0, damping: float = 1.0,
+                            limit_ratio: float = 16.0, limit_band: float = 0.1
+                            ) -> NullSpaceGains | None:
+    """Null-space gains scaled by the joints' inertia at q, or None when n == m.
+
+    K_n = bandwidth² I_i, B_n = 2 damping bandwidth I_i, k_l = limit_ratio K_n with
+    I_i = 1/(M⁻¹(q))_ii (:func:`joint_inertia`): every joint's self-motion settles in about
+    1/bandwidth seconds, and the barrier is ``limit_ratio`` times stiffer than the posture spring
+    within ``limit_band`` of each limit.
+    """
+    if robot.nv <= robot.m:
+        return None
+    inertia = joint_inertia(robot, q)
+    kn = bandwidth**2 * inertia
+    return NullSpaceGains.create(robot.nv, kn, 2.0 * damping * bandwidth * inertia,
+                                 limit_ratio * kn, limit_band)

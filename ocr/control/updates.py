@@ -1,0 +1,94 @@
+"""Update rules of the optimal part: how the optimiser's state moves each period.
+
+Both rules descend the same cost I = ½ wᵀ K_o w, w = α e + ė, through the closed-loop
+sensitivities (∂w/∂(state) = −G):
+
+- ``"gradient"``: the paper's step (11), τ_o ← τ_o + s ⊙ (Gᵀ K_o w) on a joint-torque state,
+  with s = γ T_s (flow reading) or γ (per-sample reading). Its scale depends on the arm (G does),
+  so γ needs per-arm tuning.
+- ``"gauss-newton"``: a damped Gauss-Newton (Levenberg-Marquardt) step on a task-force state F_o,
+  τ_o = J(q)ᵀ F_o (so τ_o is always in the span of Jᵀ and cannot pump torque into the null
+  space). With G = ∂(−w)/∂F_o of shape (m, m), the step asks the predicted w to shrink by the
+  fraction η = T_s / T_c per period:
+
+      ΔF = η (Gᵀ K_o G + λ I)⁻¹ Gᵀ K_o w,   λ = λ_rel trace(Gᵀ K_o G) / m,
+
+  the minimiser of ½ |η w − G ΔF|²_{K_o} + ½ λ |ΔF|². Scaling the arm's masses (hence G by
+  1/c) scales ΔF by c: the closed loop is the same, and one time constant T_c [s] fits every
+  arm. η ramps linearly from 0 over the first T_c (``ramp``), while S is still small.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ocr.control.gains import as_vector
+from ocr.exceptions import GainError
+
+__all__ = ["UPDATE_RULES", "GaussNewtonGains", "gauss_newton_step"]
+
+UPDATE_RULES = ("gradient", "gauss-newton")
+
+
+@dataclass(frozen=True)
+class GaussNewtonGains:
+    """Settings of the Gauss-Newton update rule.
+
+    Attributes:
+        time_constant: T_c [s]: the predicted w shrinks by T_s / T_c per period; > 0.
+        damping: λ relative to trace(Gᵀ K_o G) / m, dimensionless, > 0.
+        ramp: Ramp the rate η linearly from 0 to T_s / T_c over the first T_c.
+    """
+
+    time_constant: float = 0.02
+    damping: float = 1e-2
+    ramp: bool = True
+
+    @classmethod
+    def create(cls, time_constant: float = 0.02, damping: float = 1e-2, ramp: bool = True
+               ) -> GaussNewtonGains:
+        """Validated settings.
+
+        Raises:
+            GainError: a non-positive or non-finite time constant or damping.
+        """
+        tc = float(as_vector(time_constant, 1, "time_constant", sign="positive")[0])
+        lam = float(as_vector(damping, 1, "damping", sign="positive")[0])
+        if not isinstance(ramp, bool):
+            raise GainError(f"ramp must be true or false, got {ramp!r}")
+        return cls(tc, lam, ramp)
+
+    def rate(self, elapsed: float, sample_time: float) -> float:
+        """η at ``elapsed`` seconds since the start: T_s / T_c, ramped over the first T_c."""
+        if sample_time > self.time_constant:
+            raise GainError(f"time_constant {self.time_constant:g} s is shorter than the "
+                            f"sample time {sample_time:g} s")
+        eta = sample_time / self.time_constant
+        if self.ramp and elapsed < self.time_constant:
+            eta *= elapsed / self.time_constant
+        return eta
+
+
+def gauss_newton_step(g: np.ndarray, w: np.ndarray, k_o: np.ndarray, eta: float,
+                      damping: float) -> np.ndarray:
+    """ΔF = η (Gᵀ K_o G + λ I)⁻¹ Gᵀ K_o w with λ = damping · trace(Gᵀ K_o G) / m.
+
+    Args:
+        g: G = −∂w/∂F_o [m/(N s)], of shape (m, m).
+        w: α e + ė [m/s], of shape (m,).
+        k_o: Diagonal of K_o, of shape (m,).
+        eta: Fraction of w to remove this period.
+        damping: λ relative to the mean eigenvalue of Gᵀ K_o G.
+
+    Returns:
+        ΔF [N], of shape (m,); zero while G is zero (at the first sample).
+    """
+    kg = k_o[:, None] * g
+    normal = g.T.dot(kg)
+    scale = float(np.trace(normal)) / normal.shape[0]
+    if not (scale > 0.0) or eta == 0.0:
+        return np.zeros(g.shape[1])
+    normal.reshape(-1)[::normal.shape[0] + 1] += damping * scale
+    return eta * np.linalg.solve(normal, kg.T.dot(w))
