@@ -106,19 +106,24 @@ def default_gauss_newton_gains() -> GaussNewtonGains:
 
 
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
-                            bandwidth: float = 5.0, damping: float = 1.0,
+                            bandwidth: float = 10.0, damping: float = 1.0,
                             limit_ratio: float = 16.0, limit_band: float = 0.1
                             ) -> NullSpaceGains | None:
     """Null-space gains scaled by the joints' inertia at q, or None when n == m.
 
-    K_n = bandwidth² I_i, B_n = 2 damping bandwidth I_i, k_l = limit_ratio K_n with
-    I_i = 1/(M⁻¹(q))_ii (:func:`joint_inertia`): every joint's self-motion settles in about
-    1/bandwidth seconds, and the barrier is ``limit_ratio`` times stiffer than the posture spring
-    within ``limit_band`` of each limit.
+    K_n = bandwidth² Ĩ_i, B_n = 2 damping bandwidth Ĩ_i, k_l = limit_ratio K_n with
+    Ĩ_i = sqrt(I_i max_j I_j), I_i = 1/(M⁻¹(q))_ii (:func:`joint_inertia`). Scaling by I_i alone
+    would make light wrist joints the cheapest way to absorb the task's motion (the posture's
+    equilibrium minimises Σ K_n,i d_i² over the self-motion manifold), and they wander to their
+    limits; the geometric mean halves that preference (on a log scale) while a joint's own
+    posture bandwidth, bandwidth (max I / I_i)^¼, stays far below the sample rate (≤ 10 ×
+    bandwidth for a 10⁴ inertia ratio). The barrier is ``limit_ratio`` times stiffer than the
+    posture spring at the edge of its band (``limit_band`` of each range).
     """
     if robot.nv <= robot.m:
         return None
-    inertia = joint_inertia(robot, q)
+    own = joint_inertia(robot, q)
+    inertia = np.sqrt(own * own.max())
     kn = bandwidth**2 * inertia
     return NullSpaceGains.create(robot.nv, kn, 2.0 * damping * bandwidth * inertia,
                                  limit_ratio * kn, limit_band)

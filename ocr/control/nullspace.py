@@ -9,10 +9,12 @@ Null space (n > m): with A = J Jᵀ + ε I and P = I − Jᵀ A⁻¹ J (ε fixed
 to the arm's scale trace(J Jᵀ)/m at the rest posture),
 
     τ_n = P u,   u = K_n (q_rest ⊖ q) − B_n q̇ + u_l(q),
-    u_l,i = k_l,i [max(0, lo_i + δ_i − q_i) − max(0, q_i − hi_i + δ_i)],
+    u_l,i = k_l,i (δ_i²/s_i − δ_i) (away from the limit) for a margin s_i < δ_i,
 
-u_l the negative gradient of a quadratic barrier acting in a band δ_i = β (hi_i − lo_i) inside
-each bounded joint's range. Its derivatives, with dJ_k = ∂J/∂q_k taken from the task Hessian H
+u_l the negative gradient of a barrier acting in a band δ_i = β (hi_i − lo_i) inside each bounded
+joint's range, s_i = q_i − lo_i or hi_i − q_i the margin to the nearer limit: zero at the band's
+edge and growing like 1/s_i towards the limit (its stiffness k_l δ²/s² grows without bound); it is
+held constant for s_i < δ_i / 100 (beyond the limit too), so it stays finite. Its derivatives, with dJ_k = ∂J/∂q_k taken from the task Hessian H
 and y = A⁻¹ J u:
 
     T_q = P (K_n ∂(q_rest ⊖ q)/∂q + ∂u_l/∂q) + [(∂P/∂q_k) u]_k,
@@ -136,10 +138,9 @@ class NullSpaceTerm:
         self._eye_n = np.eye(model.nv)
         self._flat = model.nq == model.nv
         iq, iv, lo, hi = bounded_joints(model)
-        band = gains.limit_band * (hi - lo)
         keep = gains.limit_stiffness[iv] > 0
-        self._iq, self._iv = iq[keep], iv[keep]
-        self._lo_in, self._hi_in = (lo + band)[keep], (hi - band)[keep]
+        self._iq, self._iv, self._lo, self._hi = iq[keep], iv[keep], lo[keep], hi[keep]
+        self._band = gains.limit_band * (self._hi - self._lo)
         self._kl = gains.limit_stiffness[iv][keep]
 
     def projector(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,10 +153,16 @@ class NullSpaceTerm:
         n = self.model.nv
         u, du = np.zeros(n), np.zeros(n)
         if self._iq.size:
-            qs = q[self._iq]
-            below, above = self._lo_in - qs, qs - self._hi_in
-            u[self._iv] = self._kl * (np.maximum(below, 0.0) - np.maximum(above, 0.0))
-            du[self._iv] = -self._kl * ((below > 0) | (above > 0))
+            qs, band, k = q[self._iq], self._band, self._kl
+            low, high = qs - self._lo, self._hi - qs  # margins s to each limit
+            floor = 0.01 * band
+            for s, sign in ((low, 1.0), (high, -1.0)):
+                active = s < band
+                if not active.any():
+                    continue
+                sc = np.maximum(s, floor)
+                u[self._iv] += np.where(active, sign * k * (band**2 / sc - band), 0.0)
+                du[self._iv] += np.where(active & (s > floor), -k * band**2 / sc**2, 0.0)
         return u, du
 
     def evaluate(self, q: np.ndarray, v: np.ndarray, J: np.ndarray, H: np.ndarray
