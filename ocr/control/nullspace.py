@@ -14,8 +14,8 @@ to the arm's scale trace(J Jᵀ)/m at the rest posture),
 u_l the negative gradient of a barrier acting in a band δ_i = β (hi_i − lo_i) inside each bounded
 joint's range, s_i = q_i − lo_i or hi_i − q_i the margin to the nearer limit: zero at the band's
 edge and growing like 1/s_i towards the limit (its stiffness k_l δ²/s² grows without bound); it is
-held constant for s_i < δ_i / 100 (beyond the limit too), so it stays finite. Its derivatives, with dJ_k = ∂J/∂q_k taken from the task Hessian H
-and y = A⁻¹ J u:
+held constant for s_i < δ_i / 100 (beyond the limit too), so it stays finite. Its derivatives,
+with dJ_k = ∂J/∂q_k taken from the task Hessian H and y = A⁻¹ J u:
 
     T_q = P (K_n ∂(q_rest ⊖ q)/∂q + ∂u_l/∂q) + [(∂P/∂q_k) u]_k,
     (∂P/∂q_k) u = −dJ_kᵀ y − Jᵀ A⁻¹ (dJ_k τ_n − J dJ_kᵀ y),
