@@ -12,7 +12,10 @@ At each sample k, from the measured (q, v) and the target:
    T_q = ∂(Jᵀ F)/∂q - Jᵀ (K_p J + K_d N), T_v = -Jᵀ K_d J - B (B the optional joint damping),
    Σ the unsaturated-joint mask.
 
-No desired joint values are formed and no Jacobian is inverted.
+No desired joint values are formed and no Jacobian is inverted. Options beyond the paper
+(gravity feed-forward, null-space posture and limit terms, the Gauss-Newton rule on a task force
+F_o with τ_o = Jᵀ F_o) run :meth:`OnlineOptimalController._step_extended`, which adds each term's
+derivative to D (docs/method.md); without them the step below is the paper's, unchanged.
 
 The step is the hot path of every experiment (docs/performance.md): products use
 ``ndarray.dot`` (the same BLAS calls as ``@``, half its dispatch cost), and the finiteness and
