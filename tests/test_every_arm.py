@@ -124,3 +124,17 @@ def test_new_pid_oc_tracks_on_every_builtin_arm_with_one_setting(name, radius):
     lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
     q = res.q[:, iq]
     assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+
+
+def test_rest_posture_defaults_to_the_start_posture():
+    """Holding x(q0) from a start q0 ≠ home, the null-space term keeps the arm at q0."""
+    from ocr.sim.trajectories import Constant
+
+    arm = robot("panda")
+    q0 = arm.integrate(arm.q_home, np.array([0.3, -0.2, 0.2, 0.3, -0.3, 0.2, 0.4]))
+    ctrl = _new_pid_oc(arm)
+    res = simulate(Plant(arm.model, substeps=2), ctrl,
+                   Constant(TaskKinematics(arm).position(q0)), 1.0, q0,
+                   task_position=TaskKinematics(arm).position)
+    np.testing.assert_array_equal(ctrl._null.q_rest, q0)
+    assert np.max(np.abs(arm.difference(q0, res.q[-1]))) < 1e-2

@@ -130,11 +130,8 @@ class NullSpaceTerm:
             raise GainError(f"null-space gains are sized for n = {gains.n}; the arm has "
                             f"n = {model.nv}")
         self.model, self.gains = model, gains
-        self.q_rest = np.asarray(q_rest, dtype=float).copy()
-        m = jacobian_rest.shape[0]
-        scale = float(np.trace(jacobian_rest @ jacobian_rest.T)) / m
-        self.eps = gains.regularisation * max(scale, 1e-12)
-        self._eye_m = np.eye(m)
+        self._eye_m = np.eye(jacobian_rest.shape[0])
+        self.set_rest(q_rest, jacobian_rest)
         self._eye_n = np.eye(model.nv)
         self._flat = model.nq == model.nv
         iq, iv, lo, hi = bounded_joints(model)
@@ -142,6 +139,13 @@ class NullSpaceTerm:
         self._iq, self._iv, self._lo, self._hi = iq[keep], iv[keep], lo[keep], hi[keep]
         self._band = gains.limit_band * (self._hi - self._lo)
         self._kl = gains.limit_stiffness[iv][keep]
+
+    def set_rest(self, q_rest: np.ndarray, jacobian_rest: np.ndarray) -> None:
+        """Set the rest posture (nq,) and ε from the task Jacobian there (m, n)."""
+        self.q_rest = np.asarray(q_rest, dtype=float).copy()
+        m = jacobian_rest.shape[0]
+        scale = float(np.trace(jacobian_rest @ jacobian_rest.T)) / m
+        self.eps = self.gains.regularisation * max(scale, 1e-12)
 
     def projector(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(P, A⁻¹ J): the regularised null-space projector (n, n) and A⁻¹ J (m, n)."""

@@ -77,7 +77,8 @@ class OnlineOptimalController(CartesianPID):
         gauss_newton: Settings of the Gauss-Newton rule (default :class:`GaussNewtonGains`).
         gravity_feedforward: Add g(q) of the controller's model to τ_c, with ∂g/∂q in D.
         nullspace: Null-space posture and joint-limit gains, or None (off).
-        q_rest: Rest posture of the null-space term, of shape (nq,); default the robot's home.
+        q_rest: Rest posture of the null-space term, of shape (nq,); default the start posture
+            (the q given to :meth:`reset`, the robot's home before the first reset).
         force_o0: Initial F_o [N] of the Gauss-Newton rule, of shape (m,); default zero (with
             ``freeze`` this is the finite-difference check of S = ∂(q, q̇)/∂F_o).
     """
@@ -122,6 +123,7 @@ class OnlineOptimalController(CartesianPID):
         if nullspace is not None:
             rest = check_posture(q_rest, robot, self.model)
             self._null = NullSpaceTerm(self.model, nullspace, rest, self.kin.jacobian(rest))
+        self._rest_from_start = q_rest is None
         self._extended = self._gn or self._gravity is not None or self._null is not None
         if force_o0 is not None and np.shape(force_o0) != (self.m,):
             raise GainError(f"force_o0 needs {self.m} values, got shape {np.shape(force_o0)}")
@@ -140,6 +142,9 @@ class OnlineOptimalController(CartesianPID):
         """(S_q, S_v, S_z) at the last sample, before the period's update; with the
         Gauss-Newton rule they are ∂/∂F_o, of shapes (n, m), (n, m), (m, m)."""
         self._samples = 0
+        if getattr(self, "_null", None) is not None and self._rest_from_start and q is not None:
+            rest = check_posture(q, self.robot, self.model)
+            self._null.set_rest(rest, self.kin.jacobian(rest))
         if getattr(self, "_gn", False):
             self._force_o = np.zeros(m) if self._force_o0 is None else self._force_o0.copy()
             self.s_z = np.zeros((m, m))  # S_q, S_v are kept (n, n), their last n - m columns 0
