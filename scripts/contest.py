@@ -45,14 +45,14 @@ ARMS = ["paper-arm", "planar-3dof", "planar-7", *(a for a in ROBOTS
 CONTESTANTS: dict[str, dict] = {
     "pid": {"type": "pid"},
     "pid+g": {"type": "pid+g"},
-    "paper pid+oc": {"type": "pid+oc"},
+    "paper pid+oc": {"type": "pid+oc", "update": "gradient"},
+    "pid+oc": {"type": "pid+oc"},
+    "pid+g+oc": {"type": "pid+g+oc"},
     "ik+pd": {"type": "ik+pd"},
     "osc": {"type": "osc"},
 }
-"""Label → controller table (defaults filled in by the registry); extended with the new rule's
-types where they are registered (see :func:`contestants`)."""
-NEW_RULE = {"pid+oc (new)": "pid+oc-gn", "pid+g+oc (new)": "pid+g+oc"}
-"""The scale-free optimal part, without and with gravity feed-forward: label → type."""
+"""Label → controller table (the registry fills in the arm's defaults): the paper's gradient
+update, and the scale-free Gauss-Newton update without and with gravity feed-forward."""
 PLANTS = {
     "nominal": {},
     "realistic-1": {"plant.mismatch": {"mass": 0.2, "inertia": 0.2, "seed": 1},
@@ -70,13 +70,9 @@ SCALES = [0.25, 0.5, 2.0, 4.0]
 
 
 def contestants() -> dict[str, dict]:
-    """Every contestant whose type is registered."""
-    out = dict(CONTESTANTS)
-    for label, kind in NEW_RULE.items():
-        if kind in CONTROLLERS:
-            out[label] = {"type": kind}
-    return {label: {"name": label.replace(" ", "_").replace("(", "").replace(")", ""),
-                    **table} for label, table in out.items()}
+    """Every contestant, named for the CSV."""
+    return {label: {"name": label.replace(" ", "-"), **table}
+            for label, table in CONTESTANTS.items()}
 
 
 def _tilted(robot, x_start: np.ndarray, radius: float, duration: float) -> dict | None:
@@ -178,7 +174,8 @@ def run(args: argparse.Namespace) -> None:
         for label, table in people.items():
             entry = choice[arm][label]
             ctype = CONTROLLERS[table["type"]]
-            gains = ctype.scaled(robot, {}, entry["scale"])
+            given = {k: v for k, v in table.items() if k not in ("name", "type")}
+            gains = ctype.scaled(robot, given, entry["scale"])
             tables.append({"name": table["name"], "type": table["type"], **gains})
         text = study_text(f"contest-tuned-{arm}", f"tuned gains on {arm}", args.duration,
                           arm_cases, tables, PLANTS)

@@ -113,7 +113,8 @@ def test_the_results_config_records_what_ran_and_reruns_identically(tmp_path):
     text = (first / "config.toml").read_text()
     config = parse_config(text, source="config.toml")
     oc = config.controllers[0]
-    assert {"kp", "kd", "ki", "joint_damping", "k_o", "gamma", "gamma_units"} <= set(oc)
+    assert {"kp", "kd", "ki", "joint_damping", "k_o", "update", "time_constant",
+            "null_stiffness"} <= set(oc)
     assert config.plant["substeps"] == 2 and config.control["sample_time"] == 1e-3
     assert config.robot["frame"] == "tip" and config.robot["axes"] == "xz"
     second = tmp_path / "second"
@@ -193,7 +194,7 @@ def test_the_public_face_loads_lazily_and_completely():
 
 @pytest.mark.parametrize(("kind", "key", "power"), [("pid", "kp", 2), ("pid", "kd", 1),
                                                     ("osc", "kp", 2), ("ik+pd", "ik_gain", 1),
-                                                    ("pid+oc", "gamma", 1)])
+                                                    ("pid+oc", "time_constant", -1)])
 def test_a_gain_scale_scales_the_main_gains_from_the_arm_defaults(kind, key, power):
     import numpy as np
 

@@ -115,7 +115,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     ensure_reachable(robot, trajectory, duration,
                      strict=bool(plant_table.get("strict", default("plant.strict"))
                                  if strict is None else strict))
-    context = BuildContext(sample_time, control.get("torque_limit"))
+    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0)
     encoder = make_encoder(plant_table)
     seed = int(plant_table.get("seed", default("plant.seed")))
     results: dict[str, SimResult] = {}
@@ -125,7 +125,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         ctype = controller_type(spec["type"])
         try:
             table = {"name": spec["name"], "type": spec["type"],
-                     **ctype.effective(robot, spec)}
+                     **ctype.effective(robot, spec, q0)}
             ctrl = ctype.build(robot, table, context)
         except (GainError, ConfigError) as exc:
             raise ConfigError(f"{config.source}: controller {spec['name']!r} ([[controllers]] "

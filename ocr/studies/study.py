@@ -228,7 +228,7 @@ class Study:
 
 @cache
 def _default_gamma(robot_table: str) -> tuple[float, ...]:
-    gamma = CONTROLLERS["pid+oc"].defaults(_robot(robot_table))["gamma"]
+    gamma = CONTROLLERS["pid+oc"].effective(_robot(robot_table), {"update": "gradient"})["gamma"]
     return tuple(float(g) for g in gamma)
 
 
@@ -252,8 +252,11 @@ def _robot(robot_table: str):
 def _scaled_gains(data: dict, ctrl: dict, scale: float, source: str) -> dict:
     """The run's controller with its main gains scaled (its complete table on the arm: shared
     tables merged, defaults filled)."""
+    from ocr.experiments.runner import initial_configuration
+
     config = parse_config(dumps_toml(data), source=source)
     spec = config.controllers[0]
     ctype = CONTROLLERS[spec["type"]]
     robot = _robot(json.dumps(config.robot, sort_keys=True))
-    return {"name": spec["name"], "type": spec["type"], **ctype.scaled(robot, spec, scale)}
+    q0 = initial_configuration(robot, config.robot)
+    return {"name": spec["name"], "type": spec["type"], **ctype.scaled(robot, spec, scale, q0)}

@@ -68,19 +68,21 @@ class IKPDGains:
     @classmethod
     def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 30.0, damping_ratio: float = 1.0,
                        ik_gain: ArrayLike = 20.0, damping: float = 0.01,
-                       null_gain: ArrayLike | None = None) -> IKPDGains:
+                       null_gain: ArrayLike | None = None, q: np.ndarray | None = None
+                       ) -> IKPDGains:
         """Joint gains scaled by the inertia at home: ``K_p = ω² M_ii``, ``K_d = 2 ζ ω M_ii``.
 
         Args:
-            robot: The arm; the diagonal of M(q_home) [kg m^2] sets the joint scales.
+            robot: The arm; the diagonal of M(q) [kg m^2] sets the joint scales.
             bandwidth: Joint natural frequency ω [rad/s], positive.
             damping_ratio: ζ, non-negative.
             ik_gain, damping: As in :meth:`create`.
             null_gain: As in :meth:`create`; default 1 on a redundant arm (n > m), else 0.
+            q: Posture at which M is taken, of shape (nq,); default home.
         """
         w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
         zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
-        diag = np.diag(robot.mass_matrix()).copy()
+        diag = np.diag(robot.mass_matrix(q)).copy()
         if null_gain is None:
             null_gain = 1.0 if robot.nv > robot.m else 0.0
         return cls.create(robot.m, robot.nv, w * w * diag, 2.0 * zeta * w * diag, ik_gain,

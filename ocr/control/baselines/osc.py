@@ -69,7 +69,7 @@ class OSCGains:
     @classmethod
     def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 25.0,
                        damping_ratio: float = 1.0, null_bandwidth: float = 5.0,
-                       regularisation: float = 1e-3) -> OSCGains:
+                       regularisation: float = 1e-3, q: np.ndarray | None = None) -> OSCGains:
         """Task gains ``K_p = ω²``, ``K_d = 2 ζ ω``; null-space gains scaled by the inertia at
         home, ``k_p,null = ω_n² M_ii``, ``k_d,null = 2 ζ ω_n M_ii``.
 
@@ -79,11 +79,12 @@ class OSCGains:
             damping_ratio: ζ of the task and null-space loops, non-negative.
             null_bandwidth: Null-space natural frequency ω_n [rad/s], non-negative.
             regularisation: As in :meth:`create`.
+            q: Posture at which M is taken, of shape (nq,); default home.
         """
         w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
         zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
         wn = float(as_vector(null_bandwidth, 1, "null_bandwidth", sign="nonnegative")[0])
-        diag = np.diag(robot.mass_matrix()).copy()
+        diag = np.diag(robot.mass_matrix(q)).copy()
         return cls.create(robot.m, robot.nv, w * w, 2.0 * zeta * w, wn * wn * diag,
                           2.0 * zeta * wn * diag, regularisation)
 
