@@ -57,9 +57,9 @@ def test_default_gains_are_sane_at_a_singular_upright_posture(tmp_path):
     arm = upright_arm(tmp_path)
     np.testing.assert_array_equal(arm.q_home, 0.0)
     kp = default_pid_gains(arm).kp
-    assert np.all(np.isfinite(kp)) and kp.max() < 1e3 * kp.min()
-    # The unregularised inertia is what gave kp ≈ 6e11: the check above can fail.
-    raw = task_inertia(arm, regularisation=1e-14)
+    assert np.all(np.isfinite(kp)) and kp.max() <= 10.0 * kp.min() * (1 + 1e-12)
+    # The unregularised, uncapped inertia is what gave kp ≈ 6e11: the check above can fail.
+    raw = task_inertia(arm, regularisation=1e-14, conditioning=np.inf)
     assert raw.max() > 1e6 * raw.min()
 
 
@@ -138,3 +138,15 @@ def test_rest_posture_defaults_to_the_start_posture():
                    task_position=TaskKinematics(arm).position)
     np.testing.assert_array_equal(ctrl._null.q_rest, q0)
     assert np.max(np.abs(arm.difference(q0, res.q[-1]))) < 1e-2
+
+
+def test_verify_passes_on_an_arm_upright_at_zero(capsys):
+    """`ocr verify` on a raw URDF that is straight up (singular) at q = 0: every derivative,
+    the closed-loop ones of both update rules included, matches its finite difference."""
+    from conftest import DATA
+
+    from ocr.cli import main
+
+    assert main(["verify", str(DATA / "upright_4dof.urdf"), "--samples", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "closed-loop (gauss-newton, g, null space)" in out and "all checks passed" in out

@@ -1,8 +1,12 @@
 """Closed-loop check of the controller's sensitivities and gradient by finite differences.
 
-With γ = 0 and τ_o frozen at ±h along each joint, the central difference of the simulated
-closed-loop q(t), q̇(t) must equal the controller's S_q(t), S_v(t), and the difference of the
-cost I(t) its gradient ∂I/∂τ_o. Used by ``ocr verify`` and by the tests.
+With the optimiser frozen and its state perturbed by ±h along each coordinate (τ_o for the
+paper's gradient update, the task force F_o for the Gauss-Newton update), the central
+difference of the simulated closed-loop q(t), q̇(t) must equal the controller's S_q(t), S_v(t),
+and the difference of the cost I(t) its gradient. Every term of the controller enters: the PID
+with its Hessian, the joint damping, the gravity feed-forward, the null-space posture and
+joint-limit barrier with the projector's derivative, and saturation. Used by ``ocr verify`` and
+by the tests.
 """
 
 from __future__ import annotations
@@ -15,7 +19,13 @@ from numpy.typing import ArrayLike
 
 from ocr.checks.kinematics import Check
 from ocr.control import OnlineOptimalController, OptimalGains, PIDGains, Target
-from ocr.control.defaults import default_joint_damping, default_pid_gains
+from ocr.control.defaults import (
+    default_joint_damping,
+    default_nullspace_gains,
+    default_pid_gains,
+)
+from ocr.control.nullspace import NullSpaceGains
+from ocr.exceptions import DivergenceError
 from ocr.kinematics import TaskKinematics
 from ocr.robots.model import RobotModel
 from ocr.sim.plant import Plant
@@ -28,24 +38,33 @@ class SensitivityComparison(NamedTuple):
     """Analytic and finite-difference closed-loop derivatives at the end of a run."""
 
     s_q: np.ndarray
-    """Controller's S_q = ∂q/∂τ_o, of shape (n, n)."""
+    """Controller's S_q = ∂q/∂(state), of shape (n, k) (k = n for τ_o, m for F_o)."""
     s_v: np.ndarray
-    """Controller's S_v = ∂q̇/∂τ_o, of shape (n, n)."""
+    """Controller's S_v = ∂q̇/∂(state), of shape (n, k)."""
     gradient: np.ndarray
-    """Controller's ∂I/∂τ_o, of shape (n,)."""
+    """Controller's ∂I/∂(state), of shape (k,)."""
     fd_s_q: np.ndarray
-    """Central difference of q(T) (via pinocchio.difference), of shape (n, n)."""
+    """Central difference of q(T) (via pinocchio.difference), of shape (n, k)."""
     fd_s_v: np.ndarray
-    """Central difference of q̇(T), of shape (n, n)."""
+    """Central difference of q̇(T), of shape (n, k)."""
     fd_gradient: np.ndarray
-    """Central difference of I(T), of shape (n,)."""
+    """Central difference of I(T), of shape (k,)."""
     saturated_fraction: float
     """Fraction of samples with a saturated joint in the nominal run."""
 
 
-def _wiggle(robot: RobotModel, amplitude: float, omega: float = 2.0):
-    x0 = TaskKinematics(robot).position(robot.q_home)
-    direction = np.ones(robot.m) / np.sqrt(robot.m)
+def _wiggle(robot: RobotModel, amplitude: float, q0: np.ndarray | None = None,
+            omega: float = 2.0):
+    """A small sinusoid from the start position, inwards (towards the workspace's centre), so
+    that it stays reachable even from a stretched, singular start."""
+    from ocr.sim.reach import estimate_workspace
+
+    x0 = TaskKinematics(robot).position(robot.q_home if q0 is None else q0)
+    inward = estimate_workspace(robot).origin - x0
+    diagonal = np.ones(robot.m) / np.sqrt(robot.m)
+    direction = 0.5 * diagonal + (inward / np.linalg.norm(inward)
+                                  if np.linalg.norm(inward) > 1e-9 else 0.0)
+    direction /= np.linalg.norm(direction)
 
     def trajectory(t: float) -> Target:
         return Target(x0 + amplitude * np.sin(omega * t) * direction,
@@ -59,53 +78,112 @@ def compare_sensitivities(
     duration: float = 0.5, torque_limit: ArrayLike | None = None, q0: np.ndarray | None = None,
     amplitude: float = 0.03, h: float = 1e-5, sensitivity: str = "closed-loop",
     scheme: str = "rk4", substeps: int = 1, plant_substeps: int = 1,
-    joint_damping: ArrayLike | None = None,
+    joint_damping: ArrayLike | None = None, update: str = "gradient",
+    gravity_feedforward: bool = False, nullspace: NullSpaceGains | None = None,
 ) -> SensitivityComparison:
-    """Run the frozen closed loop nominally and at τ_o = ±h e_j; compare at the last sample."""
-    pid = pid or default_pid_gains(robot)
+    """Run the frozen closed loop nominally and with its optimiser state at ±h e_j; compare
+    the controller's sensitivities and gradient with the central differences at the last
+    sample.
+
+    Args:
+        robot: The arm and its task.
+        pid, optimal: Gains (default: the arm's PID defaults at q0, K_o = 1, α = 5).
+        duration: Simulated time [s].
+        torque_limit: Torque bound [N m] (saturation enters D).
+        q0: Start posture, of shape (nq,); default home.
+        amplitude: Of the wiggle trajectory along the task diagonal [m].
+        h: Finite-difference step of the state [N m or N].
+        sensitivity, scheme, substeps: As in :class:`~ocr.control.OnlineOptimalController`.
+        plant_substeps: Plant RK4 steps per period.
+        joint_damping: Joint damping (default the arm's).
+        update: ``"gradient"`` (state τ_o) or ``"gauss-newton"`` (state F_o).
+        gravity_feedforward, nullspace: The extra terms of the controller.
+    """
+    q0 = robot.q_home if q0 is None else np.asarray(q0, dtype=float)
+    pid = pid or default_pid_gains(robot, q=q0)
     optimal = optimal or OptimalGains.create(robot.m, robot.nv, 1.0, 5.0, 0.0)
     kin = TaskKinematics(robot)
-    trajectory = _wiggle(robot, amplitude)
-    q0 = robot.q_home if q0 is None else q0
-    damping = default_joint_damping(robot) if joint_damping is None else joint_damping
+    trajectory = _wiggle(robot, amplitude, q0)
+    damping = default_joint_damping(robot, q=q0) if joint_damping is None else joint_damping
+    gauss_newton = update == "gauss-newton"
+    cols = robot.m if gauss_newton else robot.nv
 
-    def run(tau_o0):
+    def run(state0):
+        start = {"force_o0": state0} if gauss_newton else {"tau_o0": state0}
         ctrl = OnlineOptimalController(robot, pid, optimal, torque_limit=torque_limit,
                                        sensitivity=sensitivity, scheme=scheme,
-                                       substeps=substeps, freeze=True, tau_o0=tau_o0,
-                                       joint_damping=damping)
+                                       substeps=substeps, freeze=True, joint_damping=damping,
+                                       update=update, gravity_feedforward=gravity_feedforward,
+                                       nullspace=nullspace, **start)
         res = simulate(Plant(robot.model, substeps=plant_substeps), ctrl, trajectory,
                        duration, q0, task_position=kin.position)
         return res, ctrl
 
-    nominal, ctrl = run(np.zeros(robot.nv))
+    nominal, ctrl = run(np.zeros(cols))
     s_q, s_v, _ = ctrl.sample_sensitivities
+    s_q, s_v = s_q[:, :cols], s_v[:, :cols]
     n = robot.nv
-    fd_q, fd_v, fd_g = np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
-    for j in range(n):
-        delta = np.zeros(n)
+    fd_q, fd_v, fd_g = np.zeros((n, cols)), np.zeros((n, cols)), np.zeros(cols)
+    for j in range(cols):
+        delta = np.zeros(cols)
         delta[j] = h
         plus, _ = run(delta)
         minus, _ = run(-delta)
         fd_q[:, j] = pin.difference(robot.model, minus.q[-1], plus.q[-1]) / (2 * h)
         fd_v[:, j] = (plus.v[-1] - minus.v[-1]) / (2 * h)
         fd_g[j] = (plus.cost[-1] - minus.cost[-1]) / (2 * h)
-    return SensitivityComparison(s_q, s_v, ctrl.gradient.copy(), fd_q, fd_v, fd_g,
+    return SensitivityComparison(s_q, s_v, ctrl.gradient[:cols].copy(), fd_q, fd_v, fd_g,
                                  float(nominal.saturated.any(axis=1).mean()))
 
 
-def verify_closed_loop(robot: RobotModel, seed: int = 0, tolerance: float = 1e-5
-                       ) -> list[Check]:
-    """``ocr verify`` rows: S_q, S_v and ∂I/∂τ_o against the closed-loop finite differences."""
-    del seed  # the check is deterministic
-    cmp = compare_sensitivities(robot)
+def _rows(cmp: SensitivityComparison, what: str, state: str, tolerance: float) -> list[Check]:
     rows = []
-    for label, mine, ref in (("closed-loop S_q = dq/dtau_o", cmp.s_q, cmp.fd_s_q),
-                             ("closed-loop S_v = dqdot/dtau_o", cmp.s_v, cmp.fd_s_v),
-                             ("gradient dI/dtau_o", cmp.gradient, cmp.fd_gradient)):
+    for label, mine, ref in ((f"{what} S_q = dq/d{state}", cmp.s_q, cmp.fd_s_q),
+                             (f"{what} S_v = dqdot/d{state}", cmp.s_v, cmp.fd_s_v),
+                             (f"{what} gradient dI/d{state}", cmp.gradient, cmp.fd_gradient)):
         abs_err = float(np.max(np.abs(mine - ref)))
         rel = abs_err / max(float(np.max(np.abs(ref))), 1e-12)
         rows.append(Check(label, abs_err, rel, tolerance))
     return rows
 
 
+def verify_closed_loop(robot: RobotModel, seed: int = 0, tolerance: float = 1e-5,
+                       q0: np.ndarray | None = None, pid: PIDGains | None = None
+                       ) -> list[Check]:
+    """``ocr verify`` rows: the closed-loop sensitivities and gradient against finite
+    differences of the simulated loop, for the paper's gradient update (state τ_o) and for the
+    scale-free update with every extra term the defaults use (state F_o: gravity feed-forward,
+    and on a redundant arm the null-space posture and joint-limit barrier).
+
+    The check is about derivatives, not tuning: gains that make the short check run diverge
+    are softened (bandwidth halved, up to four times) until it stays bounded.
+
+    Args:
+        robot: The arm and its task.
+        seed: Unused (the check is deterministic).
+        tolerance: Largest relative error that passes.
+        q0: Start posture, of shape (nq,); default home.
+        pid: PID gains (e.g. from a configuration); default the arm's at q0.
+    """
+    del seed
+    q0 = robot.q_home if q0 is None else np.asarray(q0, dtype=float)
+    base = pid or default_pid_gains(robot, q=q0)
+    null = default_nullspace_gains(robot, q=q0)
+    cases = (("closed-loop", "tau_o", {"update": "gradient"}),
+             ("closed-loop (gauss-newton, g" + (", null space)" if null else ")"), "F_o",
+              {"update": "gauss-newton", "gravity_feedforward": True, "nullspace": null}))
+    rows: list[Check] = []
+    for what, state, options in cases:
+        gains = base
+        for _ in range(5):
+            try:
+                cmp = compare_sensitivities(robot, pid=gains, q0=q0, **options)
+                break
+            except DivergenceError:
+                gains = PIDGains.create(robot.m, gains.kp / 4.0, gains.kd / 2.0,
+                                        gains.ki / 4.0, gains.integral_limit)
+        else:
+            rows.append(Check(f"{what}: the check run diverged", np.inf, np.inf, tolerance))
+            continue
+        rows += _rows(cmp, what, state, tolerance)
+    return rows

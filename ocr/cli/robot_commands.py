@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from ocr.cli.common import add_robot_arguments, positive_int, robot_from_args
+from ocr.cli.common import add_robot_arguments, parse_floats, positive_int, robot_from_args
 from ocr.robots import ROBOTS
 from ocr.tables import format_table
 
@@ -22,8 +22,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_inspect)
 
     p = sub.add_parser("verify", help="check a URDF and every analytical derivative against "
-                       "finite differences (run this first on your own arm)")
+                       "finite differences (run this first on your own arm)",
+                       description="ROBOT may also be an experiment file (.toml): its robot, "
+                       "start posture and PID gains are checked.")
     add_robot_arguments(p)
+    p.add_argument("--q0", metavar="Q1,Q2,...", help="start posture of the closed-loop check "
+                   "[rad] (default home)")
     p.add_argument("--samples", type=positive_int, default=5,
                    help="random states per check (default 5)")
     p.add_argument("--seed", type=int, default=0)
@@ -72,6 +76,33 @@ def default_frame_of(args: argparse.Namespace) -> str:
     return robot_from_args(argparse.Namespace(**{**vars(args), "frame": None})).frame
 
 
+def _verify_subject(args: argparse.Namespace):
+    """(robot, start posture or None, PID gains or None) from the arguments: a robot with
+    ``--q0``, or an experiment file (its robot, q0 and first controller's PID gains)."""
+    from ocr.experiments.runner import build_robot, initial_configuration
+
+    if args.robot.endswith(".toml"):
+        from ocr.control.registry import controller_type
+        from ocr.control.types_basic import pid_gains
+        from ocr.experiments.config import load_config
+
+        config = load_config(args.robot)
+        robot = build_robot(config)
+        q0 = initial_configuration(robot, config.robot)
+        pid = None
+        for spec in config.controllers:
+            ctype = controller_type(spec["type"])
+            if "kp" in ctype.key_names and ctype.shared_tables:
+                pid = pid_gains(robot, ctype.effective(robot, spec, q0))
+                break
+        return robot, q0, pid
+    robot = robot_from_args(args)
+    q0 = None
+    if args.q0:
+        q0 = initial_configuration(robot, {"q0": parse_floats(args.q0, "--q0", robot.nv)})
+    return robot, q0, None
+
+
 def cmd_verify(args: argparse.Namespace) -> int:
     from ocr.checks import (
         crosscheck_forward_kinematics,
@@ -81,7 +112,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
         verify_kinematics,
     )
 
-    robot = robot_from_args(args)  # loading runs the URDF sanity checks
+    robot, q0, pid = _verify_subject(args)  # loading runs the URDF sanity checks
     print(f"{robot.name}: URDF sane; nq = {robot.nq}, nv = {robot.nv}, frame {robot.frame!r}, "
           f"axes {robot.axes!r}; central finite differences at {args.samples} random states")
     checks = verify_kinematics(robot, samples=args.samples, seed=args.seed)
@@ -89,7 +120,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if second is not None:
         checks.append(second)
     if not args.no_closed_loop:
-        checks += verify_closed_loop(robot, seed=args.seed)
+        checks += verify_closed_loop(robot, seed=args.seed, q0=q0, pid=pid)
     if mujoco_available():  # the optional second engine: M, bias and forward dynamics
         checks += verify_engines(robot, seed=args.seed)
     rows = [(c.quantity, f"{c.abs_error:.2e}", f"{c.rel_error:.2e}", f"{c.tolerance:.0e}",

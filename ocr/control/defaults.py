@@ -25,6 +25,8 @@ __all__ = ["default_gauss_newton_gains", "default_joint_damping", "default_nulls
 
 TASK_REGULARISATION = 1e-2
 """ε_rel of the task-space inertia used for default gains."""
+TASK_CONDITIONING = 10.0
+"""Largest ratio between the task-space inertias of two axes used for default gains."""
 
 
 def _mass(robot: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -33,20 +35,27 @@ def _mass(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
-                 regularisation: float = TASK_REGULARISATION) -> np.ndarray:
+                 regularisation: float = TASK_REGULARISATION,
+                 conditioning: float = TASK_CONDITIONING) -> np.ndarray:
     """Diagonal of the regularised task-space inertia Λ [kg] at q (default home), shape (m,).
+
+    At a singular posture (an arm stretched straight up, for instance) Λ is unbounded along the
+    lost directions, and gains proportional to it would be absurd. ε = ε_rel trace(J M⁻¹ Jᵀ)/m
+    is added to J M⁻¹ Jᵀ, and each Λ_ii is capped at ``conditioning`` times the smallest one,
+    so default stiffnesses stay within that factor of each other across the task axes.
 
     Args:
         robot: The arm and its task.
         q: Posture, of shape (nq,); default the robot's home.
-        regularisation: ε_rel: ε = ε_rel trace(J M⁻¹ Jᵀ)/m is added to J M⁻¹ Jᵀ.
+        regularisation: ε_rel.
+        conditioning: Largest ratio between two axes' Λ_ii.
     """
     q = robot.q_home if q is None else np.asarray(q, dtype=float)
     jac = TaskKinematics(robot).jacobian(q)
     inv_lambda = jac @ np.linalg.solve(_mass(robot, q), jac.T)
     eps = regularisation * max(float(np.trace(inv_lambda)) / robot.m, 1e-12)
-    lam = np.linalg.inv(inv_lambda + eps * np.eye(robot.m))
-    return np.clip(np.diag(lam), 1e-3, None)
+    lam = np.clip(np.diag(np.linalg.inv(inv_lambda + eps * np.eye(robot.m))), 1e-3, None)
+    return np.minimum(lam, conditioning * lam.min())
 
 
 def joint_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
