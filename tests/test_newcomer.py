@@ -145,3 +145,12 @@ def test_the_tutorial_runs_block_by_block_and_prints_what_it_shows(tmp_path):
         if shown is not None:
             assert _same_output(printed, shown), (f"tutorial block {i + 1} printed:\n{printed}\n"
                                                   f"the tutorial shows:\n{shown}")
+
+
+def test_the_tutorial_shell_commands_run(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(REPO),
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    for command in shell_commands(TUTORIAL):
+        done = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0 and "Traceback" not in done.stderr, (command, done.stderr)
