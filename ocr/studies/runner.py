@@ -88,9 +88,10 @@ def execute_run(run: RunSpec) -> dict[str, str]:
     """Simulate one run and measure it: its CSV row (column → text).
 
     A run whose loop diverges has status ``"diverged"``, its message, and the metrics of the
-    samples before the divergence (``samples`` tells how many); one that fails on bad input (an
-    :class:`~ocr.exceptions.OcrError`) has status ``"error"``, the message and no metrics; one
-    stopped by Ctrl-C ``"interrupted"`` (the runner does not record it).
+    samples before the divergence (``samples`` tells how many); one that fails (bad input, an
+    :class:`~ocr.exceptions.OcrError`, or any other exception but ``KeyboardInterrupt`` and
+    ``SystemExit``, e.g. ``MemoryError``) has status ``"error"``, a one-line message and no
+    metrics; one stopped by Ctrl-C ``"interrupted"`` (the runner does not record it).
     """
     from ocr.experiments.runner import run_experiment
 
@@ -104,12 +105,22 @@ def execute_run(run: RunSpec) -> dict[str, str]:
         row.update(status="diverged", message=str(exc))
     except OcrError as exc:
         row.update(status="error", message=f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # noqa: BLE001 - one bad run never blocks a study (not ^C, exit)
+        row.update(status="error", message=_unexpected(exc))
     else:
         name = next(iter(experiment.results))
         row.update(_metrics(experiment.summaries[name], experiment.results[name],
                             experiment.robot))
     row["run_time"] = time.perf_counter() - start
     return {key: _cell(value) for key, value in row.items()}
+
+
+def _unexpected(exc: BaseException) -> str:
+    """One line for an exception that is not an :class:`OcrError` (a bug or a resource limit)."""
+    text = " ".join(str(exc).split())
+    if isinstance(exc, MemoryError):
+        text = f"out of memory ({text or 'the run is too large'}); shorten or coarsen the run"
+    return f"{type(exc).__name__}: {text}"[:500]
 
 
 def _parse_lines(text: str, path: Path) -> tuple[list[str] | None, list[dict[str, str]], int]:
