@@ -57,6 +57,12 @@ def csv_rows(folder: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def files_of(folder: Path) -> dict[str, bytes]:
+    """Name → content of the files in a folder (but the lock file, which holds the last PID)."""
+    return {p.name: p.read_bytes() for p in folder.iterdir()
+            if p.is_file() and p.name != ".ocr.lock"}
+
+
 def wait_gone(pids: list[int], timeout: float) -> list[int]:
     """The pids still alive (not zombies) after up to ``timeout`` seconds."""
     deadline = time.monotonic() + timeout
@@ -98,3 +104,89 @@ def test_a_run_that_runs_out_of_memory_is_an_error_row_and_the_others_run(tmp_pa
         assert rows[0.2]["status"] == rows[0.3]["status"] == "completed"
         assert rows[1e9]["status"] == "error" and "MemoryError" in rows[1e9]["message"]
         assert f"{3 * attempt} already done" in proc.stdout
+
+
+# -- 2. a results folder has one writer -----------------------------------------------------------
+
+def _wait_for_lock_holder(out: Path, proc: subprocess.Popen, timeout: float = 30) -> None:
+    deadline = time.monotonic() + timeout
+    lock = out / ".ocr.lock"
+    while time.monotonic() < deadline and proc.poll() is None:
+        if lock.exists() and lock.read_text().strip() == str(proc.pid):
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"the first sweep never locked {out}: {proc.poll()}")
+
+
+def test_a_second_sweep_into_the_same_folder_is_refused_naming_the_first(tmp_path):
+    study = study_file(tmp_path, "long", '"experiment.duration" = [3.0, 3.1, 3.2, 3.3]')
+    out = tmp_path / "out"
+    first = spawn("sweep", str(study), "--out", str(out), "--quiet")
+    try:
+        _wait_for_lock_holder(out, first)
+        second = ocr("sweep", str(study), "--out", str(out), "--quiet")
+        one_error_line(second, str(out), f"PID {first.pid}", "--out")
+        assert first.wait(timeout=120) == 0, first.stderr.read()
+    finally:
+        kill_all([first.pid])
+    rows = csv_rows(out)
+    assert len(rows) == len({r["run_id"] for r in rows}) == 4
+
+
+def test_the_lock_of_a_killed_sweep_is_released_by_the_kernel(tmp_path):
+    study = study_file(tmp_path, "long", '"experiment.duration" = [3.0, 3.1, 3.2, 3.3]')
+    out = tmp_path / "out"
+    first = spawn("sweep", str(study), "--out", str(out), "--quiet")
+    _wait_for_lock_holder(out, first)
+    first.kill()
+    first.wait()
+    proc = ocr("sweep", str(study), "--out", str(out), "--quiet", "--duration", "0.2")
+    assert proc.returncode == 0, proc.stderr
+
+
+# -- 3. a folder holds one study ------------------------------------------------------------------
+
+def test_another_study_with_the_same_columns_is_refused(tmp_path):
+    one = study_file(tmp_path, "one", '"experiment.duration" = [0.2]')
+    two = study_file(tmp_path, "two", '"experiment.duration" = [0.3]')
+    out = tmp_path / "out"
+    assert ocr("sweep", str(one), "--out", str(out), "--quiet").returncode == 0
+    before = files_of(out)
+    one_error_line(ocr("sweep", str(two), "--out", str(out), "--quiet"), "'one'", "--out")
+    assert files_of(out) == before
+    # the same study again resumes; edited (one more value) it keeps its folder and rows
+    assert "1 already done" in ocr("sweep", str(one), "--out", str(out), "--quiet").stdout
+    one = study_file(tmp_path, "one", '"experiment.duration" = [0.2, 0.25]')
+    proc = ocr("sweep", str(one), "--out", str(out), "--quiet")
+    assert proc.returncode == 0 and "1 already done, 1 executed" in proc.stdout, proc.stderr
+    # a different study under the same name (none of the runs in common) is refused
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    imposter = study_file(other, "one", '"experiment.duration" = [0.35]')
+    one_error_line(ocr("sweep", str(imposter), "--out", str(out), "--quiet"), "another study")
+
+
+def test_a_users_own_study_toml_is_never_overwritten(tmp_path):
+    study = study_file(tmp_path, "mine", '"experiment.duration" = [0.2]')
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "study.toml").write_text("# my notes, not ocr's\n", encoding="utf-8")
+    one_error_line(ocr("sweep", str(study), "--out", str(out), "--quiet"), "study.toml",
+                   "not written by ocr")
+    assert (out / "study.toml").read_text(encoding="utf-8") == "# my notes, not ocr's\n"
+    assert not (out / "results.csv").exists()
+    # the study file itself in the folder it writes to is fine (nothing to replace)
+    proc = ocr("sweep", "mine.toml", "--out", ".", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "mine.toml").read_text(encoding="utf-8") == study.read_text("utf-8")
+
+
+def test_a_study_is_not_written_into_an_ocr_run_results_folder(tmp_path):
+    run = tmp_path / "run"
+    proc = ocr("run", "paper-arm", "--controller", "pid", "--duration", "0.2", "--no-plots",
+               "--quiet", "--out", str(run))
+    assert proc.returncode == 0, proc.stderr
+    before = sorted(p.name for p in run.iterdir())
+    study = study_file(tmp_path, "s", '"experiment.duration" = [0.2]')
+    one_error_line(ocr("sweep", str(study), "--out", str(run), "--quiet"), "ocr run")
+    assert sorted(p.name for p in run.iterdir()) == before

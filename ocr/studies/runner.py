@@ -2,7 +2,9 @@
 
 The output folder holds ``results.csv`` (one row per run, appended and flushed as each run
 finishes, so a crash loses at most the runs in flight), ``study.toml`` (a copy of the study
-file) and ``runs/<run_id>.toml`` (each run's experiment, for ``ocr run``). Running the study
+file), ``runs/<run_id>.toml`` (each run's experiment, for ``ocr run``), ``.ocr.study.json``
+(which study the folder holds, :mod:`ocr.studies.identity`) and ``.ocr.lock`` (one writer at a
+time, :mod:`ocr.studies.folder_lock`). Running the study
 again resumes: runs whose id is in the CSV are not redone, and a half-written last line is
 dropped. Errors are in metres, torques in N m, times in seconds.
 """
@@ -21,6 +23,8 @@ from typing import Any
 
 from ocr.exceptions import DivergenceError, OcrError, ResultsError
 from ocr.studies.executors import Executor, make_executor
+from ocr.studies.folder_lock import FolderLock
+from ocr.studies.identity import StudyIdentity, check_study_folder, record_study, refuse_run_folder
 from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
 from ocr.studies.study import RunSpec, Study
 
@@ -250,7 +254,9 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         progress: Show a progress bar over the runs (tqdm).
 
     Raises:
-        ConfigError: an invalid run. ResultsError: the CSV belongs to another study.
+        ConfigError: an invalid run. ResultsError: the folder is in use by another process
+        (an OS file lock), holds another study or ``ocr run`` results, has a ``study.toml``
+        that ocr did not write, or the CSV belongs to another study.
         ExecutorError: the executor cannot be set up. KeyboardInterrupt: Ctrl-C (the rows
         written so far are kept).
     """
@@ -259,11 +265,21 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         runs = runs[:max(int(limit), 0)]
     out = Path(out_dir if out_dir is not None else Path("results", "studies", study.name))
     out.mkdir(parents=True, exist_ok=True)
-    # Open (and check) the CSV first: a folder holding another study's results is refused
-    # before anything in it is touched.
-    store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
+    refuse_run_folder(out)  # before the lock file is made in it
+    lock = FolderLock(out, "study results folder").acquire()  # one writer per folder
     try:
-        (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
+        # Check the folder and open (and check) the CSV first: a folder holding another
+        # study's results is refused before anything in it is touched.
+        identity = StudyIdentity.of(study)
+        write_copy = check_study_folder(out, identity, RESULTS_FILE, STUDY_FILE)
+        store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
+    except BaseException:
+        lock.release()
+        raise
+    try:
+        record_study(out, identity)
+        if write_copy:
+            (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
         (out / RUNS_DIR).mkdir(exist_ok=True)
         for run in runs:
             path = out / RUNS_DIR / f"{run.run_id}.toml"
@@ -277,6 +293,7 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
                      close=executor is None, progress=progress, name=study.name)
     finally:
         store.close()
+        lock.release()
     by_id = {}
     for row in store.rows:
         by_id.setdefault(row["run_id"], row)
