@@ -190,3 +190,113 @@ def test_a_study_is_not_written_into_an_ocr_run_results_folder(tmp_path):
     study = study_file(tmp_path, "s", '"experiment.duration" = [0.2]')
     one_error_line(ocr("sweep", str(study), "--out", str(run), "--quiet"), "ocr run")
     assert sorted(p.name for p in run.iterdir()) == before
+
+
+# -- 9. large URDFs are refused before Pinocchio sees them ---------------------------------------
+
+def chain_urdf(path: Path, joints: int, joint_type: str = "revolute") -> Path:
+    """A serial chain of ``joints`` joints (and joints + 1 links)."""
+    inertial = ('<inertial><mass value="1"/><origin xyz="0 0 0.05"/><inertia ixx="0.01" ixy="0" '
+                'ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>')
+    limit = '<limit lower="-1" upper="1" effort="10" velocity="1"/>'
+    parts = ['<robot name="chain">']
+    parts += [f'<link name="l{i}">{inertial}</link>' for i in range(joints + 1)]
+    parts += [f'<joint name="j{i}" type="{joint_type}"><parent link="l{i}"/><child link="l{i + 1}"'
+              f'/><origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>{limit}</joint>' for i in range(joints)]
+    path.write_text("".join(parts) + "</robot>", encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("command", ["inspect", "verify"])
+def test_a_urdf_beyond_the_joint_cap_is_refused_in_one_line_and_fast(tmp_path, command):
+    urdf = chain_urdf(tmp_path / "chain.urdf", 300)
+    start = time.monotonic()
+    one_error_line(ocr(command, str(urdf)), "300 movable joints", "at most 256", "OCR_MAX_JOINTS")
+    assert time.monotonic() - start < 10  # today: 5 s and 1.5 GB, then a 300-row table
+
+
+def test_a_4000_link_chain_is_refused_instead_of_crashing_the_parser(tmp_path):
+    urdf = chain_urdf(tmp_path / "long.urdf", 4000)
+    one_error_line(ocr("inspect", str(urdf)), "4000 movable joints")  # today: SIGSEGV, exit 139
+    urdf = chain_urdf(tmp_path / "fixed.urdf", 4000, "fixed")
+    text = urdf.read_text(encoding="utf-8").replace(
+        '<joint name="j3999" type="fixed">', '<joint name="j3999" type="revolute">')
+    urdf.write_text(text, encoding="utf-8")
+    one_error_line(ocr("inspect", str(urdf)), "4001 links")
+
+
+def test_the_joint_cap_is_set_by_OCR_MAX_JOINTS():
+    proc = ocr("inspect", "paper-arm", env={**ENV, "OCR_MAX_JOINTS": "1"})
+    one_error_line(proc, "2 movable joints (at most 1)")
+    assert ocr("inspect", "paper-arm", env={**ENV, "OCR_MAX_JOINTS": "2"}).returncode == 0
+    one_error_line(ocr("inspect", "paper-arm", env={**ENV, "OCR_MAX_JOINTS": "many"}),
+                   "OCR_MAX_JOINTS")
+
+
+# -- 10. other inputs that escaped as tracebacks or silence --------------------------------------
+
+def _paper_with(text_edit, declaration: str | None = None) -> str:
+    text = PAPER_URDF.read_text(encoding="utf-8")
+    if declaration is not None:
+        text = text.replace('<?xml version="1.0"?>', declaration)
+    return text_edit(text)
+
+
+def _rename_link1(text: str) -> str:
+    return text.replace('name="link1"', 'name="lien_\u00e9"').replace('link="link1"',
+                                                                     'link="lien_\u00e9"')
+
+
+def test_utf16_and_latin1_urdfs_are_decoded_per_bom_and_declaration(tmp_path):
+    u16 = tmp_path / "u16.urdf"
+    u16.write_bytes(_paper_with(_rename_link1, '<?xml version="1.0" encoding="UTF-16"?>')
+                    .encode("utf-16"))  # with a BOM
+    latin = tmp_path / "latin.urdf"
+    latin.write_bytes(_paper_with(_rename_link1, '<?xml version="1.0" encoding="ISO-8859-1"?>')
+                      .encode("latin-1"))
+    for urdf in (u16, latin):
+        proc = ocr("inspect", str(urdf), "--frame", "lien_\u00e9")
+        assert proc.returncode == 0, proc.stderr
+        assert "lien_\u00e9" in proc.stdout
+    bare = tmp_path / "bare.urdf"  # Latin-1 bytes, no declaration: refused, naming the way out
+    bare.write_bytes(_paper_with(_rename_link1).encode("latin-1"))
+    one_error_line(ocr("inspect", str(bare)), "not UTF-8", "encoding=")
+
+
+def test_a_nan_lock_value_is_refused_before_the_cxx_parser():
+    one_error_line(ocr("inspect", "paper-arm", "--lock", "joint1=nan"), "joint1", "finite")
+
+
+def test_an_unlocked_mimic_joint_is_named_in_one_warning_and_a_locked_one_is_not(tmp_path):
+    urdf = tmp_path / "mimic.urdf"
+    text = PAPER_URDF.read_text(encoding="utf-8")
+    head, sep, tail = text.partition('<joint name="joint2" type="revolute">')
+    urdf.write_text(head + sep + '<mimic joint="joint1" multiplier="1"/>' + tail, "utf-8")
+    proc = ocr("inspect", str(urdf))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("ocr: warning: "), proc.stderr
+    assert "joint2" in proc.stderr and "mimic" in proc.stderr and "--lock joint2" in proc.stderr
+    proc = ocr("inspect", str(urdf), "--lock", "joint2=0", "--axes", "x")
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+
+
+def test_an_inertia_violating_the_triangle_inequality_warns_in_one_line(tmp_path):
+    urdf = tmp_path / "tri.urdf"
+    urdf.write_text(PAPER_URDF.read_text(encoding="utf-8").replace('ixx="8.4e-05"', 'ixx="0.02"'),
+                    encoding="utf-8")
+    proc = ocr("inspect", str(urdf))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("ocr: warning: "), proc.stderr
+    assert "link2" in proc.stderr and "I1 + I2 >= I3" in proc.stderr
+    assert ocr("inspect", str(PAPER_URDF)).stderr == ""
+
+
+@pytest.mark.parametrize(("garbage", "says"), [(bytes(range(256)) * 4, "not a text CSV"),
+                                               (b"run_id,index\n\0\0\0,1\n", "NUL bytes")])
+def test_a_binary_or_corrupt_results_csv_on_resume_is_one_line(tmp_path, garbage, says):
+    study = study_file(tmp_path, "s", '"experiment.duration" = [0.2]')
+    out = tmp_path / "out"
+    assert ocr("sweep", str(study), "--out", str(out), "--quiet").returncode == 0
+    (out / "results.csv").write_bytes(garbage)
+    one_error_line(ocr("sweep", str(study), "--out", str(out), "--quiet"), "results.csv", says)
+    assert (out / "results.csv").read_bytes() == garbage  # left as it was

@@ -18,6 +18,7 @@ from ocr.exceptions import AxesError, FrameError, RobotError, URDFError
 from ocr.robots.registry import ROBOTS, RobotSpec, get_spec, resolve_urdf_path
 from ocr.robots.urdf_check import check_urdf_file, check_urdf_text
 from ocr.robots.urdf_edit import absolute_mesh_paths, lock_joints, package_dirs_for
+from ocr.robots.urdf_limits import decode_urdf, warn_mimic
 
 __all__ = ["AXES", "RobotModel", "load_robot", "parse_axes"]
 
@@ -228,7 +229,7 @@ def load_robot(
         check_urdf_text(urdf_text, name)
     else:
         check_urdf_file(path)
-        urdf_text = path.read_text(encoding="utf-8", errors="replace")
+        urdf_text = decode_urdf(path.read_bytes(), str(path))  # per BOM / XML declaration
     source = path.name if spec is None else spec.name
 
     if lock is None:
@@ -238,6 +239,7 @@ def load_robot(
     else:
         locks = {str(k): 0.0 for k in lock}
     urdf_text = lock_joints(urdf_text, locks, source)
+    warn_mimic(urdf_text, source)  # a coupling Pinocchio would silently drop
     if path is not None:
         urdf_text = absolute_mesh_paths(urdf_text, path.resolve().parent)
     try:

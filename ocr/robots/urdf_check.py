@@ -15,6 +15,10 @@ joints, with ``lower <= upper``. Mass/inertia rule (Pinocchio merges fixed-joine
   ``> 0``, and its combined inertia about its centre of mass (link inertias rotated into one frame
   plus parallel-axis terms) must be positive definite (smallest eigenvalue ``> 1e-9`` x largest).
   Links of the fixed base body never move: only their mass sign is checked.
+
+Also (:mod:`ocr.robots.urdf_limits`): at most 256 movable joints (``OCR_MAX_JOINTS``), the text
+decoded per its byte-order mark or XML declaration, and a warning for an inertia violating the
+triangle inequality.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.exceptions import URDFError
+from ocr.robots.urdf_limits import check_size, decode_urdf, warn_impossible_inertia
 
 __all__ = ["MAX_URDF_BYTES", "MOVABLE_TYPES", "UrdfJoint", "UrdfLink", "UrdfSummary",
            "check_urdf_file", "check_urdf_text"]
@@ -261,6 +266,7 @@ def check_urdf_text(text: str | bytes, source: str = "<string>") -> UrdfSummary:
         URDFError: With a one-line message if the document breaks any rule of this module.
     """
     root = _parse(text, source)
+    check_size(root, source)  # before any per-link work (and before Pinocchio)
     links, seen, elements = _links(root, source), set(), root.findall("joint")
     joints = tuple(_joint(el, i, seen, links, source) for i, el in enumerate(elements, 1))
     movable = tuple(j.name for j in joints if j.type in MOVABLE_TYPES)
@@ -270,6 +276,7 @@ def check_urdf_text(text: str | bytes, source: str = "<string>") -> UrdfSummary:
     base, bodies = _tree(list(links), joints, origins, source)
     for joint in (j for j in joints if j.type in MOVABLE_TYPES):
         _check_body(joint, bodies[joint.name], links, source)
+    warn_impossible_inertia((link for link, _ in links.values()), source)
     return UrdfSummary(root.get("name", ""), tuple(link for link, _ in links.values()), joints,
                        movable, base)
 
@@ -296,4 +303,4 @@ def check_urdf_file(path: str | os.PathLike[str]) -> UrdfSummary:
                               "permissions") from None
     _require(len(data) <= MAX_URDF_BYTES, str(file), f"is larger than {MAX_URDF_BYTES >> 20} MB; "
                                                      "check the file is a URDF")
-    return check_urdf_text(data, str(file))
+    return check_urdf_text(decode_urdf(data, str(file)), str(file))

@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.exceptions import URDFError
+from ocr.robots.urdf_limits import check_lock_values
 
 __all__ = ["absolute_mesh_paths", "lock_joints", "package_dirs_for"]
 
@@ -33,10 +34,12 @@ def lock_joints(urdf_text: str, locks: Mapping[str, float], source: str = "URDF"
         source: Name of the document, for error messages.
 
     Raises:
-        URDFError: a joint to lock does not exist or is not a 1-dof joint.
+        URDFError: a joint to lock does not exist or is not a 1-dof joint, or a value is not
+            finite.
     """
     if not locks:
         return urdf_text
+    check_lock_values(locks, source)
     root = SafeET.fromstring(urdf_text)
     joints = {j.get("name"): j for j in root.findall("joint")}
     for name, value in locks.items():

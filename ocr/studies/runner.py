@@ -11,6 +11,7 @@ dropped. Errors are in metres, torques in N m, times in seconds.
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import json
@@ -127,6 +128,25 @@ def _unexpected(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}"[:500]
 
 
+def _read_csv_text(path: Path) -> str:
+    """The text of the CSV (its half-written last line is dropped later, see _parse_lines).
+
+    Raises:
+        ResultsError: (one line) a complete line is not UTF-8 text or holds NUL bytes (a binary
+            or corrupt file). OSError: the file cannot be read.
+    """
+    data = path.read_bytes()
+    try:  # not final: a multi-byte character cut by a crash at the very end is fine
+        text = codecs.getincrementaldecoder("utf-8")().decode(data, final=False)
+    except UnicodeDecodeError as exc:
+        raise ResultsError(f"{path} is not a text CSV (byte {exc.start} is not UTF-8: binary or "
+                           "corrupt); move it away or choose another --out") from None
+    if "\0" in text[:text.rfind("\n") + 1]:  # NULs in a half-written last line are dropped
+        raise ResultsError(f"{path} holds NUL bytes (corrupt); move it away or choose another "
+                           "--out")
+    return text
+
+
 def _parse_lines(text: str, path: Path) -> tuple[list[str] | None, list[dict[str, str]], int]:
     """Header, rows, and the length of the complete part (a half-written last line dropped)."""
     complete = text.rfind("\n") + 1
@@ -153,7 +173,7 @@ def read_results(path: str | Path) -> list[dict[str, str]]:
     path = Path(path)
     path = path / RESULTS_FILE if path.is_dir() else path
     try:
-        text = path.read_text(encoding="utf-8")
+        text = _read_csv_text(path)
     except OSError:
         raise ResultsError(f"{path}: no results file; run the study first (ocr sweep)") from None
     return _parse_lines(text, path)[1]
@@ -164,7 +184,7 @@ class _ResultsFile:
 
     def __init__(self, path: Path, columns: list[str]) -> None:
         self.path, self.columns = path, columns
-        text = path.read_text(encoding="utf-8") if path.exists() else ""
+        text = _read_csv_text(path) if path.exists() else ""
         header, self.rows, size = _parse_lines(text, path)
         if header is not None and header != columns:
             raise ResultsError(f"{path} has the columns of another study; pass another --out "
