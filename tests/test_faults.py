@@ -300,3 +300,91 @@ def test_a_binary_or_corrupt_results_csv_on_resume_is_one_line(tmp_path, garbage
     (out / "results.csv").write_bytes(garbage)
     one_error_line(ocr("sweep", str(study), "--out", str(out), "--quiet"), "results.csv", says)
     assert (out / "results.csv").read_bytes() == garbage  # left as it was
+
+
+# -- 4. workers die with their parent ------------------------------------------------------------
+
+LONG_RUNS = '"experiment.duration" = [150.0, 150.1, 150.2, 150.3]'  # a few seconds each
+
+
+def _busy_workers(proc: subprocess.Popen, count: int, timeout: float = 60) -> list[int]:
+    """The PIDs of every descendant once ``count`` worker processes run (resource tracker too)."""
+    parent = psutil.Process(proc.pid)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        children = parent.children(recursive=True)
+        workers = [c for c in children if "resource_tracker" not in " ".join(c.cmdline())]
+        if len(workers) >= count:
+            time.sleep(1.0)  # let them start their runs
+            return [c.pid for c in parent.children(recursive=True)]
+        time.sleep(0.1)
+    raise AssertionError(f"no {count} workers under {proc.pid} (exit {proc.poll()})")
+
+
+def test_sigterm_of_a_sweep_stops_its_workers_like_ctrl_c(tmp_path):
+    study = study_file(tmp_path, "long", LONG_RUNS)
+    proc = spawn("sweep", str(study), "--out", str(tmp_path / "out"), "--workers", "2",
+                 "--quiet")
+    children = _busy_workers(proc, 2)
+    try:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=15) == 130
+        assert "ocr: interrupted" in proc.stderr.read()
+        assert wait_gone(children, 5) == []
+    finally:
+        kill_all([proc.pid, *children])
+
+
+def test_workers_and_resource_tracker_exit_after_sigkill_of_the_sweep(tmp_path):
+    study = study_file(tmp_path, "long", LONG_RUNS)
+    proc = spawn("sweep", str(study), "--out", str(tmp_path / "out"), "--workers", "2",
+                 "--quiet")
+    children = _busy_workers(proc, 2)
+    try:
+        proc.kill()
+        proc.wait()
+        assert wait_gone(children, 5) == [], [psutil.Process(p).cmdline() for p in children
+                                              if _alive(p)]
+    finally:
+        kill_all(children)
+
+
+def _dask(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "distributed.cli." + args[0], *args[1:]],
+                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_a_dask_study_whose_workers_all_died_fails_in_one_line_keeping_its_rows(tmp_path):
+    pytest.importorskip("distributed")
+    address_file = tmp_path / "scheduler.json"
+    scheduler = _dask("dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                      "--dashboard-address", ":0", "--scheduler-file", str(address_file))
+    worker = sweep = None
+    try:
+        deadline = time.monotonic() + 60
+        while not address_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        import json
+
+        address = json.loads(address_file.read_text())["address"]
+        worker = _dask("dask_worker", address, "--nthreads", "1", "--no-nanny",
+                       "--dashboard-address", ":0")
+        study = study_file(tmp_path, "dask", '"experiment.duration" = [0.2, 150.0, 150.1]')
+        out = tmp_path / "out"
+        sweep = subprocess.Popen(
+            [sys.executable, "-m", "ocr.cli", "sweep", str(study), "--out", str(out),
+             "--scheduler", address, "--quiet"], env={**ENV, "OCR_DASK_NO_WORKER_TIMEOUT": "2"},
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        while time.monotonic() < deadline and not (
+                (out / "results.csv").exists() and len(csv_rows(out)) >= 1):
+            time.sleep(0.1)
+        worker.kill()
+        start = time.monotonic()
+        _, err = sweep.communicate(timeout=60)
+        assert time.monotonic() - start < 30
+        lines = err.strip().splitlines()
+        assert sweep.returncode == 2 and len(lines) == 1, err
+        assert "no worker" in lines[0] and "dask worker" in lines[0]
+        assert [r["experiment.duration"] for r in csv_rows(out)] == ["0.2"]
+    finally:
+        kill_all([p.pid for p in (scheduler, worker, sweep) if p is not None])

@@ -50,6 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 success, 1 a failed check, 2 bad input)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from ocr.lifecycle import terminate_like_interrupt
+
+    terminate_like_interrupt()  # SIGTERM/SIGHUP clean up (workers, servers) like Ctrl-C
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning

@@ -10,16 +10,22 @@ from __future__ import annotations
 
 import abc
 import multiprocessing
+import os
+import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 from ocr.exceptions import ExecutorError
+from ocr.lifecycle import watch_parent
 
 __all__ = ["DaskExecutor", "Executor", "ExecutorError", "InProcessExecutor", "ProcessExecutor",
            "make_executor"]
 
 DASK_HINT = 'pip install "ocr-control[dask]"'
+DEFAULT_NO_WORKER_TIMEOUT = 60.0
+"""Seconds a Dask study waits while the cluster has no worker, then fails (rows kept)."""
+NO_WORKER_ENV = "OCR_DASK_NO_WORKER_TIMEOUT"
 
 
 class Executor(abc.ABC):
@@ -56,13 +62,20 @@ class InProcessExecutor(Executor):
             yield fn(item)
 
 
-def _drain(cancel: Callable[[], None], results: Iterable) -> Iterator:
-    """The results of finished futures; ``cancel`` the rest when done or on an error."""
+def _drain(cancel: Callable[[], None], results: Iterable,
+           abort: Callable[[], None] | None = None) -> Iterator:
+    """The results of finished futures; ``cancel`` the rest when done or on an error, and
+    ``abort`` the running ones if the results are not all consumed (Ctrl-C, SIGTERM, an error
+    of the consumer)."""
+    finished = False
     try:
         for fut in results:
             yield fut.result()
+        finished = True
     finally:
         cancel()
+        if not finished and abort is not None:
+            abort()
 
 
 class ProcessExecutor(Executor):
@@ -84,20 +97,41 @@ class ProcessExecutor(Executor):
 
     def map_unordered(self, fn, items):
         if self._pool is None:
+            # Each worker watches its parent and exits soon after it dies (even by SIGKILL).
             self._pool = ProcessPoolExecutor(self.workers,
-                                             mp_context=multiprocessing.get_context("spawn"))
+                                             mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=watch_parent)
         futures = [self._pool.submit(fn, item) for item in items]
 
         def cancel() -> None:
             for fut in futures:
                 fut.cancel()
 
-        return _drain(cancel, as_completed(futures))
+        return _drain(cancel, as_completed(futures), self._terminate_workers)
+
+    def _terminate_workers(self) -> None:
+        """Stop the running runs now (their results would be dropped), not at their end."""
+        processes = getattr(self._pool, "_processes", None) or {}
+        for proc in list(processes.values()):
+            if proc.is_alive():
+                proc.terminate()
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+
+def _no_worker_timeout() -> float:
+    text = os.environ.get(NO_WORKER_ENV, "").strip()
+    try:
+        value = float(text) if text else DEFAULT_NO_WORKER_TIMEOUT
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise ExecutorError(f"{NO_WORKER_ENV}={text!r} is not a positive number of seconds; "
+                            f"unset it (default {DEFAULT_NO_WORKER_TIMEOUT:g}) or give e.g. 300")
+    return value
 
 
 class DaskExecutor(Executor):
@@ -110,6 +144,9 @@ class DaskExecutor(Executor):
         address: Scheduler address, e.g. ``"tcp://127.0.0.1:8786"``.
         timeout: Seconds to wait for the connection.
 
+    Once no worker has been connected for ``$OCR_DASK_NO_WORKER_TIMEOUT`` seconds (default 60)
+    while runs are left, the results iterator raises ExecutorError (the rows so far are kept).
+
     Raises:
         ExecutorError: dask/distributed is not installed, or the scheduler cannot be reached.
     """
@@ -120,6 +157,7 @@ class DaskExecutor(Executor):
         except ImportError:
             raise ExecutorError(f"--scheduler needs Dask distributed; install it with "
                                 f"{DASK_HINT}") from None
+        self.no_worker_timeout = _no_worker_timeout()
         try:
             self._client = Client(address, timeout=f"{timeout}s", set_as_default=False)
         except (OSError, ValueError, TypeError) as exc:
@@ -130,11 +168,36 @@ class DaskExecutor(Executor):
         self.description = f"Dask scheduler {address} ({workers} workers)"
 
     def map_unordered(self, fn, items):
-        from distributed import as_completed as dask_completed
-
         futures = [self._client.submit(fn, item, pure=False) for item in items]
         client = self._client
-        return _drain(lambda: client.cancel(futures), dask_completed(futures, loop=client.loop))
+        return _drain(lambda: client.cancel(futures), self._as_completed(futures))
+
+    def _as_completed(self, futures: list) -> Iterator:
+        """Futures as they finish; ExecutorError once the cluster has had no worker for
+        ``no_worker_timeout`` seconds (the runs would wait forever)."""
+        from distributed import as_completed as dask_completed
+
+        pending = dask_completed(futures, loop=self._client.loop)
+        alone_since, last_check = None, time.monotonic()
+        while not pending.is_empty():
+            if pending.has_ready():
+                yield from pending.next_batch(block=False)
+                alone_since = None
+                continue
+            time.sleep(0.05)
+            if time.monotonic() - last_check < 1.0:
+                continue
+            last_check = time.monotonic()
+            if self._client.scheduler_info().get("workers"):
+                alone_since = None
+            elif alone_since is None:
+                alone_since = time.monotonic()
+            elif time.monotonic() - alone_since > self.no_worker_timeout:
+                raise ExecutorError(
+                    f"the Dask scheduler {self.address} has had no worker for "
+                    f"{self.no_worker_timeout:g} s ({pending.count()} run(s) left; the rows so far "
+                    f"are kept); start `dask worker {self.address}` and run the study again to "
+                    f"resume (or raise {NO_WORKER_ENV})")
 
     def close(self) -> None:
         if self._client is not None:
