@@ -388,3 +388,51 @@ def test_a_dask_study_whose_workers_all_died_fails_in_one_line_keeping_its_rows(
         assert [r["experiment.duration"] for r in csv_rows(out)] == ["0.2"]
     finally:
         kill_all([p.pid for p in (scheduler, worker, sweep) if p is not None])
+
+
+# -- 7. the meshcat server leaves with its parent -----------------------------------------------
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "res"
+    proc = ocr("run", "paper-arm", "--controller", "pid", "--duration", "0.3", "--no-plots",
+               "--quiet", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _viewer_url(proc: subprocess.Popen, timeout: float = 60) -> str:
+    import selectors
+
+    deadline, text = time.monotonic() + timeout, ""
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while time.monotonic() < deadline and proc.poll() is None:
+            if sel.select(timeout=0.2):
+                text += os.read(proc.stdout.fileno(), 4096).decode()
+                for word in text.split():
+                    if word.startswith("http://127.0.0.1:") and word.endswith("/static/"):
+                        return word
+    raise AssertionError(f"no viewer URL from ocr replay: {text!r} (exit {proc.poll()})")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL],
+                         ids=["SIGTERM", "SIGHUP", "SIGKILL"])
+def test_the_meshcat_server_exits_once_its_parent_is_gone(run_folder, sig):
+    import urllib.request
+
+    proc = spawn("replay", str(run_folder), "--port", "7450")
+    servers: list[int] = []
+    try:
+        url = _viewer_url(proc)
+        servers = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
+        assert servers
+        root = url.removesuffix("static/")
+        with urllib.request.urlopen(root, timeout=10) as reply:  # / redirects to the viewer
+            assert reply.status == 200 and reply.url == url
+            assert b"<html" in reply.read().lower()
+        proc.send_signal(sig)
+        proc.wait(timeout=15)
+        assert wait_gone(servers, 5) == []
+    finally:
+        kill_all([proc.pid, *servers])

@@ -3,7 +3,10 @@
 meshcat 0.3.2's ``meshcat-server`` serves its web page with tornado's ``app.listen(port)``, which
 binds every interface, and takes no host option. ocr starts its own small server process instead,
 built on meshcat's ``ZMQWebSocketBridge`` but listening on 127.0.0.1 only (the HTTP/WebSocket
-port, next free one from the one asked for, and the ZeroMQ port, chosen by the system).
+port, next free one from the one asked for, and the ZeroMQ port, chosen by the system). The
+server runs in its own session (a Ctrl-C in the terminal is the parent's to handle) and exits
+within a second once its parent process is gone, however the parent ended; ``/`` redirects a
+browser to the viewer page ``/static/``.
 """
 
 from __future__ import annotations
@@ -33,12 +36,27 @@ def _server_main(argv: list[str] | None = None) -> None:
     import argparse
 
     import tornado.ioloop
+    import tornado.web
     import zmq
     from meshcat.servers import zmqserver
 
+    from ocr.lifecycle import watch_parent
+
     parser = argparse.ArgumentParser(prog="ocr-meshcat-server")
     parser.add_argument("--port", type=int, default=DEFAULT_PORT)
+    parser.add_argument("--parent", type=int, help="exit soon after this process is gone")
     args = parser.parse_args(argv)
+    if args.parent is not None:  # in its own session: no SIGHUP, no Ctrl-C from the terminal
+        watch_parent(args.parent)
+
+    class RootHandler(zmqserver.WebSocketHandler):
+        """``/``: the viewer's WebSocket, and a redirect to the viewer page for a browser."""
+
+        async def get(self, *args, **kwargs) -> None:
+            if self.request.headers.get("Upgrade", "").lower() != "websocket":
+                self.redirect("/static/")
+                return
+            await super().get(*args, **kwargs)
 
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
         def __init__(self, port: int) -> None:  # replaces the base one, which binds 0.0.0.0
@@ -59,6 +77,12 @@ def _server_main(argv: list[str] | None = None) -> None:
             self.fileserver_port = candidate
             self.web_url = f"http://{HOST}:{candidate}/static/"
             self.tree = zmqserver.SceneTree()
+
+        def make_app(self):
+            return tornado.web.Application([
+                (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache,
+                 {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}),
+                (r"/", RootHandler, {"bridge": self})])
 
         def wait_for_websockets(self) -> None:
             # The base class replies on the raw socket from a timer, outside the stream's
@@ -176,7 +200,7 @@ def start_server(port: int) -> tuple[subprocess.Popen, dict[str, str]]:
     errors = tempfile.TemporaryFile()
     proc = subprocess.Popen(
         [sys.executable, "-u", "-c", "from ocr.viz.server import _server_main; _server_main()",
-         "--port", str(port)],
+         "--port", str(port), "--parent", str(os.getpid())],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=errors, env=env,
         start_new_session=True)
     urls = _read_urls(proc, _STARTUP_TIMEOUT)
