@@ -436,3 +436,51 @@ def test_the_meshcat_server_exits_once_its_parent_is_gone(run_folder, sig):
         assert wait_gone(servers, 5) == []
     finally:
         kill_all([proc.pid, *servers])
+
+
+# -- 13. shareable recordings embed only the URDF's own meshes -----------------------------------
+
+def _embedded(html: str) -> bytes:
+    """Everything base64-encoded in a recording (its meshcat commands), decoded."""
+    import base64
+    import binascii
+    import re
+
+    out = b""
+    for match in re.finditer(r'"([A-Za-z0-9+/]{16,}={0,2})"', html):
+        try:
+            out += base64.b64decode(match.group(1), validate=True)
+        except binascii.Error:
+            pass
+    return out
+
+
+def test_a_recording_embeds_no_mesh_from_outside_the_urdfs_folder(tmp_path):
+    tri = "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 3\n"
+    (tmp_path / "private").mkdir()
+    secret = tmp_path / "private" / "secret.obj"
+    secret.write_text(tri + "# PRIVATE-MARKER-123\n", encoding="utf-8")
+    (tmp_path / "arm" / "meshes").mkdir(parents=True)
+    (tmp_path / "arm" / "meshes" / "ok.obj").write_text(tri + "# SHARED-MARKER-456\n", "utf-8")
+
+    def visual(name: str) -> str:
+        return f'<visual><geometry><mesh filename="{name}"/></geometry></visual>'
+
+    text = PAPER_URDF.read_text(encoding="utf-8")
+    text = text.replace('<link name="link1">', '<link name="link1">' + visual("meshes/ok.obj")
+                        + visual("../private/secret.obj"), 1)
+    text = text.replace('<link name="link2">', '<link name="link2">' + visual(str(secret)), 1)
+    urdf = tmp_path / "arm" / "arm.urdf"
+    urdf.write_text(text, encoding="utf-8")
+    proc = ocr("run", str(urdf), "--controller", "pid", "--duration", "0.2", "--no-plots",
+               "--quiet", "--out", str(tmp_path / "res"), "--html", str(tmp_path / "rec.html"))
+    assert proc.returncode == 0, proc.stderr
+    embedded = _embedded((tmp_path / "rec.html").read_text(encoding="utf-8"))
+    assert b"SHARED-MARKER-456" in embedded and b"PRIVATE-MARKER-123" not in embedded
+    warnings = [line for line in proc.stderr.splitlines() if line.startswith("ocr: warning:")]
+    assert len(warnings) == 1 and "secret.obj" in warnings[0] and "--html-any-mesh" in warnings[0]
+    # explicitly allowed: embedded, no warning
+    proc = ocr("replay", str(tmp_path / "res"), "--html", str(tmp_path / "all.html"),
+               "--html-any-mesh")
+    assert proc.returncode == 0 and "warning" not in proc.stderr, proc.stderr
+    assert b"PRIVATE-MARKER-123" in _embedded((tmp_path / "all.html").read_text("utf-8"))

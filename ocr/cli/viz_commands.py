@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", metavar="NAME",
                    help="which run to show (needed when the folder holds several)")
     p.add_argument("--html", metavar="FILE", help="write an HTML recording instead of serving")
+    p.add_argument("--html-any-mesh", action="store_true", help="embed in --html every mesh the "
+                   "URDF names, even outside its folder and packages (default: skipped)")
     p.add_argument("--speed", type=positive_speed, default=1.0, metavar="S",
                    help="playback speed relative to real time (default 1)")
     p.add_argument("--port", type=check_port, metavar="P",

@@ -57,6 +57,8 @@ def add_viz_arguments(parser: argparse.ArgumentParser) -> None:
                        help="show the run live in the browser (serves on 127.0.0.1 until Ctrl-C)")
     group.add_argument("--html", metavar="FILE",
                        help="write a standalone HTML recording of the run (no server needed)")
+    group.add_argument("--html-any-mesh", action="store_true", help="embed in --html every mesh "
+                       "the URDF names, even outside its folder and packages (default: skipped)")
     group.add_argument("--speed", type=positive_speed, default=1.0, metavar="S",
                        help="playback speed relative to real time (default 1)")
     group.add_argument("--port", type=check_port, metavar="P",
@@ -84,7 +86,8 @@ def visualize_from_args(args: argparse.Namespace, robot, result) -> None:
         from ocr.viz.recording import write_html
 
         path = write_html(robot, result, html, speed=speed,
-                          overwrite=bool(getattr(args, "overwrite", False)))
+                          overwrite=bool(getattr(args, "overwrite", False)),
+                          any_mesh=bool(getattr(args, "html_any_mesh", False)))
         print(f"wrote {path} (open it in a browser)")
     if getattr(args, "viz", False):
         from ocr.viz.live import serve

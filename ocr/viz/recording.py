@@ -20,6 +20,7 @@ import numpy as np
 from ocr.exceptions import ResultsError, VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
+from ocr.viz.mesh_policy import confine_meshes
 from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
 
 __all__ = ["RecordingWindow", "build_html", "check_playback", "frame_run", "record_animation",
@@ -238,7 +239,7 @@ def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, spee
 
 def write_html(robot: RobotModel, result: SimResult, path: str | os.PathLike[str], *,
                fps: float = 30.0, speed: float = 1.0, overwrite: bool = False,
-               meshes: bool = True) -> Path:
+               meshes: bool = True, any_mesh: bool = False) -> Path:
     """Write a standalone HTML recording of a run, playable in a browser with no server.
 
     Args:
@@ -249,6 +250,8 @@ def write_html(robot: RobotModel, result: SimResult, path: str | os.PathLike[str
         speed: Playback speed relative to real time.
         overwrite: Replace an existing file.
         meshes: Draw the URDF meshes (False: a stick figure).
+        any_mesh: Embed every mesh the URDF names; by default only those inside the URDF's
+            folder or its ROS packages (:mod:`ocr.viz.mesh_policy`; others: one warning).
 
     Returns:
         The path written.
@@ -267,7 +270,7 @@ def write_html(robot: RobotModel, result: SimResult, path: str | os.PathLike[str
     check_playback(robot, result, fps, speed)
     window = RecordingWindow()
     viewer = mc.Visualizer(window=window)
-    scene = ArmScene(robot, viewer, meshes=meshes)
+    scene = ArmScene(confine_meshes(robot, any_mesh) if meshes else robot, viewer, meshes=meshes)
     record_animation(scene, result, fps=fps, speed=speed)
     html = build_html(window, title=f"ocr: {robot.name}, {result.controller}")
     if not out.parent.is_dir():
