@@ -9,21 +9,31 @@ and saves that a second Ctrl-C does not cut short.
   in the main thread, so that they clean up (workers, servers, partial results) like Ctrl-C.
 * :func:`saving` wraps a save: a Ctrl-C during it says, in one line, that the save goes on,
   and is delivered once the save is done.
+* :func:`clean_stale_scratch` removes the hidden ``.ocr-<pid>-*`` staging folders that a process
+  killed while saving left behind (older than this process, their owner gone).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import sys
 import threading
+import time
+import warnings
 from collections.abc import Iterator
+from pathlib import Path
 
-__all__ = ["POLL_INTERVAL", "saving", "terminate_like_interrupt", "watch_parent"]
+__all__ = ["POLL_INTERVAL", "SCRATCH_PREFIX", "clean_stale_scratch", "process_start_time",
+           "saving", "scratch_prefix", "terminate_like_interrupt", "watch_parent"]
 
 POLL_INTERVAL = 0.5
 """Seconds between two checks of the parent PID."""
+SCRATCH_PREFIX = ".ocr-"
+"""Prefix of the hidden temporary folders in which results are staged."""
+_saving_depth = 0
 
 
 def _watch(parent: int, interval: float, exit_code: int) -> None:
@@ -82,8 +92,9 @@ def saving(what: str = "the results") -> Iterator[None]:
     Args:
         what: What is being saved, for the message.
     """
-    if threading.current_thread() is not threading.main_thread():
-        yield
+    global _saving_depth
+    if threading.current_thread() is not threading.main_thread() or _saving_depth:
+        yield  # another thread (signals go to the main one), or inside an outer save
         return
     received: list[int] = []
 
@@ -96,10 +107,79 @@ def saving(what: str = "the results") -> Iterator[None]:
     sigs = [s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None))
             if s is not None]
     previous = {s: signal.signal(s, hold) for s in sigs}
+    _saving_depth += 1
     try:
         yield
     finally:
+        _saving_depth -= 1
         for s, handler in previous.items():
             signal.signal(s, handler)
     if received:
         raise KeyboardInterrupt(signal.Signals(received[0]).name)
+
+
+_START = time.time()
+
+
+def process_start_time() -> float:
+    """When this process started (epoch seconds; Linux: from /proc, else when ocr was imported)."""
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            ticks = int(f.read().rsplit(")", 1)[1].split()[19])  # field 22: starttime
+        with open("/proc/stat", encoding="ascii") as f:
+            boot = next(int(line.split()[1]) for line in f if line.startswith("btime "))
+        return boot + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return _START
+
+
+def scratch_prefix() -> str:
+    """The prefix of this process's staging folders: ``.ocr-<pid>-``."""
+    return f"{SCRATCH_PREFIX}{os.getpid()}-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's, alive
+        return True
+    return True
+
+
+def clean_stale_scratch(parent: str | os.PathLike) -> list[Path]:
+    """Remove the leftover staging folders in ``parent``: hidden ``.ocr-<pid>-*`` folders whose
+    owner is not running, and ``.ocr-*`` folders without a PID older than this process.
+
+    A leftover holding ``old`` (results set aside by an interrupted ``--overwrite``, possibly
+    the only copy) is kept, with one warning saying where they are.
+
+    Returns:
+        The folders removed.
+    """
+    removed: list[Path] = []
+    start = process_start_time()
+    try:
+        entries = list(Path(parent).glob(f"{SCRATCH_PREFIX}*"))
+    except OSError:
+        return removed
+    for entry in entries:
+        owner = entry.name[len(SCRATCH_PREFIX):].split("-", 1)[0]
+        try:
+            if entry.is_symlink() or not entry.is_dir():
+                continue
+            if owner.isdigit():  # ours: stale once its owner is gone (or is this process)
+                if int(owner) != os.getpid() and _pid_alive(int(owner)):
+                    continue
+            elif entry.stat().st_mtime >= start:  # an older ocr's: stale if older than us
+                continue
+        except OSError:
+            continue
+        if (entry / "old").exists():
+            warnings.warn(f"{entry} holds results set aside by an interrupted overwrite; move "
+                          f"{entry / 'old'} back or delete it", stacklevel=2)
+            continue
+        shutil.rmtree(entry, ignore_errors=True)
+        removed.append(entry)
+    return removed

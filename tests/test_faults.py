@@ -484,3 +484,70 @@ def test_a_recording_embeds_no_mesh_from_outside_the_urdfs_folder(tmp_path):
                "--html-any-mesh")
     assert proc.returncode == 0 and "warning" not in proc.stderr, proc.stderr
     assert b"PRIVATE-MARKER-123" in _embedded((tmp_path / "all.html").read_text("utf-8"))
+
+
+# -- 6. Ctrl-C while saving waits for the save; leftovers of a killed save are cleaned ----------
+
+def _scratch(parent: Path) -> list[Path]:
+    return [p for p in parent.iterdir() if p.name.startswith(".ocr-")]
+
+
+def _start_and_wait_for_save(parent: Path, duration: str, first_sigint_at: int | None
+                             ) -> subprocess.Popen:
+    """``ocr run`` into parent/res; returns once its staging folder exists (the save started),
+    after a first SIGINT once the progress bar shows ``first_sigint_at`` percent, if asked.
+    The process's stderr accumulates in ``proc.err``."""
+    import re
+    import threading
+
+    proc = spawn("run", "paper-arm", "--controller", "pid", "--duration", duration,
+                 "--no-plots", "--out", str(parent / "res"))
+    proc.err = []
+
+    def read() -> None:
+        while chunk := os.read(proc.stderr.fileno(), 4096):
+            proc.err.append(chunk.decode(errors="replace"))
+
+    threading.Thread(target=read, daemon=True).start()
+    deadline = time.monotonic() + 60
+    if first_sigint_at is not None:
+        while time.monotonic() < deadline and proc.poll() is None:
+            done = [int(p) for p in re.findall(r"(\d+)%\|", "".join(proc.err))]
+            if done and done[-1] >= first_sigint_at:
+                break
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+    while time.monotonic() < deadline and not _scratch(parent) and proc.poll() is None:
+        time.sleep(0.002)
+    assert _scratch(parent), f"the save never started (exit {proc.poll()})"
+    return proc
+
+
+def test_a_second_ctrl_c_while_saving_waits_for_the_save(tmp_path):
+    proc = _start_and_wait_for_save(tmp_path, "200", first_sigint_at=20)
+    proc.send_signal(signal.SIGINT)  # the second Ctrl-C, during the save
+    assert proc.wait(timeout=60) == 130
+    time.sleep(0.2)
+    err = "".join(proc.err)
+    assert err.count("saving the results, please wait") == 1, err
+    from ocr.experiments.results import read_results
+
+    results = read_results(tmp_path / "res")
+    assert 0 < results["pid"].t[-1] < 200  # what was computed before the first Ctrl-C
+    assert _scratch(tmp_path) == []
+
+
+def test_the_leftover_of_a_save_killed_by_sigkill_is_cleaned_on_the_next_write(tmp_path):
+    proc = _start_and_wait_for_save(tmp_path, "30", first_sigint_at=None)
+    proc.kill()
+    proc.wait()
+    leftover = _scratch(tmp_path)
+    assert leftover and not (tmp_path / "res").exists()
+    live = tmp_path / f".ocr-{os.getpid()}-busy"  # a live process's save in progress: kept
+    live.mkdir()
+    old = time.time() - 3600
+    os.utime(live, (old, old))
+    proc = ocr("run", "paper-arm", "--controller", "pid", "--duration", "0.2", "--no-plots",
+               "--quiet", "--out", str(tmp_path / "again"))
+    assert proc.returncode == 0, proc.stderr
+    assert _scratch(tmp_path) == [live]

@@ -11,8 +11,10 @@ Layout of a results folder::
 
 ``<file>`` is a safe file name derived from the controller name (``"pid+oc"`` → ``pid_oc``);
 ``summary.json`` maps names to files. The folder is built in a hidden temporary sibling
-(``.ocr-*`` in the same parent) and renamed into place, so a failed or interrupted write never
-leaves a half-written results folder, and an existing folder is never silently replaced.
+(``.ocr-<pid>-*`` in the same parent) and renamed into place, so a failed or interrupted write
+never leaves a half-written results folder, and an existing folder is never silently replaced.
+A Ctrl-C during the write waits for it to finish; the leftovers of a process killed while
+writing are removed the next time a results folder is written in the same parent.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 
 from ocr.exceptions import ResultsError
 from ocr.experiments.summary import summarize
+from ocr.lifecycle import clean_stale_scratch, saving, scratch_prefix
 from ocr.sim.simulate import SimResult
 
 __all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "safe_names",
@@ -218,9 +221,16 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
     joints = [str(j) for j in joint_names]
     _check(results, axes, joints)
     out = check_writable(out_dir, overwrite=overwrite)
+    with saving("the results"):  # a Ctrl-C now waits for the save (one line says so)
+        return _write(out, results, axes, joints, config_text, extra_files)
+
+
+def _write(out: Path, results: dict[str, SimResult], axes: str, joints: list[str],
+           config_text: str | None, extra_files: dict[str, bytes] | None) -> Path:
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        scratch = Path(tempfile.mkdtemp(dir=out.parent, prefix=".ocr-"))
+        clean_stale_scratch(out.parent)  # what a process killed while saving left behind
+        scratch = Path(tempfile.mkdtemp(dir=out.parent, prefix=scratch_prefix()))
     except OSError as exc:
         raise ResultsError(f"cannot create results in {out.parent} ({_one_line(exc)}); "
                            "choose another --out") from exc
