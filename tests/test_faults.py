@@ -416,24 +416,39 @@ def _viewer_url(proc: subprocess.Popen, timeout: float = 60) -> str:
     raise AssertionError(f"no viewer URL from ocr replay: {text!r} (exit {proc.poll()})")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL],
-                         ids=["SIGTERM", "SIGHUP", "SIGKILL"])
-def test_the_meshcat_server_exits_once_its_parent_is_gone(run_folder, sig):
-    import urllib.request
-
+def _replay(run_folder: Path) -> tuple[subprocess.Popen, str, list[int]]:
+    """``ocr replay`` of the folder: the process, the viewer URL and the server's PIDs."""
     proc = spawn("replay", str(run_folder), "--port", "7450")
-    servers: list[int] = []
     try:
         url = _viewer_url(proc)
         servers = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
-        assert servers
-        root = url.removesuffix("static/")
-        with urllib.request.urlopen(root, timeout=10) as reply:  # / redirects to the viewer
-            assert reply.status == 200 and reply.url == url
-            assert b"<html" in reply.read().lower()
+    except BaseException:
+        kill_all([proc.pid, *(c.pid for c in psutil.Process(proc.pid).children(recursive=True))])
+        raise
+    assert servers
+    return proc, url, servers
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGKILL],
+                         ids=["SIGTERM", "SIGHUP", "SIGKILL"])
+def test_the_meshcat_server_exits_once_its_parent_is_gone(run_folder, sig):
+    proc, _, servers = _replay(run_folder)
+    try:
         proc.send_signal(sig)
         proc.wait(timeout=15)
         assert wait_gone(servers, 5) == []
+    finally:
+        kill_all([proc.pid, *servers])
+
+
+def test_the_bare_url_redirects_to_the_viewer_page(run_folder):
+    import urllib.request
+
+    proc, url, servers = _replay(run_folder)
+    try:
+        with urllib.request.urlopen(url.removesuffix("static/"), timeout=10) as reply:
+            assert reply.status == 200 and reply.url == url  # today: 400, "Can Upgrade only..."
+            assert b"<html" in reply.read().lower()
     finally:
         kill_all([proc.pid, *servers])
 
