@@ -119,7 +119,7 @@ def _wait_for_lock_holder(out: Path, proc: subprocess.Popen, timeout: float = 30
 
 
 def test_a_second_sweep_into_the_same_folder_is_refused_naming_the_first(tmp_path):
-    study = study_file(tmp_path, "long", '"experiment.duration" = [3.0, 3.1, 3.2, 3.3]')
+    study = study_file(tmp_path, "long", '"experiment.duration" = [30.0, 30.1, 30.2, 30.3]')
     out = tmp_path / "out"
     first = spawn("sweep", str(study), "--out", str(out), "--quiet")
     try:
@@ -134,7 +134,7 @@ def test_a_second_sweep_into_the_same_folder_is_refused_naming_the_first(tmp_pat
 
 
 def test_the_lock_of_a_killed_sweep_is_released_by_the_kernel(tmp_path):
-    study = study_file(tmp_path, "long", '"experiment.duration" = [3.0, 3.1, 3.2, 3.3]')
+    study = study_file(tmp_path, "long", '"experiment.duration" = [30.0, 30.1, 30.2, 30.3]')
     out = tmp_path / "out"
     first = spawn("sweep", str(study), "--out", str(out), "--quiet")
     _wait_for_lock_holder(out, first)
