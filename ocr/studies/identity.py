@@ -43,9 +43,15 @@ class StudyIdentity:
         self.runs_hash = _sha("\n".join(self.run_ids))
 
     @classmethod
-    def of(cls, study) -> StudyIdentity:
-        """The identity of a :class:`~ocr.studies.study.Study`."""
-        return cls(study.name, [run.run_id for run in study.runs()], study.text)
+    def of(cls, study, runs: list | None = None) -> StudyIdentity:
+        """The identity of a :class:`~ocr.studies.study.Study`.
+
+        Args:
+            study: The study.
+            runs: ``study.runs()`` if already expanded (without a ``duration`` override).
+        """
+        runs = study.runs() if runs is None else runs
+        return cls(study.name, [run.run_id for run in runs], study.text)
 
     def record(self) -> dict:
         return {"format": _FORMAT, "written_by": "ocr", "name": self.name,

@@ -281,6 +281,7 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         written so far are kept).
     """
     runs = study.runs(duration=duration)
+    identity = StudyIdentity.of(study, None if duration is not None else runs)
     if limit is not None:
         runs = runs[:max(int(limit), 0)]
     out = Path(out_dir if out_dir is not None else Path("results", "studies", study.name))
@@ -290,7 +291,6 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
     try:
         # Check the folder and open (and check) the CSV first: a folder holding another
         # study's results is refused before anything in it is touched.
-        identity = StudyIdentity.of(study)
         write_copy = check_study_folder(out, identity, RESULTS_FILE, STUDY_FILE)
         store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
     except BaseException:
