@@ -544,7 +544,7 @@ def test_a_second_ctrl_c_while_saving_waits_for_the_save(tmp_path):
     assert proc.wait(timeout=60) == 130
     time.sleep(0.2)
     err = "".join(proc.err)
-    assert err.count("saving the results, please wait") == 1, err
+    assert err.count(f"ocr: saving the results to {tmp_path / 'res'}, please wait") == 1, err
     from ocr.experiments.results import read_results
 
     results = read_results(tmp_path / "res")

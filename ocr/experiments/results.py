@@ -221,7 +221,7 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
     joints = [str(j) for j in joint_names]
     _check(results, axes, joints)
     out = check_writable(out_dir, overwrite=overwrite)
-    with saving("the results"):  # a Ctrl-C now waits for the save (one line says so)
+    with saving(f"the results to {out}"):  # a Ctrl-C now waits for the save (one line says so)
         return _write(out, results, axes, joints, config_text, extra_files)
 
 

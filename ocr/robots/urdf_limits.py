@@ -95,6 +95,8 @@ def decode_urdf(data: bytes, source: str) -> str:
         URDFError: unknown encoding, or bytes that are not in the encoding.
     """
     encoding = next((enc for bom, enc in _BOMS if data.startswith(bom)), None)
+    if encoding is None and data[:4] in (b"<\0?\0", b"\0<\0?"):  # UTF-16 without a BOM
+        encoding = "utf-16-le" if data[0] == ord("<") else "utf-16-be"
     declared = None if encoding else _DECLARATION.match(data)
     if declared:
         encoding = declared.group(1).decode("ascii")
