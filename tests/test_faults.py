@@ -106,6 +106,55 @@ def test_a_run_that_runs_out_of_memory_is_an_error_row_and_the_others_run(tmp_pa
         assert f"{3 * attempt} already done" in proc.stdout
 
 
+def _live_workers(proc: subprocess.Popen) -> list[psutil.Process]:
+    """The pool workers of a sweep that are alive (not the resource tracker)."""
+    out = []
+    try:
+        children = psutil.Process(proc.pid).children()
+    except psutil.Error:
+        return out
+    for child in children:
+        try:
+            if (child.status() != psutil.STATUS_ZOMBIE
+                    and "resource_tracker" not in " ".join(child.cmdline())):
+                out.append(child)
+        except psutil.Error:
+            pass
+    return out
+
+
+def test_a_run_whose_worker_is_killed_twice_is_an_error_row_and_the_others_run(tmp_path):
+    """The out-of-memory killer, as `kill -9` of the worker running the long run: retried alone
+    once, then recorded as an error; the study goes on (today: BrokenProcessPool traceback)."""
+    study = study_file(tmp_path, "oom", '"experiment.duration" = [0.2, 150.0, 0.3, 0.25]')
+    out = tmp_path / "out"
+    proc = spawn("sweep", str(study), "--out", str(out), "--workers", "2", "--quiet")
+    seen: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60
+        for _ in range(2):  # in the pool, then alone
+            while time.monotonic() < deadline and proc.poll() is None:
+                fresh = [w for w in _live_workers(proc) if w.pid not in seen]
+                rows = csv_rows(out) if (out / "results.csv").exists() else []
+                if len(rows) >= 3 and fresh:
+                    break
+                time.sleep(0.05)
+            time.sleep(0.5)
+            workers = [w for w in _live_workers(proc) if w.pid not in seen]
+            if proc.poll() is not None or not workers:
+                break  # the sweep gave up (today: a BrokenProcessPool traceback)
+            busy = max(workers, key=lambda w: w.cpu_times().user)  # the one running 150 s
+            seen.update(w.pid for w in workers)
+            busy.kill()
+        _, err = proc.communicate(timeout=60)
+    finally:
+        kill_all([proc.pid, *seen])
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    rows = {float(r["experiment.duration"]): r for r in csv_rows(out)}
+    assert [rows[d]["status"] for d in (0.2, 0.3, 0.25)] == ["completed"] * 3
+    assert rows[150.0]["status"] == "error" and "WorkerDied" in rows[150.0]["message"]
+
+
 # -- 2. a results folder has one writer -----------------------------------------------------------
 
 def _wait_for_lock_holder(out: Path, proc: subprocess.Popen, timeout: float = 30) -> None:

@@ -9,15 +9,14 @@ same results.
 from __future__ import annotations
 
 import abc
-import multiprocessing
 import os
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from ocr.exceptions import ExecutorError
-from ocr.lifecycle import watch_parent
+from ocr.studies.pool_map import new_pool, resilient_map, terminate
 
 __all__ = ["DaskExecutor", "Executor", "ExecutorError", "InProcessExecutor", "ProcessExecutor",
            "make_executor"]
@@ -35,11 +34,13 @@ class Executor(abc.ABC):
     """One line for the terminal, e.g. ``"2 local processes"``."""
 
     @abc.abstractmethod
-    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any],
+                      on_crash: Callable[[Any, str], Any] | None = None) -> Iterator[Any]:
         """Yield ``fn(item)`` for every item as each finishes.
 
         An exception raised by ``fn`` is re-raised here; the runs not yet started are cancelled
-        when the iterator is closed or raises.
+        when the iterator is closed or raises. ``on_crash(item, message)`` gives the result of
+        an item whose worker process died running it (local processes: twice in a row).
         """
 
     def close(self) -> None:  # noqa: B027 - nothing to release by default
@@ -57,29 +58,25 @@ class InProcessExecutor(Executor):
 
     description = "in-process"
 
-    def map_unordered(self, fn, items):
+    def map_unordered(self, fn, items, on_crash=None):
         for item in items:
             yield fn(item)
 
 
-def _drain(cancel: Callable[[], None], results: Iterable,
-           abort: Callable[[], None] | None = None) -> Iterator:
-    """The results of finished futures; ``cancel`` the rest when done or on an error, and
-    ``abort`` the running ones if the results are not all consumed (Ctrl-C, SIGTERM, an error
-    of the consumer)."""
-    finished = False
+def _drain(cancel: Callable[[], None], results: Iterable) -> Iterator:
+    """The results of finished futures; ``cancel`` the rest when done or on an error."""
     try:
         for fut in results:
             yield fut.result()
-        finished = True
     finally:
         cancel()
-        if not finished and abort is not None:
-            abort()
 
 
 class ProcessExecutor(Executor):
     """``workers`` local processes (``concurrent.futures.ProcessPoolExecutor``, spawned).
+
+    The workers exit soon after this process dies, and a worker that dies (out-of-memory
+    killer, a crash) does not stop the others: see :mod:`ocr.studies.pool_map`.
 
     Args:
         workers: Number of processes, >= 1.
@@ -95,26 +92,24 @@ class ProcessExecutor(Executor):
         self.description = f"{workers} local process{'es' if workers > 1 else ''}"
         self._pool: ProcessPoolExecutor | None = None
 
-    def map_unordered(self, fn, items):
+    def map_unordered(self, fn, items, on_crash=None):
+        return resilient_map(self, fn, list(items), on_crash)
+
+    def pool(self) -> ProcessPoolExecutor:
+        """The current pool (made on first use; its workers watch this process)."""
         if self._pool is None:
-            # Each worker watches its parent and exits soon after it dies (even by SIGKILL).
-            self._pool = ProcessPoolExecutor(self.workers,
-                                             mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=watch_parent)
-        futures = [self._pool.submit(fn, item) for item in items]
+            self._pool = new_pool(self.workers)
+        return self._pool
 
-        def cancel() -> None:
-            for fut in futures:
-                fut.cancel()
+    def discard_pool(self) -> None:
+        """Drop a broken pool (a worker died); the next :meth:`pool` makes a new one."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
-        return _drain(cancel, as_completed(futures), self._terminate_workers)
-
-    def _terminate_workers(self) -> None:
+    def terminate_workers(self) -> None:
         """Stop the running runs now (their results would be dropped), not at their end."""
-        processes = getattr(self._pool, "_processes", None) or {}
-        for proc in list(processes.values()):
-            if proc.is_alive():
-                proc.terminate()
+        terminate(self._pool)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -167,7 +162,7 @@ class DaskExecutor(Executor):
         workers = len(self._client.scheduler_info().get("workers", {}))
         self.description = f"Dask scheduler {address} ({workers} workers)"
 
-    def map_unordered(self, fn, items):
+    def map_unordered(self, fn, items, on_crash=None):
         futures = [self._client.submit(fn, item, pure=False) for item in items]
         client = self._client
         return _drain(lambda: client.cancel(futures), self._as_completed(futures))

@@ -120,6 +120,14 @@ def execute_run(run: RunSpec) -> dict[str, str]:
     return {key: _cell(value) for key, value in row.items()}
 
 
+def _crash_row(run: RunSpec, message: str) -> dict[str, str]:
+    """The row of a run whose worker process died running it (no metrics)."""
+    row = {"run_id": run.run_id, "index": run.index, **run.params, "robot": run.robot,
+           "controller": run.controller, "controller_type": run.controller_type,
+           "status": "error", "message": f"WorkerDied: {message}"}
+    return {key: _cell(value) for key, value in row.items()}
+
+
 def _unexpected(exc: BaseException) -> str:
     """One line for an exception that is not an :class:`OcrError` (a bug or a resource limit)."""
     text = " ".join(str(exc).split())
@@ -326,7 +334,7 @@ def _execute(todo: list[RunSpec], store: _ResultsFile, executor: Executor, *, cl
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), desc=name, unit="run", disable=not progress, dynamic_ncols=True)
-    results = executor.map_unordered(execute_run, todo)
+    results = executor.map_unordered(execute_run, todo, on_crash=_crash_row)
     try:
         for row in results:
             if row["status"] == "interrupted":
