@@ -398,24 +398,59 @@ def test_workers_and_resource_tracker_exit_after_sigkill_of_the_sweep(tmp_path):
         kill_all(children)
 
 
-def _dask(*args: str) -> subprocess.Popen:
+def _dask(*args: str, env: dict | None = None) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "distributed.cli." + args[0], *args[1:]],
-                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            env={**ENV, **(env or {})}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _scheduler(tmp_path: Path, env: dict | None = None) -> tuple[subprocess.Popen, str]:
+    """A Dask scheduler on 127.0.0.1 and its address."""
+    import json
+
+    address_file = tmp_path / "scheduler.json"
+    scheduler = _dask("dask_scheduler", "--host", "127.0.0.1", "--port", "0",
+                      "--dashboard-address", ":0", "--scheduler-file", str(address_file),
+                      env=env)
+    deadline = time.monotonic() + 60
+    while not address_file.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return scheduler, json.loads(address_file.read_text())["address"]
+
+
+def test_a_run_that_kills_its_dask_worker_is_an_error_row(tmp_path):
+    pytest.importorskip("distributed")
+    scheduler, address = _scheduler(
+        tmp_path, {"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"})
+    nanny = sweep = None
+    try:
+        nanny = _dask("dask_worker", address, "--nthreads", "1", "--dashboard-address", ":0")
+        study = study_file(tmp_path, "dask", '"experiment.duration" = [0.2, 0.3, 150.0]')
+        out = tmp_path / "out"
+        sweep = spawn("sweep", str(study), "--out", str(out), "--scheduler", address, "--quiet")
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and sweep.poll() is None and not (
+                (out / "results.csv").exists() and len(csv_rows(out)) >= 2):
+            time.sleep(0.1)
+        time.sleep(1.0)  # the worker is in the 150 s run
+        for worker in psutil.Process(nanny.pid).children():  # the worker process, not the nanny
+            if "resource_tracker" not in " ".join(worker.cmdline()):
+                worker.kill()
+        _, err = sweep.communicate(timeout=60)
+        assert sweep.returncode == 1 and "Traceback" not in err, err
+        rows = {r["experiment.duration"]: r for r in csv_rows(out)}
+        assert rows["0.2"]["status"] == rows["0.3"]["status"] == "completed"
+        assert rows["150.0"]["status"] == "error" and "WorkerDied" in rows["150.0"]["message"]
+    finally:
+        kill_all([p.pid for p in (scheduler, nanny, sweep) if p is not None])
 
 
 def test_a_dask_study_whose_workers_all_died_fails_in_one_line_keeping_its_rows(tmp_path):
     pytest.importorskip("distributed")
-    address_file = tmp_path / "scheduler.json"
-    scheduler = _dask("dask_scheduler", "--host", "127.0.0.1", "--port", "0",
-                      "--dashboard-address", ":0", "--scheduler-file", str(address_file))
+    scheduler, address = _scheduler(tmp_path)
     worker = sweep = None
     try:
         deadline = time.monotonic() + 60
-        while not address_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        import json
-
-        address = json.loads(address_file.read_text())["address"]
         worker = _dask("dask_worker", address, "--nthreads", "1", "--no-nanny",
                        "--dashboard-address", ":0")
         study = study_file(tmp_path, "dask", '"experiment.duration" = [0.2, 150.0, 150.1]')

@@ -63,11 +63,19 @@ class InProcessExecutor(Executor):
             yield fn(item)
 
 
-def _drain(cancel: Callable[[], None], results: Iterable) -> Iterator:
-    """The results of finished futures; ``cancel`` the rest when done or on an error."""
+def _drain(cancel: Callable[[], None], results: Iterable,
+           failed: Callable[[Any, BaseException], Any] | None = None) -> Iterator:
+    """The results of finished futures; ``cancel`` the rest when done or on an error.
+    ``failed(future, exception)`` gives the result of a failed future (or raises)."""
     try:
         for fut in results:
-            yield fut.result()
+            try:
+                result = fut.result()
+            except Exception as exc:
+                if failed is None:
+                    raise
+                result = failed(fut, exc)
+            yield result
     finally:
         cancel()
 
@@ -163,9 +171,19 @@ class DaskExecutor(Executor):
         self.description = f"Dask scheduler {address} ({workers} workers)"
 
     def map_unordered(self, fn, items, on_crash=None):
+        from distributed import KilledWorker
+
+        items = list(items)
         futures = [self._client.submit(fn, item, pure=False) for item in items]
         client = self._client
-        return _drain(lambda: client.cancel(futures), self._as_completed(futures))
+        item_of = {f.key: item for f, item in zip(futures, items, strict=True)}
+
+        def crashed(fut, exc: BaseException):
+            if on_crash is None or not isinstance(exc, KilledWorker):
+                raise exc
+            return on_crash(item_of[fut.key], f"the Dask workers running it died ({exc})")
+
+        return _drain(lambda: client.cancel(futures), self._as_completed(futures), crashed)
 
     def _as_completed(self, futures: list) -> Iterator:
         """Futures as they finish; ExecutorError once the cluster has had no worker for
