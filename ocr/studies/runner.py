@@ -11,7 +11,6 @@ dropped. Errors are in metres, torques in N m, times in seconds.
 
 from __future__ import annotations
 
-import codecs
 import csv
 import io
 import json
@@ -24,6 +23,7 @@ from typing import Any
 
 from ocr.exceptions import DivergenceError, OcrError, ResultsError
 from ocr.studies.executors import Executor, make_executor
+from ocr.studies.faults import read_csv_text, unexpected_message
 from ocr.studies.folder_lock import FolderLock
 from ocr.studies.identity import StudyIdentity, check_study_folder, record_study, refuse_run_folder
 from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
@@ -111,7 +111,7 @@ def execute_run(run: RunSpec) -> dict[str, str]:
     except OcrError as exc:
         row.update(status="error", message=f"{type(exc).__name__}: {exc}")
     except Exception as exc:  # noqa: BLE001 - one bad run never blocks a study (not ^C, exit)
-        row.update(status="error", message=_unexpected(exc))
+        row.update(status="error", message=unexpected_message(exc))
     else:
         name = next(iter(experiment.results))
         row.update(_metrics(experiment.summaries[name], experiment.results[name],
@@ -126,33 +126,6 @@ def _crash_row(run: RunSpec, message: str) -> dict[str, str]:
            "controller": run.controller, "controller_type": run.controller_type,
            "status": "error", "message": f"WorkerDied: {message}"}
     return {key: _cell(value) for key, value in row.items()}
-
-
-def _unexpected(exc: BaseException) -> str:
-    """One line for an exception that is not an :class:`OcrError` (a bug or a resource limit)."""
-    text = " ".join(str(exc).split())
-    if isinstance(exc, MemoryError):
-        text = f"out of memory ({text or 'the run is too large'}); shorten or coarsen the run"
-    return f"{type(exc).__name__}: {text}"[:500]
-
-
-def _read_csv_text(path: Path) -> str:
-    """The text of the CSV (its half-written last line is dropped later, see _parse_lines).
-
-    Raises:
-        ResultsError: (one line) a complete line is not UTF-8 text or holds NUL bytes (a binary
-            or corrupt file). OSError: the file cannot be read.
-    """
-    data = path.read_bytes()
-    try:  # not final: a multi-byte character cut by a crash at the very end is fine
-        text = codecs.getincrementaldecoder("utf-8")().decode(data, final=False)
-    except UnicodeDecodeError as exc:
-        raise ResultsError(f"{path} is not a text CSV (byte {exc.start} is not UTF-8: binary or "
-                           "corrupt); move it away or choose another --out") from None
-    if "\0" in text[:text.rfind("\n") + 1]:  # NULs in a half-written last line are dropped
-        raise ResultsError(f"{path} holds NUL bytes (corrupt); move it away or choose another "
-                           "--out")
-    return text
 
 
 def _parse_lines(text: str, path: Path) -> tuple[list[str] | None, list[dict[str, str]], int]:
@@ -181,7 +154,7 @@ def read_results(path: str | Path) -> list[dict[str, str]]:
     path = Path(path)
     path = path / RESULTS_FILE if path.is_dir() else path
     try:
-        text = _read_csv_text(path)
+        text = read_csv_text(path)
     except OSError:
         raise ResultsError(f"{path}: no results file; run the study first (ocr sweep)") from None
     return _parse_lines(text, path)[1]
@@ -192,7 +165,7 @@ class _ResultsFile:
 
     def __init__(self, path: Path, columns: list[str]) -> None:
         self.path, self.columns = path, columns
-        text = _read_csv_text(path) if path.exists() else ""
+        text = read_csv_text(path) if path.exists() else ""
         header, self.rows, size = _parse_lines(text, path)
         if header is not None and header != columns:
             raise ResultsError(f"{path} has the columns of another study; pass another --out "
