@@ -222,16 +222,19 @@ def _progress_bar(name: str, duration: float, sample_time: float, stream=None):
 
 def save_experiment(run: ExperimentRun, out_dir: str | Path, *, overwrite: bool = False,
                     plots: bool = True) -> Path:
-    """Write the results folder (time series, summary, config, figures) atomically."""
+    """Write the results folder (time series, summary, config, figures) atomically; a Ctrl-C
+    (or SIGTERM/SIGHUP) while the figures are drawn or the folder is written waits for it."""
     from ocr.experiments.results import write_results
+    from ocr.lifecycle import saving
 
-    extra: dict[str, bytes] = {}
-    if plots:
-        extra = _figures(run)
-    return write_results(out_dir, run.results, axes=run.robot.axes,
-                         joint_names=run.robot.joint_names,
-                         config_text=run.effective or run.config.text,
-                         extra_files=extra, overwrite=overwrite)
+    with saving(f"the results to {out_dir}"):
+        extra: dict[str, bytes] = {}
+        if plots:
+            extra = _figures(run)
+        return write_results(out_dir, run.results, axes=run.robot.axes,
+                             joint_names=run.robot.joint_names,
+                             config_text=run.effective or run.config.text,
+                             extra_files=extra, overwrite=overwrite)
 
 
 def _figures(run: ExperimentRun) -> dict[str, bytes]:

@@ -9,17 +9,22 @@ same results.
 from __future__ import annotations
 
 import abc
-import multiprocessing
+import os
+import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from ocr.exceptions import ExecutorError
+from ocr.studies.pool_map import new_pool, resilient_map, terminate
 
 __all__ = ["DaskExecutor", "Executor", "ExecutorError", "InProcessExecutor", "ProcessExecutor",
            "make_executor"]
 
 DASK_HINT = 'pip install "ocr-control[dask]"'
+DEFAULT_NO_WORKER_TIMEOUT = 60.0
+"""Seconds a Dask study waits while the cluster has no worker, then fails (rows kept)."""
+NO_WORKER_ENV = "OCR_DASK_NO_WORKER_TIMEOUT"
 
 
 class Executor(abc.ABC):
@@ -29,11 +34,13 @@ class Executor(abc.ABC):
     """One line for the terminal, e.g. ``"2 local processes"``."""
 
     @abc.abstractmethod
-    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any],
+                      on_crash: Callable[[Any, str], Any] | None = None) -> Iterator[Any]:
         """Yield ``fn(item)`` for every item as each finishes.
 
         An exception raised by ``fn`` is re-raised here; the runs not yet started are cancelled
-        when the iterator is closed or raises.
+        when the iterator is closed or raises. ``on_crash(item, message)`` gives the result of
+        an item whose worker process died running it (local processes: twice in a row).
         """
 
     def close(self) -> None:  # noqa: B027 - nothing to release by default
@@ -51,22 +58,33 @@ class InProcessExecutor(Executor):
 
     description = "in-process"
 
-    def map_unordered(self, fn, items):
+    def map_unordered(self, fn, items, on_crash=None):
         for item in items:
             yield fn(item)
 
 
-def _drain(cancel: Callable[[], None], results: Iterable) -> Iterator:
-    """The results of finished futures; ``cancel`` the rest when done or on an error."""
+def _drain(cancel: Callable[[], None], results: Iterable,
+           failed: Callable[[Any, BaseException], Any] | None = None) -> Iterator:
+    """The results of finished futures; ``cancel`` the rest when done or on an error.
+    ``failed(future, exception)`` gives the result of a failed future (or raises)."""
     try:
         for fut in results:
-            yield fut.result()
+            try:
+                result = fut.result()
+            except Exception as exc:
+                if failed is None:
+                    raise
+                result = failed(fut, exc)
+            yield result
     finally:
         cancel()
 
 
 class ProcessExecutor(Executor):
     """``workers`` local processes (``concurrent.futures.ProcessPoolExecutor``, spawned).
+
+    The workers exit soon after this process dies, and a worker that dies (out-of-memory
+    killer, a crash) does not stop the others: see :mod:`ocr.studies.pool_map`.
 
     Args:
         workers: Number of processes, >= 1.
@@ -82,22 +100,41 @@ class ProcessExecutor(Executor):
         self.description = f"{workers} local process{'es' if workers > 1 else ''}"
         self._pool: ProcessPoolExecutor | None = None
 
-    def map_unordered(self, fn, items):
+    def map_unordered(self, fn, items, on_crash=None):
+        return resilient_map(self, fn, list(items), on_crash)
+
+    def pool(self) -> ProcessPoolExecutor:
+        """The current pool (made on first use; its workers watch this process)."""
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(self.workers,
-                                             mp_context=multiprocessing.get_context("spawn"))
-        futures = [self._pool.submit(fn, item) for item in items]
+            self._pool = new_pool(self.workers)
+        return self._pool
 
-        def cancel() -> None:
-            for fut in futures:
-                fut.cancel()
+    def discard_pool(self) -> None:
+        """Drop a broken pool (a worker died); the next :meth:`pool` makes a new one."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
-        return _drain(cancel, as_completed(futures))
+    def terminate_workers(self) -> None:
+        """Stop the running runs now (their results would be dropped), not at their end."""
+        terminate(self._pool)
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+
+def _no_worker_timeout() -> float:
+    text = os.environ.get(NO_WORKER_ENV, "").strip()
+    try:
+        value = float(text) if text else DEFAULT_NO_WORKER_TIMEOUT
+    except ValueError:
+        value = -1.0
+    if not value > 0:
+        raise ExecutorError(f"{NO_WORKER_ENV}={text!r} is not a positive number of seconds; "
+                            f"unset it (default {DEFAULT_NO_WORKER_TIMEOUT:g}) or give e.g. 300")
+    return value
 
 
 class DaskExecutor(Executor):
@@ -110,6 +147,9 @@ class DaskExecutor(Executor):
         address: Scheduler address, e.g. ``"tcp://127.0.0.1:8786"``.
         timeout: Seconds to wait for the connection.
 
+    Once no worker has been connected for ``$OCR_DASK_NO_WORKER_TIMEOUT`` seconds (default 60)
+    while runs are left, the results iterator raises ExecutorError (the rows so far are kept).
+
     Raises:
         ExecutorError: dask/distributed is not installed, or the scheduler cannot be reached.
     """
@@ -120,6 +160,7 @@ class DaskExecutor(Executor):
         except ImportError:
             raise ExecutorError(f"--scheduler needs Dask distributed; install it with "
                                 f"{DASK_HINT}") from None
+        self.no_worker_timeout = _no_worker_timeout()
         try:
             self._client = Client(address, timeout=f"{timeout}s", set_as_default=False)
         except (OSError, ValueError, TypeError) as exc:
@@ -129,12 +170,47 @@ class DaskExecutor(Executor):
         workers = len(self._client.scheduler_info().get("workers", {}))
         self.description = f"Dask scheduler {address} ({workers} workers)"
 
-    def map_unordered(self, fn, items):
-        from distributed import as_completed as dask_completed
+    def map_unordered(self, fn, items, on_crash=None):
+        from distributed import KilledWorker
 
+        items = list(items)
         futures = [self._client.submit(fn, item, pure=False) for item in items]
         client = self._client
-        return _drain(lambda: client.cancel(futures), dask_completed(futures, loop=client.loop))
+        item_of = {f.key: item for f, item in zip(futures, items, strict=True)}
+
+        def crashed(fut, exc: BaseException):
+            if on_crash is None or not isinstance(exc, KilledWorker):
+                raise exc
+            return on_crash(item_of[fut.key], f"the Dask workers running it died ({exc})")
+
+        return _drain(lambda: client.cancel(futures), self._as_completed(futures), crashed)
+
+    def _as_completed(self, futures: list) -> Iterator:
+        """Futures as they finish; ExecutorError once the cluster has had no worker for
+        ``no_worker_timeout`` seconds (the runs would wait forever)."""
+        from distributed import as_completed as dask_completed
+
+        pending = dask_completed(futures, loop=self._client.loop)
+        alone_since, last_check = None, time.monotonic()
+        while not pending.is_empty():
+            if pending.has_ready():
+                yield from pending.next_batch(block=False)
+                alone_since = None
+                continue
+            time.sleep(0.05)
+            if time.monotonic() - last_check < 1.0:
+                continue
+            last_check = time.monotonic()
+            if self._client.scheduler_info().get("workers"):
+                alone_since = None
+            elif alone_since is None:
+                alone_since = time.monotonic()
+            elif time.monotonic() - alone_since > self.no_worker_timeout:
+                raise ExecutorError(
+                    f"the Dask scheduler {self.address} has had no worker for "
+                    f"{self.no_worker_timeout:g} s ({pending.count()} run(s) left; the rows so far "
+                    f"are kept); start `dask worker {self.address}` and run the study again to "
+                    f"resume (or raise {NO_WORKER_ENV})")
 
     def close(self) -> None:
         if self._client is not None:

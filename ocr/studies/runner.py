@@ -2,7 +2,9 @@
 
 The output folder holds ``results.csv`` (one row per run, appended and flushed as each run
 finishes, so a crash loses at most the runs in flight), ``study.toml`` (a copy of the study
-file) and ``runs/<run_id>.toml`` (each run's experiment, for ``ocr run``). Running the study
+file), ``runs/<run_id>.toml`` (each run's experiment, for ``ocr run``), ``.ocr.study.json``
+(which study the folder holds, :mod:`ocr.studies.identity`) and ``.ocr.lock`` (one writer at a
+time, :mod:`ocr.studies.folder_lock`). Running the study
 again resumes: runs whose id is in the CSV are not redone, and a half-written last line is
 dropped. Errors are in metres, torques in N m, times in seconds.
 """
@@ -22,6 +24,9 @@ from typing import Any
 from ocr.exceptions import DivergenceError, OcrError, ResultsError
 from ocr.experiments.summary import RunSummary
 from ocr.studies.executors import Executor, make_executor
+from ocr.studies.faults import read_csv_text, unexpected_message
+from ocr.studies.folder_lock import FolderLock
+from ocr.studies.identity import StudyIdentity, check_study_folder, record_study, refuse_run_folder
 from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
 from ocr.studies.study import RunSpec, Study
 
@@ -91,9 +96,10 @@ def execute_run(run: RunSpec) -> dict[str, str]:
     """Simulate one run and measure it: its CSV row (column → text).
 
     A run whose loop diverges has status ``"diverged"``, its message, and the metrics of the
-    samples before the divergence (``samples`` tells how many); one that fails on bad input (an
-    :class:`~ocr.exceptions.OcrError`) has status ``"error"``, the message and no metrics; one
-    stopped by Ctrl-C ``"interrupted"`` (the runner does not record it).
+    samples before the divergence (``samples`` tells how many); one that fails (bad input, an
+    :class:`~ocr.exceptions.OcrError`, or any other exception but ``KeyboardInterrupt`` and
+    ``SystemExit``, e.g. ``MemoryError``) has status ``"error"``, a one-line message and no
+    metrics; one stopped by Ctrl-C ``"interrupted"`` (the runner does not record it).
     """
     from ocr.experiments.runner import run_experiment
 
@@ -107,11 +113,21 @@ def execute_run(run: RunSpec) -> dict[str, str]:
         row.update(status="diverged", message=str(exc))
     except OcrError as exc:
         row.update(status="error", message=f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # noqa: BLE001 - one bad run never blocks a study (not ^C, exit)
+        row.update(status="error", message=unexpected_message(exc))
     else:
         name = next(iter(experiment.results))
         row.update(_metrics(experiment.summaries[name], experiment.results[name],
                             experiment.robot))
     row["run_time"] = time.perf_counter() - start
+    return {key: _cell(value) for key, value in row.items()}
+
+
+def _crash_row(run: RunSpec, message: str) -> dict[str, str]:
+    """The row of a run whose worker process died running it (no metrics)."""
+    row = {"run_id": run.run_id, "index": run.index, **run.params, "robot": run.robot,
+           "controller": run.controller, "controller_type": run.controller_type,
+           "status": "error", "message": f"WorkerDied: {message}"}
     return {key: _cell(value) for key, value in row.items()}
 
 
@@ -141,7 +157,7 @@ def read_results(path: str | Path) -> list[dict[str, str]]:
     path = Path(path)
     path = path / RESULTS_FILE if path.is_dir() else path
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_csv_text(path)
     except OSError:
         raise ResultsError(f"{path}: no results file; run the study first (ocr sweep)") from None
     return _parse_lines(text, path)[1]
@@ -152,7 +168,7 @@ class _ResultsFile:
 
     def __init__(self, path: Path, columns: list[str]) -> None:
         self.path, self.columns = path, columns
-        text = path.read_text(encoding="utf-8") if path.exists() else ""
+        text = read_csv_text(path) if path.exists() else ""
         header, self.rows, size = _parse_lines(text, path)
         if header is not None and header != columns:
             raise ResultsError(f"{path} has the columns of another study; pass another --out "
@@ -247,20 +263,32 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         progress: Show a progress bar over the runs (tqdm).
 
     Raises:
-        ConfigError: an invalid run. ResultsError: the CSV belongs to another study.
+        ConfigError: an invalid run. ResultsError: the folder is in use by another process
+        (an OS file lock), holds another study or ``ocr run`` results, has a ``study.toml``
+        that ocr did not write, or the CSV belongs to another study.
         ExecutorError: the executor cannot be set up. KeyboardInterrupt: Ctrl-C (the rows
         written so far are kept).
     """
     runs = study.runs(duration=duration)
+    identity = StudyIdentity.of(study, None if duration is not None else runs)
     if limit is not None:
         runs = runs[:max(int(limit), 0)]
     out = Path(out_dir if out_dir is not None else default_out(study))
     out.mkdir(parents=True, exist_ok=True)
-    # Open (and check) the CSV first: a folder holding another study's results is refused
-    # before anything in it is touched.
-    store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
+    refuse_run_folder(out)  # before the lock file is made in it
+    lock = FolderLock(out, "study results folder").acquire()  # one writer per folder
     try:
-        (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
+        # Check the folder and open (and check) the CSV first: a folder holding another
+        # study's results is refused before anything in it is touched.
+        write_copy = check_study_folder(out, identity, RESULTS_FILE, STUDY_FILE)
+        store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
+    except BaseException:
+        lock.release()
+        raise
+    try:
+        record_study(out, identity)
+        if write_copy:
+            (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
         (out / RUNS_DIR).mkdir(exist_ok=True)
         for run in runs:
             path = out / RUNS_DIR / f"{run.run_id}.toml"
@@ -274,6 +302,7 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
                      close=executor is None, progress=progress, name=study.name)
     finally:
         store.close()
+        lock.release()
     by_id = {}
     for row in store.rows:
         by_id.setdefault(row["run_id"], row)
@@ -286,7 +315,7 @@ def _execute(todo: list[RunSpec], store: _ResultsFile, executor: Executor, *, cl
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), desc=name, unit="run", disable=not progress, dynamic_ncols=True)
-    results = executor.map_unordered(execute_run, todo)
+    results = executor.map_unordered(execute_run, todo, on_crash=_crash_row)
     try:
         for row in results:
             if row["status"] == "interrupted":
