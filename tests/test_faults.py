@@ -93,7 +93,10 @@ def kill_all(pids: list[int]) -> None:
 
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_a_run_that_runs_out_of_memory_is_an_error_row_and_the_others_run(tmp_path, workers):
-    study = study_file(tmp_path, "bad", '"experiment.duration" = [0.2, 1e9, 0.3]')
+    # The run budget would refuse 1e9 s in one line (a ConfigError); raised, the cap lets the
+    # run reach the log allocation, which fails with a MemoryError: not an OcrError.
+    study = study_file(tmp_path, "bad", '"experiment.duration" = [0.2, 1e9, 0.3]',
+                       '"experiment.max_samples" = 1000000000000000')
     out = tmp_path / "out"
     for attempt in range(2):  # the second call resumes: nothing left to do, same rows
         proc = ocr("sweep", str(study), "--out", str(out), "--quiet", "--workers", workers)
@@ -594,9 +597,9 @@ def _scratch(parent: Path) -> list[Path]:
 def _start_and_wait_for_save(parent: Path, duration: str, first_sigint_at: int | None
                              ) -> subprocess.Popen:
     """``ocr run`` into parent/res; returns once its staging folder exists (the save started),
-    after a first SIGINT once the progress bar shows ``first_sigint_at`` percent, if asked.
-    The process's stderr accumulates in ``proc.err``."""
-    import re
+    after a first SIGINT ``first_sigint_at`` tenths of a second into the simulation (off a
+    terminal there is no progress bar to watch), if asked. The process's stderr accumulates in
+    ``proc.err``."""
     import threading
 
     proc = spawn("run", "paper-arm", "--controller", "pid", "--duration", duration,
@@ -610,11 +613,13 @@ def _start_and_wait_for_save(parent: Path, duration: str, first_sigint_at: int |
     threading.Thread(target=read, daemon=True).start()
     deadline = time.monotonic() + 60
     if first_sigint_at is not None:
+        import psutil
+
+        process = psutil.Process(proc.pid)  # wait for the simulation: CPU time past the imports
         while time.monotonic() < deadline and proc.poll() is None:
-            done = [int(p) for p in re.findall(r"(\d+)%\|", "".join(proc.err))]
-            if done and done[-1] >= first_sigint_at:
+            if sum(process.cpu_times()[:2]) > 2.5 + first_sigint_at / 10:
                 break
-            time.sleep(0.01)
+            time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
     while time.monotonic() < deadline and not _scratch(parent) and proc.poll() is None:
         time.sleep(0.002)

@@ -227,7 +227,7 @@ def save_experiment(run: ExperimentRun, out_dir: str | Path, *, overwrite: bool 
     from ocr.experiments.results import write_results
     from ocr.lifecycle import saving
 
-    with saving(f"the results to {out_dir}"):
+    with saving(f"the results to {Path(out_dir).absolute()}"):
         extra: dict[str, bytes] = {}
         if plots:
             extra = _figures(run)
