@@ -204,3 +204,13 @@ def test_a_gain_scale_scales_the_main_gains_from_the_arm_defaults(kind, key, pow
     np.testing.assert_allclose(np.asarray(three[key]), 3.0**power * np.asarray(one[key]))
     defaults = CONTROLLERS[kind].effective(robot("planar-3dof"), {})
     np.testing.assert_allclose(np.asarray(one[key]), np.asarray(defaults[key]))
+
+
+def test_every_public_function_has_type_hints():
+    sys.path.insert(0, str(REPO / "scripts"))
+    try:
+        from type_hints import missing_hints
+    finally:
+        sys.path.pop(0)
+    missing, counted = missing_hints(REPO / "ocr")
+    assert counted > 500 and not missing, "\n".join(missing)

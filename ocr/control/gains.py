@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ocr.exceptions import GainError
 
@@ -17,7 +18,8 @@ __all__ = ["GAMMA_UNITS", "OptimalGains", "PIDGains", "as_vector"]
 GAMMA_UNITS = ("flow", "per-sample")
 
 
-def as_vector(value, size: int, name: str, *, sign: str | None = None) -> np.ndarray:
+def as_vector(value: ArrayLike, size: int, name: str, *, sign: str | None = None
+              ) -> np.ndarray:
     """A scalar or a sequence as a float vector of ``size`` entries.
 
     Args:
@@ -65,7 +67,8 @@ class PIDGains:
     integral_limit: np.ndarray | None = None
 
     @classmethod
-    def create(cls, m: int, kp, kd, ki=0.0, integral_limit=None) -> PIDGains:
+    def create(cls, m: int, kp: ArrayLike, kd: ArrayLike, ki: ArrayLike = 0.0,
+               integral_limit: ArrayLike | None = None) -> PIDGains:
         """Validated gains for an m-axis task (scalars broadcast to every axis)."""
         limit = None
         if integral_limit is not None:
@@ -100,8 +103,8 @@ class OptimalGains:
     gamma_units: str = "flow"
 
     @classmethod
-    def create(cls, m: int, n: int, k_o, alpha, gamma, gamma_units: str = "flow"
-               ) -> OptimalGains:
+    def create(cls, m: int, n: int, k_o: ArrayLike, alpha: ArrayLike, gamma: ArrayLike,
+               gamma_units: str = "flow") -> OptimalGains:
         """Validated gains for an m-axis task on an n-joint arm."""
         if gamma_units not in GAMMA_UNITS:
             raise GainError(f"gamma_units {gamma_units!r} is not one of {', '.join(GAMMA_UNITS)}")

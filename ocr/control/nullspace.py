@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
@@ -58,7 +59,8 @@ class NullSpaceGains:
     regularisation: float = 1e-3
 
     @classmethod
-    def create(cls, n: int, stiffness, damping, limit_stiffness=0.0, limit_band: float = 0.1,
+    def create(cls, n: int, stiffness: ArrayLike, damping: ArrayLike,
+               limit_stiffness: ArrayLike = 0.0, limit_band: float = 0.1,
                regularisation: float = 1e-3) -> NullSpaceGains:
         """Validated gains for an n-joint arm (scalars broadcast to every joint).
 

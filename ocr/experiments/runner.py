@@ -7,7 +7,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 import pinocchio as pin
@@ -190,7 +190,7 @@ class _LogProgress:
     """Progress off the terminal (a log, a pipe): one line per run when it ends, instead of a
     bar's carriage-return frames."""
 
-    def __init__(self, name: str, duration: float, stream) -> None:
+    def __init__(self, name: str, duration: float, stream: TextIO) -> None:
         self.name, self.duration, self.stream = name, duration, stream
         self.done, self.total, self.start = 0, 0, time.perf_counter()
 

@@ -58,7 +58,8 @@ class InProcessExecutor(Executor):
 
     description = "in-process"
 
-    def map_unordered(self, fn, items, on_crash=None):
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any],
+                      on_crash: Callable[[Any, str], Any] | None = None) -> Iterator[Any]:
         for item in items:
             yield fn(item)
 
@@ -100,7 +101,8 @@ class ProcessExecutor(Executor):
         self.description = f"{workers} local process{'es' if workers > 1 else ''}"
         self._pool: ProcessPoolExecutor | None = None
 
-    def map_unordered(self, fn, items, on_crash=None):
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any],
+                      on_crash: Callable[[Any, str], Any] | None = None) -> Iterator[Any]:
         return resilient_map(self, fn, list(items), on_crash)
 
     def pool(self) -> ProcessPoolExecutor:
@@ -170,7 +172,8 @@ class DaskExecutor(Executor):
         workers = len(self._client.scheduler_info().get("workers", {}))
         self.description = f"Dask scheduler {address} ({workers} workers)"
 
-    def map_unordered(self, fn, items, on_crash=None):
+    def map_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any],
+                      on_crash: Callable[[Any, str], Any] | None = None) -> Iterator[Any]:
         from distributed import KilledWorker
 
         items = list(items)

@@ -11,6 +11,11 @@ results folder.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ocr.studies.study import Study
+
 import hashlib
 import json
 import os
@@ -43,7 +48,7 @@ class StudyIdentity:
         self.runs_hash = _sha("\n".join(self.run_ids))
 
     @classmethod
-    def of(cls, study, runs: list | None = None) -> StudyIdentity:
+    def of(cls, study: Study, runs: list | None = None) -> StudyIdentity:
         """The identity of a :class:`~ocr.studies.study.Study`.
 
         Args:

@@ -79,7 +79,8 @@ def _alone(fn, key: str, item, token_dir: str, on_crash) -> Any:
         Path(token_dir, key).unlink(missing_ok=True)
 
 
-def resilient_map(owner, fn: Callable[[Any], Any], items, on_crash=None) -> Iterator[Any]:
+def resilient_map(owner: Any, fn: Callable[[Any], Any], items: list[Any],
+                  on_crash: Callable[[Any, str], Any] | None = None) -> Iterator[Any]:
     """Yield ``fn(item)`` for every item as each finishes, surviving dead workers.
 
     Args:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 from urllib.parse import unquote, urlparse
 
 import defusedxml.ElementTree as SafeET
@@ -29,12 +30,12 @@ def _colour(rgba) -> tuple[int, float]:
     return (r << 16) | (g << 8) | b, float(c[3]) if c.size > 3 else 1.0
 
 
-def material(mg, rgba):
+def material(mg: Any, rgba: Any) -> Any:
     colour, alpha = _colour(rgba)
     return mg.MeshPhongMaterial(color=colour, opacity=alpha, transparent=alpha < 1.0)
 
 
-def meshcat_shape(mg, obj) -> tuple[object, np.ndarray] | None:
+def meshcat_shape(mg: Any, obj: Any) -> tuple[object, np.ndarray] | None:
     """A meshcat geometry and its intrinsic transform (4, 4) for a pinocchio GeometryObject."""
     shape = obj.geometry
     kind = type(shape).__name__

@@ -22,6 +22,8 @@ from urllib.parse import unquote, urlparse
 
 import defusedxml.ElementTree as SafeET
 
+from ocr.robots.model import RobotModel
+
 __all__ = ["ANY_MESH_OPTION", "confine_meshes", "mesh_is_shareable"]
 
 ANY_MESH_OPTION = "--html-any-mesh"
@@ -62,7 +64,7 @@ def mesh_is_shareable(uri: str, urdf_dir: Path | None, package_dirs: tuple[str, 
     return path, urdf_dir is not None and _inside(path, urdf_dir)
 
 
-def confine_meshes(robot, allow_any: bool = False):
+def confine_meshes(robot: RobotModel, allow_any: bool = False) -> RobotModel:
     """The robot with the visuals whose meshes may not be shared removed (one warning).
 
     Args:

@@ -14,6 +14,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -93,7 +94,7 @@ class RecordingWindow:
             node = node.children[name]
         return node
 
-    def send(self, command) -> None:
+    def send(self, command: Any) -> None:
         """Record one meshcat command (SetObject, SetTransform, SetProperty, ...)."""
         data = command.lower()
         packed = self._pack(data)

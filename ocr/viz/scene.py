@@ -13,6 +13,8 @@ translates the scene (and the grid) to put the centre of what must be seen there
 from __future__ import annotations
 
 import warnings
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -28,7 +30,7 @@ _FOV = 45.0  # vertical field of view of the camera [deg] (meshcat's default, 75
 _MIN_ASPECT = 1.2  # framing holds for windows at least this wide (width / height)
 
 
-def require_meshcat():
+def require_meshcat() -> ModuleType:
     """Import meshcat (lazily), or raise an error that says how to install it.
 
     Raises:
@@ -94,7 +96,7 @@ class ArmScene:
         fallback: Why the stick figure is drawn (missing meshes, ``meshes=False``), or "".
     """
 
-    def __init__(self, robot: RobotModel, viewer, meshes: bool = True, prefix: str = "ocr"
+    def __init__(self, robot: RobotModel, viewer: Any, meshes: bool = True, prefix: str = "ocr"
                  ) -> None:
         self._mc = require_meshcat()
         self.robot = robot
@@ -245,7 +247,8 @@ class ArmScene:
         """Draw the end-effector trail through world points (K, 3) [m]."""
         self.set_line("trail", points, _TRAIL_COLOUR)
 
-    def set_background(self, top=(1.0, 1.0, 1.0), bottom=(0.86, 0.88, 0.92)) -> None:
+    def set_background(self, top: tuple[float, float, float] = (1.0, 1.0, 1.0),
+                       bottom: tuple[float, float, float] = (0.86, 0.88, 0.92)) -> None:
         """Background gradient colours, RGB in [0, 1] (default light, for contrast)."""
         background = self.viewer["/Background"]
         background.set_property("top_color", [float(c) for c in top])

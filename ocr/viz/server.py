@@ -19,6 +19,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from ocr.exceptions import VisualizationError
 
@@ -178,7 +179,7 @@ class LiveWindow:
                         "check that its process is running, or restart the viewer")
             return self._socket.recv()
 
-    def send(self, command) -> None:
+    def send(self, command: Any) -> None:
         """Send one meshcat command (the interface ``meshcat.Visualizer`` uses)."""
         data = command.lower()
         self.request([data["type"].encode(), data["path"].encode(), self._pack(data)])
