@@ -150,3 +150,18 @@ def test_verify_passes_on_an_arm_upright_at_zero(capsys):
     assert main(["verify", str(DATA / "upright_4dof.urdf"), "--samples", "3"]) == 0
     out = capsys.readouterr().out
     assert "closed-loop (gauss-newton, g, null space)" in out and "all checks passed" in out
+
+
+def test_a_one_joint_arm_loads_runs_and_verifies(tmp_path, capsys):
+    """Pinocchio hands a one-joint model's Jacobian back as a vector: every layer copes."""
+    from conftest import REPO
+
+    from ocr.cli import main
+
+    arm = str(REPO / "robots" / "paper_arm.urdf")
+    assert main(["inspect", arm, "--lock", "joint2=0"]) == 0
+    assert main(["run", arm, "--lock", "joint2=0", "--duration", "0.5", "--controller",
+                 "pid,pid+g+oc,osc,ik+pd", "--out", str(tmp_path / "o"), "--quiet",
+                 "--no-plots"]) == 0
+    assert main(["verify", arm, "--lock", "joint2=0", "--samples", "2"]) == 0
+    assert "all checks passed" in capsys.readouterr().out

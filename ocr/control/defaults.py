@@ -12,7 +12,6 @@ with the others free. Every function takes the posture q (default the robot's ho
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NullSpaceGains
@@ -30,8 +29,7 @@ TASK_CONDITIONING = 10.0
 
 
 def _mass(robot: RobotModel, q: np.ndarray) -> np.ndarray:
-    mass = pin.crba(robot.model, robot.model.createData(), q)
-    return np.triu(mass) + np.triu(mass, 1).T
+    return robot.mass_matrix(q)
 
 
 def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
@@ -87,8 +85,7 @@ def default_optimal_gains(robot: RobotModel, gamma: float = 0.1, q: np.ndarray |
     the step by the joint's inertia gives light wrist joints and heavy shoulders comparable
     steps (0.05 kg m² is the paper arm's shoulder inertia at its home).
     """
-    q = robot.q_home if q is None else np.asarray(q, dtype=float)
-    mass = pin.crba(robot.model, robot.model.createData(), q)
+    mass = robot.mass_matrix(None if q is None else np.asarray(q, dtype=float))
     return OptimalGains.create(robot.m, robot.nv, 10.0, 10.0,
                                gamma * np.diag(mass) / 0.05)
 

@@ -99,8 +99,12 @@ class TaskKinematics:
     def _frame_jacobian(self, q: np.ndarray) -> np.ndarray:
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacement(self.model, self.data, self.frame_id)
-        return pin.getFrameJacobian(self.model, self.data, self.frame_id,
-                                    pin.LOCAL_WORLD_ALIGNED)
+        return self._six(pin.getFrameJacobian(self.model, self.data, self.frame_id,
+                                              pin.LOCAL_WORLD_ALIGNED))
+
+    def _six(self, jac6: np.ndarray) -> np.ndarray:
+        """The (6, n) frame Jacobian (a one-joint model's comes back as a vector of 6)."""
+        return jac6 if jac6.ndim == 2 else jac6.reshape(6, self.model.nv)
 
     def position(self, q: np.ndarray) -> np.ndarray:
         """Frame position on the task axes [m], of shape (m,)."""
@@ -127,7 +131,8 @@ class TaskKinematics:
         model, data, frame, rows = self.model, self.data, self.frame_id, self._rows
         pin.computeJointJacobians(model, data, q)
         x = pin.updateFramePlacement(model, data, frame).translation[rows].copy()
-        J = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[rows].copy()
+        J = self._six(pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED))
+        J = J[rows].copy()
         return x, J.dot(v), J
 
     def compute(self, q: np.ndarray, v: np.ndarray) -> TaskState:
@@ -135,7 +140,7 @@ class TaskKinematics:
         model, data, frame, rows = self.model, self.data, self.frame_id, self._rows
         pin.computeJointJacobians(model, data, q)
         x = pin.updateFramePlacement(model, data, frame).translation[rows].copy()
-        jac6 = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+        jac6 = self._six(pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED))
         # hess[c, k, i] = (ω_min(c,k) × J_max(c,k))[axes[i]], of shape (n, n, m).
         g = jac6.take(self._gather)
         hess = g[0] * g[1]

@@ -171,7 +171,8 @@ def default_axes(model: pin.Model, frame_id: int, q: np.ndarray) -> str:
     norms = np.zeros(3)
     for _ in range(4):
         qs = pin.integrate(model, q, rng.uniform(-0.5, 0.5, model.nv))
-        jac = pin.computeFrameJacobian(model, data, qs, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+        jac = pin.computeFrameJacobian(model, data, qs, frame_id, pin.LOCAL_WORLD_ALIGNED)
+        jac = np.reshape(jac, (6, model.nv))[:3]  # a 1-joint model comes back as a vector
         norms += np.linalg.norm(jac, axis=1)
     moving = [i for i in np.argsort(-norms) if norms[i] > 1e-9 * max(norms.max(), 1.0)]
     keep = sorted(moving[: model.nv]) or [0]

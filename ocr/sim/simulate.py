@@ -9,13 +9,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from math import isfinite
 
 import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller, Target
 from ocr.exceptions import ConfigError, DivergenceError
+from ocr.numerics import all_finite
 from ocr.sim.budget import check_budget
 from ocr.sim.plant import Encoder, Plant
 
@@ -97,16 +97,8 @@ def _measure(model: pin.Model, encoder: Encoder, q: np.ndarray, v: np.ndarray,
 
 
 def _state_ok(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:
-    """Whether q and v are finite and every |v_i| < max_velocity.
-
-    On Python floats first (cheaper than numpy for arm-sized vectors): a finite sum means
-    finite entries, and then the builtin max is exact; a sum that overflowed falls back to
-    numpy (|v| < max_velocity is False for NaN or inf, so that also checks v is finite).
-    """
-    vs = v.tolist()
-    if isfinite(sum(q.tolist()) + sum(vs)):
-        return max(map(abs, vs)) < max_velocity
-    return bool(np.isfinite(q).all() and np.abs(v).max() < max_velocity)
+    """Whether q and v are finite and every |v_i| < max_velocity."""
+    return all_finite(q, v) and max(map(abs, v.tolist())) < max_velocity
 
 
 def simulate(

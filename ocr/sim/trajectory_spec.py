@@ -5,12 +5,12 @@ Unknown types and keys are refused with the closest valid one suggested.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Sequence
 
 import numpy as np
 
 from ocr.exceptions import TrajectoryError
+from ocr.keys import suggest
 from ocr.sim.trajectories import (
     Circle,
     Constant,
@@ -37,8 +37,7 @@ TRAJECTORY_TYPES: tuple[str, ...] = tuple(_KEYS)
 
 
 def _suggest(word: str, options: Sequence[str]) -> str:
-    close = difflib.get_close_matches(word, options, n=1, cutoff=0.5)
-    return f"did you mean {close[0]!r}?" if close else f"valid: {', '.join(options)}"
+    return suggest(word, options)
 
 
 def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
