@@ -214,3 +214,22 @@ def test_every_public_function_has_type_hints():
         sys.path.pop(0)
     missing, counted = missing_hints(REPO / "ocr")
     assert counted > 500 and not missing, "\n".join(missing)
+
+
+@pytest.mark.parametrize(("tables", "where"), [
+    ('[trajectory]\ntype = "circle"\nradius = -1\n', "[trajectory]"),
+    ("[plant]\nmismatch = {mass = 2.0}\n", "[plant]"),
+    ("[plant]\nfriction = {viscous = -2.0}\n", "[plant]"),
+    ('[[controllers]]\ntype = "pid"\nkp = [1.0, 2.0, 3.0]\n', "controller 'pid'"),
+])
+def test_every_config_error_names_the_file_and_the_table(tables, where, tmp_path):
+    from ocr.experiments.config import load_config
+    from ocr.experiments.runner import run_experiment
+
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[robot]\nname = "paper-arm"\n{tables}')
+    from ocr.exceptions import OcrError
+
+    with pytest.raises(OcrError) as info:
+        run_experiment(load_config(path), duration=0.01)
+    assert str(info.value).startswith(str(path)) and where in str(info.value)

@@ -3,8 +3,10 @@ same plant and trajectory, summarise, and save."""
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -14,7 +16,7 @@ import pinocchio as pin
 
 from ocr._version import __version__
 from ocr.control.registry import BuildContext, controller_type
-from ocr.exceptions import ConfigError, GainError
+from ocr.exceptions import ConfigError, GainError, TrajectoryError
 from ocr.experiments.config import ExperimentConfig
 from ocr.experiments.factory import make_encoder, make_plant
 from ocr.experiments.schema import SCHEMA, default
@@ -100,7 +102,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     robot = build_robot(config)
     q0 = initial_configuration(robot, config.robot)
     kin = TaskKinematics(robot)
-    trajectory = make_trajectory(config.trajectory, robot.m, kin.position(q0))
+    with _where(config, "trajectory"):
+        trajectory = make_trajectory(config.trajectory, robot.m, kin.position(q0))
     duration = config.duration if duration is None else float(duration)
     if not (duration > 0 and np.isfinite(duration)):
         raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}")
@@ -116,7 +119,9 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                      strict=bool(plant_table.get("strict", default("plant.strict"))
                                  if strict is None else strict))
     context = BuildContext(sample_time, control.get("torque_limit"), q0=q0)
-    encoder = make_encoder(plant_table)
+    with _where(config, "plant"):
+        encoder = make_encoder(plant_table)
+        make_plant(robot, plant_table)  # checked once before any run
     seed = int(plant_table.get("seed", default("plant.seed")))
     results: dict[str, SimResult] = {}
     controllers: list[dict] = []
@@ -149,6 +154,18 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     summaries = {name: summarize(res, robot.axes) for name, res in results.items()}
     effective = effective_config(config, robot, controllers, duration)
     return ExperimentRun(config, robot, q0, results, summaries, effective)
+
+
+@contextlib.contextmanager
+def _where(config: ExperimentConfig, table: str) -> Iterator[None]:
+    """Errors of a table's values name the file and the table (when they do not already)."""
+    try:
+        yield
+    except (ConfigError, TrajectoryError) as exc:
+        text = str(exc)
+        if text.startswith(config.source):
+            raise
+        raise type(exc)(f"{config.source}: [{table}] {text}") from None
 
 
 def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: list[dict],
