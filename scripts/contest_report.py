@@ -76,6 +76,36 @@ def markdown(out: Path) -> str:
     return "\n".join(lines)
 
 
+def targets(out: Path, label: str = "pid+g+oc") -> str:
+    """The issue's targets for one contestant, per arm: its worst-axis RMS against pid's and
+    pid+g's (defaults; nominal and realistic plants), divergences and the smallest limit
+    margin over all its runs (defaults and tuned, every plant)."""
+    table = collect(out)
+    lines = [f"| arm | pid / {label}: nominal | realistic | below pid+g: nominal | realistic | "
+             "diverged | limit margin [rad] |", "|---|---|---|---|---|---|---|"]
+    for arm in ARMS:
+        mine = {k: table[(arm, label, "defaults", k)] for k in KINDS}
+        if not mine["nominal"]["runs"]:
+            continue
+        cells = []
+        for ref in ("pid", "pid+g"):
+            for kind in ("nominal", "realistic"):
+                a, b = table[(arm, ref, "defaults", kind)]["rms"], mine[kind]["rms"]
+                if a is None or b is None:
+                    cells.append("-")
+                elif ref == "pid":
+                    cells.append(f"{a / b:.0f}×" + ("" if a / b >= 10 else " ✗"))
+                else:
+                    cells.append("yes" if b < a else f"no ({_mm(b)} vs {_mm(a)} mm) ✗")
+        every = [table[(arm, label, col, k)] for col in ("defaults", "tuned") for k in KINDS]
+        diverged = sum(c["diverged"] for c in every)
+        margin = min((c["margin"] for c in every if c["margin"] is not None), default=None)
+        lines.append(f"| {arm} | {' | '.join(cells)} | {diverged or 'none'} | "
+                     f"{'-' if margin is None else f'{margin:+.2f}'}"
+                     f"{' ✗' if margin is not None and margin < 0 else ''} |")
+    return "\n".join(lines)
+
+
 def figure(out: Path, path: Path) -> None:
     """Error vs torque effort per arm (defaults, nominal), one marker per controller."""
     import matplotlib
@@ -116,9 +146,10 @@ def write_report(out: Path, docs: Path) -> None:
     doc = docs / "comparison.md"
     text = doc.read_text(encoding="utf-8") if doc.is_file() else \
         "# Contest\n\n<!-- contest:tables -->\n<!-- /contest -->\n"
-    block = markdown(out)
-    text = re.sub(r"(<!-- contest:tables -->\n).*?(<!-- /contest -->)",
-                  lambda m: m.group(1) + block + "\n" + m.group(2), text, flags=re.DOTALL)
+    for name, block in (("tables", markdown(out)), ("targets", targets(out))):
+        text = re.sub(rf"(<!-- contest:{name} -->\n).*?(<!-- /contest -->)",
+                      lambda m, b=block: m.group(1) + b + "\n" + m.group(2), text,
+                      flags=re.DOTALL)
     doc.write_text(text, encoding="utf-8")
     figure(out, docs / "images" / "comparison.png")
     print(f"wrote {doc} and docs/images/comparison.png")
