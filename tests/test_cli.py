@@ -240,3 +240,11 @@ def test_bad_command_line_values_are_one_line_errors(argv, word, tmp_path, capsy
                           else [])]) == 2
     assert word in _error(capsys)
     assert not (tmp_path / "o").exists()  # nothing written
+
+
+def test_detail_prints_axes_joints_and_redundancy_in_100_columns(tmp_path, capsys):
+    assert main(["run", "planar-3dof", "--duration", "0.3", "--controller", "pid,pid+g+oc",
+                 "--detail", "--out", str(tmp_path / "d"), "--quiet", "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "tau_peak [N m]" in out and "self-motion [rad]" in out and "rms 2nd half" in out
+    assert max(len(line) for line in out.splitlines() if not line.startswith("results")) <= 100

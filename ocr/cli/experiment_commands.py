@@ -14,6 +14,7 @@ from ocr.experiments.config import ExperimentConfig, load_config
 from ocr.experiments.presets import TRAJECTORIES, default_config, paper_config
 from ocr.experiments.schema import ENGINES, default
 from ocr.sim.budget import MAX_SAMPLES
+from ocr.tables import format_table
 
 __all__ = ["register"]
 
@@ -71,8 +72,9 @@ def _add_output_arguments(p: argparse.ArgumentParser, default_out: str | None = 
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--max-samples", type=positive_int, metavar="N", help="raise the cap on a "
                    f"run's samples (default {MAX_SAMPLES:.0e}, with its log's memory)")
-    p.add_argument("--detail", action="store_true", help="also print the per-axis errors "
-                   "(every figure is in summary.json)")
+    p.add_argument("--detail", action="store_true", help="also print the per-axis errors, the "
+                   "per-joint torques and the redundancy metrics (every figure is in "
+                   "summary.json)")
     add_viz_arguments(p)
 
 
@@ -101,6 +103,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return _run_and_report(with_engine(paper_config(), args.plant), args, args.out)
 
 
+def _fmt(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
     from ocr.experiments.outputs import check_output_file
     from ocr.experiments.results import check_writable
@@ -121,7 +127,20 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
                if len(res.t)}
     print(comparison_table(run.summaries, run.robot.axes, margins))
     if args.detail:
+        from ocr.studies.metrics import redundancy_metrics
+
+        print()
         print(detail_table(run.summaries, run.robot.axes))
+        rows = []
+        for name, res in run.results.items():
+            if len(res.t):
+                m = redundancy_metrics(res, run.robot)
+                rows.append([name, _fmt(m["null_self_motion"], ".3f"),
+                             _fmt(m["limit_margin"], "+.3f"), m["limit_joint"] or "-",
+                             _fmt(m["manipulability_min"], ".4f")])
+        print()
+        print(format_table(["controller", "self-motion [rad]", "limit margin [rad]",
+                            "closest joint", "min manipulability"], rows))
     path = save_experiment(run, out, overwrite=args.overwrite,
                            plots=not args.no_plots and config.output.get("plots", True))
     print(f"results written to {path}")

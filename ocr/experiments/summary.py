@@ -250,8 +250,9 @@ def comparison_table(summaries: dict[str, RunSummary], axes: str,
 
 
 def detail_table(summaries: dict[str, RunSummary], axes: str) -> str:
-    """Per-axis detail: RMS over the run and its second half, and the max over the second half
-    of the true error on each axis [mm], one row per controller and axis.
+    """Per-axis and per-joint detail: RMS over the run and its second half, and the max over the
+    second half of the true error on each axis [mm], one row per controller and axis; then the
+    RMS and peak torque [N m] and time in saturation of each joint.
 
     Raises:
         ResultsError: no summaries, or a summary lacks one of the axes.
@@ -263,5 +264,15 @@ def detail_table(summaries: dict[str, RunSummary], axes: str) -> str:
             e = s.error[a]
             rows.append([name, a, _mm(e.rms), _mm(e.rms_second_half), _mm(e.max_second_half),
                          _mm(e.max)])
-    return format_table(["controller", "axis", "rms [mm]", "rms 2nd half [mm]",
-                         "max 2nd half [mm]", "max [mm]"], rows)
+    axes_table = format_table(["controller", "axis", "rms [mm]", "rms 2nd half [mm]",
+                               "max 2nd half [mm]", "max [mm]"], rows)
+    joints = []
+    for name, s in summaries.items():
+        for j, (rms, peak, sat) in enumerate(zip(s.torque_rms, s.torque_peak,
+                                                 s.saturation_fraction, strict=True)):
+            joints.append([name, j + 1, "-" if rms is None else f"{rms:.3f}",
+                           "-" if peak is None else f"{peak:.3f}",
+                           "-" if sat is None else f"{100 * sat:.1f}"])
+    joints_table = format_table(["controller", "joint", "tau_rms [N m]", "tau_peak [N m]",
+                                 "saturated [%]"], joints)
+    return f"{axes_table}\n\n{joints_table}"
