@@ -17,8 +17,15 @@ BUILTINS = sorted(ROBOTS)
 
 @cache
 def robot(name: str, **kwargs):
-    """A cached robot model (RobotModel is frozen; each user makes its own data)."""
-    return load_robot(name, **kwargs)
+    """A cached robot model (RobotModel is frozen; each user makes its own data). Panda with
+    free fingers warns that its mimic joint moves independently: expected here."""
+    import warnings
+
+    from ocr.robots.urdf_limits import URDFWarning
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=URDFWarning, message=".*mimics")
+        return load_robot(name, **kwargs)
 
 
 @pytest.fixture

@@ -33,7 +33,10 @@ def test_builtin_defaults_are_sensible(name):
 
 
 def test_locked_joints_are_removed_and_fixed_at_their_value():
-    free = load_robot("panda", lock={})
+    from ocr.robots.urdf_limits import URDFWarning
+
+    with pytest.warns(URDFWarning, match="mimics"):  # the free fingers: said, not ignored
+        free = load_robot("panda", lock={})
     locked = robot("panda")
     assert (free.nv, locked.nv) == (9, 7) and set(locked.locked) == {
         "panda_finger_joint1", "panda_finger_joint2"}
