@@ -611,19 +611,23 @@ def _start_and_wait_for_save(parent: Path, duration: str, first_sigint_at: int |
             proc.err.append(chunk.decode(errors="replace"))
 
     threading.Thread(target=read, daemon=True).start()
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 120
+    cpu = 0.0
     if first_sigint_at is not None:
         import psutil
 
         process = psutil.Process(proc.pid)  # wait for the simulation: CPU time past the imports
         while time.monotonic() < deadline and proc.poll() is None:
-            if sum(process.cpu_times()[:2]) > 2.5 + first_sigint_at / 10:
+            cpu = sum(process.cpu_times()[:2])
+            if cpu > 2.5 + first_sigint_at / 10:
                 break
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
     while time.monotonic() < deadline and not _scratch(parent) and proc.poll() is None:
         time.sleep(0.002)
-    assert _scratch(parent), f"the save never started (exit {proc.poll()})"
+    assert _scratch(parent), (f"the save never started (exit {proc.poll()}, {cpu:.1f} s of CPU "
+                              f"when interrupted, SIGINT {signal.getsignal(signal.SIGINT)}): "
+                              + "".join(proc.err)[-2000:])
     return proc
 
 

@@ -75,8 +75,12 @@ def test_every_readme_command_runs_in_order_in_a_fresh_copy(open_tmp):
     done = subprocess.run(["bash", "-c", script], cwd=work, env=env, capture_output=True,
                           text=True, timeout=1500)
     log = done.stdout + done.stderr
-    assert done.returncode == 0, f"a README command failed:\n{log[-4000:]}"
-    assert "Traceback" not in log, log[-4000:]
+    ran = [line[2:] for line in done.stdout.splitlines() if line.startswith("$ ")]
+    noise = ("WARNING: Location", "[notice]")  # pip's index and upgrade notices
+    tail = "\n".join(line for line in log.splitlines()
+                     if not line.startswith(noise))[-4000:]
+    assert done.returncode == 0, f"README command failed: {ran[-1] if ran else '?'}\n{tail}"
+    assert "Traceback" not in log, tail
     for command in commands:
         assert f"$ {command}" in done.stdout
 
