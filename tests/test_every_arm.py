@@ -99,11 +99,9 @@ def test_new_controller_runs_from_the_bent_start_of_an_upright_arm(tmp_path):
 
 # The double pendulum's home is 0.6 rad from its stretched (singular) elbow: a 2 cm circle
 # passes close enough that the arm flips elbow (docs/method.md, where the method loses); it is
-# checked on a 8 mm circle, and the 2 cm case is pinned as a known failure.
+# checked on a 8 mm circle here, and the 2 cm case below records the loss itself.
 CASES = [*[(name, 0.02) for name in BUILTINS if name != "double_pendulum"],
-         ("double_pendulum", 0.008),
-         pytest.param("double_pendulum", 0.02, marks=pytest.mark.xfail(
-             strict=True, reason="passes near the stretched singularity"))]
+         ("double_pendulum", 0.008)]
 
 
 @pytest.mark.parametrize(("name", "radius"), CASES)
@@ -124,6 +122,21 @@ def test_new_pid_oc_tracks_on_every_builtin_arm_with_one_setting(name, radius):
     lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
     q = res.q[:, iq]
     assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
+
+
+def test_near_its_stretched_elbow_the_double_pendulum_flips_elbow():
+    """A known loss, stated as what happens (docs/method.md): on a 2 cm circle through home
+    the double pendulum passes near its singular stretched elbow, flips elbow and does not
+    track; if a change fixes this, this test says so and the docs need updating."""
+    arm = robot("double_pendulum")
+    res = simulate(Plant(arm.model, substeps=2), _new_pid_oc(arm),
+                   _circle(arm, arm.q_home, 0.02), 2.0, arm.q_home,
+                   task_position=TaskKinematics(arm).position)
+    late = res.t >= 1.0
+    error = np.max(np.sqrt(np.mean(res.true_error[late] ** 2, axis=0)))
+    elbow = arm.model.joints[2].idx_q
+    flipped = np.sign(res.q[-1, elbow]) != np.sign(arm.q_home[elbow])
+    assert error > 1e-3 and (flipped or res.status != "completed"), (error, res.q[-1])
 
 
 def test_rest_posture_defaults_to_the_start_posture():

@@ -203,11 +203,8 @@ class OnlineOptimalController(CartesianPID):
             d[saturated] = 0.0
 
         # Advance the period: integral, its sensitivity, τ_o, then S_q and S_v.
-        free = self._advance_integral(e)
+        self._advance_integral_states(e, J, s_z, s_q)
         ts = self.sample_time
-        s_z = self.s_z = s_z - ts * J.dot(s_q)
-        if free is not None:
-            s_z[~free] = 0.0
         if not self.freeze:
             tau_o = tau_o - self._step * gradient
             if self.clamp_tau_o:
@@ -274,11 +271,8 @@ class OnlineOptimalController(CartesianPID):
             d = direct.copy()
         d[saturated] = 0.0
 
-        free = self._advance_integral(e)
+        self._advance_integral_states(e, J, s_z, s_q)
         ts = self.sample_time
-        s_z = self.s_z = s_z - ts * J.dot(s_q)
-        if free is not None:
-            s_z[~free] = 0.0
         if not self.freeze:
             self._update(t, J, dw, w, gradient)
         if cols < self.n:
@@ -286,6 +280,14 @@ class OnlineOptimalController(CartesianPID):
         self.s_q, self.s_v = self.propagator.step(q, v, tau, self.s_q, self.s_v, d, ts)
         self._samples += 1
         return tau
+
+    def _advance_integral_states(self, e: np.ndarray, J: np.ndarray, s_z: np.ndarray,
+                                 s_q: np.ndarray) -> None:
+        """z ← z + T_s e and its sensitivity S_z ← S_z − T_s J S_q (zero on clamped axes)."""
+        free = self._advance_integral(e)
+        s_z = self.s_z = s_z - self.sample_time * J.dot(s_q)
+        if free is not None:
+            s_z[~free] = 0.0
 
     def _update(self, t: float, J: np.ndarray, dw: np.ndarray, w: np.ndarray,
                 gradient: np.ndarray) -> None:

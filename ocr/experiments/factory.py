@@ -1,18 +1,12 @@
-"""Controllers, plants and encoders built from configuration tables.
-
-Controllers come from the registry (:mod:`ocr.control.registry`), which fills the gains a
-table leaves out with the arm-scaled defaults; plant options take the schema's defaults
-(:mod:`ocr.experiments.schema`).
+"""Plants and encoders built from configuration tables, with the schema's defaults
+(:mod:`ocr.experiments.schema`). Controllers come from the registry:
+:func:`ocr.control.registry.build_controller`.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import pinocchio as pin
-
-from ocr.control import Controller
-from ocr.control.registry import BuildContext, build_controller
 from ocr.exceptions import ConfigError
 from ocr.experiments.schema import default
 from ocr.robots.model import RobotModel
@@ -20,27 +14,7 @@ from ocr.sim.mismatch import Mismatch
 from ocr.sim.mujoco_plant import MujocoPlant
 from ocr.sim.plant import Encoder, Friction, JointLimits, Plant
 
-__all__ = ["make_controller", "make_encoder", "make_plant"]
-
-
-def make_controller(robot: RobotModel, spec: dict[str, Any], *, sample_time: float = 1e-3,
-                    torque_limit: float | list[float] | None = None,
-                    model: pin.Model | None = None) -> Controller:
-    """A controller from a ``[[controllers]]`` table (see :func:`~ocr.control.registry.
-    build_controller`).
-
-    Args:
-        robot: The arm and task.
-        spec: Table with ``type`` (a registered type), an optional ``name`` and gains; missing
-            gains take the arm-scaled defaults.
-        sample_time: Control period [s].
-        torque_limit: Torque bound [N m] (scalar or per joint); default the effort limits.
-        model: The controller's own model (default the robot's).
-
-    Raises:
-        ConfigError: unknown type or key. GainError: invalid gains.
-    """
-    return build_controller(robot, spec, BuildContext(sample_time, torque_limit, model))
+__all__ = ["make_encoder", "make_plant"]
 
 
 def make_plant(robot: RobotModel, table: dict[str, Any]) -> Plant | MujocoPlant:

@@ -5,8 +5,6 @@ Unknown types and keys are refused with the closest valid one suggested.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from ocr.exceptions import TrajectoryError
@@ -36,10 +34,6 @@ TRAJECTORY_TYPES: tuple[str, ...] = tuple(_KEYS)
 """Names accepted as ``type`` by :func:`make_trajectory`."""
 
 
-def _suggest(word: str, options: Sequence[str]) -> str:
-    return suggest(word, options)
-
-
 def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
     """Build a trajectory from a table ``{"type": ..., **params}``.
 
@@ -63,11 +57,11 @@ def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
     kind = str(params.pop("type", "")).strip().lower()
     if kind not in _KEYS:
         what = f"unknown trajectory type {kind!r}" if kind else "the trajectory has no type"
-        raise TrajectoryError(f"{what}; {_suggest(kind, TRAJECTORY_TYPES)}")
+        raise TrajectoryError(f"{what}; {suggest(kind, TRAJECTORY_TYPES)}")
     for key in params:
         if key not in _KEYS[kind]:
             raise TrajectoryError(f"unknown key {key!r} for a {kind} trajectory; "
-                                  f"{_suggest(str(key), _KEYS[kind])}")
+                                  f"{suggest(str(key), _KEYS[kind])}")
     home = _vector(x_home, "x_home", m)
     get = params.get
     if kind == "paper":
