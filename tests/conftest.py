@@ -61,6 +61,10 @@ def paper_circle_run(duration: float = 1.0):
 NOBODY = 65534
 """uid and gid of the unprivileged user that read-only cases run as (root ignores permissions)."""
 
+_PR_CAPBSET_DROP = 24
+_DAC_CAPABILITIES = (1, 2, 3)
+"""CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH and CAP_FOWNER: what lets root ignore permission bits."""
+
 
 def demote_to_nobody() -> None:
     """``preexec_fn`` of a subprocess that must run as the unprivileged user."""
@@ -69,24 +73,75 @@ def demote_to_nobody() -> None:
     os.setuid(NOBODY)
 
 
-@pytest.fixture(scope="session")
-def unprivileged():
-    """Check that this interpreter and checkout can run as the unprivileged user, and return
-    the ``preexec_fn`` that demotes a subprocess. Fails (never skips) with the way out when the
-    interpreter's folders are closed to other users (``.ci/run`` opens them)."""
-    if os.geteuid() != 0:
-        pytest.fail("read-only cases need root to demote a subprocess to an unprivileged user")
+def drop_dac_capabilities() -> None:
+    """``preexec_fn`` that keeps root's uid but drops the capabilities that override permission
+    bits from the bounding set: the program then exec'd gets none of them, so a 0555 folder is
+    read-only to it as to any user, while the interpreter under a 0700 home stays reachable."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    for cap in _DAC_CAPABILITIES:
+        if libc.prctl(_PR_CAPBSET_DROP, cap, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP) refused")
+
+
+def _honours_permissions(preexec) -> str:
+    """'' when a subprocess started with ``preexec`` runs this checkout's ocr and is refused a
+    write into a read-only folder; otherwise why not, in one line."""
     import subprocess
     import sys
+    import tempfile
 
-    done = subprocess.run([sys.executable, "-c", f"import sys; sys.path.insert(0, {str(REPO)!r})"
-                           "; import ocr"], capture_output=True, text=True,
-                          preexec_fn=demote_to_nobody, cwd="/")
-    if done.returncode != 0:
-        pytest.fail(f"{sys.executable} and {REPO} must be readable by an unprivileged user "
-                    "(uid 65534); open their parent folders with `chmod o+x` as .ci/run does: "
-                    f"{done.stderr.strip().splitlines()[-1] if done.stderr.strip() else ''}")
-    return demote_to_nobody
+    folder = tempfile.mkdtemp(prefix="ocr-probe-", dir="/tmp")
+    try:
+        os.chmod(folder, 0o755)
+        locked = os.path.join(folder, "ro")
+        os.mkdir(locked, 0o555)
+        os.chmod(locked, 0o555)
+        code = (f"import sys; sys.path.insert(0, {str(REPO)!r}); import ocr\n"
+                f"try:\n    open({os.path.join(locked, 'x')!r}, 'w')\n"
+                "except PermissionError:\n    sys.exit(0)\nsys.exit(3)")
+        try:
+            done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                  preexec_fn=preexec, cwd="/", timeout=120)
+        except (OSError, subprocess.SubprocessError) as exc:
+            return f"cannot start it ({exc})"
+        if done.returncode == 3:
+            return "it could write into a 0555 folder"
+        if done.returncode != 0:
+            lines = done.stderr.strip().splitlines()
+            return f"it cannot run {sys.executable} ({lines[-1] if lines else done.returncode})"
+        return ""
+    finally:
+        os.chmod(os.path.join(folder, "ro"), 0o755)
+        import shutil
+
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def unprivileged():
+    """The ``preexec_fn`` of a subprocess for which permission bits hold, as they do for a user.
+
+    Not root: permissions already hold (``None``). Root: the unprivileged user (uid 65534) when
+    it can reach this interpreter and checkout (``.ci/run`` opens their folders), else root
+    without the capabilities that override permissions (a venv under a 0700 home). The choice is
+    checked by a real write into a read-only folder; if neither works the test is skipped with
+    the one-line reason (a container without CAP_SETPCAP, say).
+    """
+    if os.geteuid() != 0:
+        why = _honours_permissions(None)
+        if why:
+            pytest.fail(f"as uid {os.geteuid()}, {why}")
+        return None
+    reasons = []
+    for label, preexec in (("uid 65534", demote_to_nobody),
+                           ("root without CAP_DAC_OVERRIDE", drop_dac_capabilities)):
+        why = _honours_permissions(preexec)
+        if not why:
+            return preexec
+        reasons.append(f"as {label}, {why}")
+    pytest.skip("no subprocess that honours permission bits: " + "; ".join(reasons))
 
 
 @pytest.fixture

@@ -248,3 +248,34 @@ def test_detail_prints_axes_joints_and_redundancy_in_100_columns(tmp_path, capsy
     out = capsys.readouterr().out
     assert "tau_peak [N m]" in out and "self-motion [rad]" in out and "rms 2nd half" in out
     assert max(len(line) for line in out.splitlines() if not line.startswith("results")) <= 100
+
+
+@pytest.mark.parametrize("robot", ["planar-3dof", "kinova"])
+def test_verify_shows_gravity_and_null_space_rows(robot, capsys):
+    assert main(["verify", robot, "--samples", "2", "--no-closed-loop"]) == 0
+    out = capsys.readouterr().out
+    assert "dg/dq (gravity feed-forward)" in out
+    assert "d(tau_n)/dq (null space, projector derivative)" in out
+
+
+@pytest.mark.parametrize(("target", "row"), [
+    ("ocr.control.nullspace.GravityTerm", "dg/dq"),
+    ("ocr.control.nullspace.NullSpaceTerm", "d(tau_n)/dq"),
+])
+def test_verify_fails_when_gravity_or_the_projector_derivative_is_wrong(target, row, monkeypatch,
+                                                                         capsys):
+    """Scale the analytical derivative of one term by 1.01: its row must fail."""
+    import importlib
+
+    module, name = target.rsplit(".", 1)
+    cls = getattr(importlib.import_module(module), name)
+    original = cls.evaluate
+
+    def broken(self, *args):
+        value, derivative, *rest = original(self, *args)
+        return (value, derivative * 1.01, *rest)
+
+    monkeypatch.setattr(cls, "evaluate", broken)
+    assert main(["verify", "planar-3dof", "--samples", "2", "--no-closed-loop"]) == 1
+    out = capsys.readouterr().out
+    assert f"FAILED: {row}" in out

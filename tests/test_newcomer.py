@@ -16,7 +16,6 @@ from conftest import REPO
 
 README = REPO / "README.md"
 TUTORIAL = REPO / "docs" / "tutorial.md"
-NESTED = "OCR_INSIDE_README_TEST"
 
 
 def blocks(path: Path, language: str) -> list[str]:
@@ -57,21 +56,28 @@ def _fresh_copy(dest: Path) -> Path:
     return dest
 
 
-@pytest.mark.skipif(os.environ.get(NESTED) == "1",
-                    reason="recursion guard: this is the test suite the README test runs")
+TEST_COMMAND = 'pip install ".[dev]" && pytest'
+COLLECT_ONLY = 'pip install ".[dev]" && pytest --collect-only -q -m ""'
+"""What the README test runs in place of the test command: the install, and a collection of
+every test (slow ones too) that must import and parametrise without an error. The suite itself
+is this run; running it again inside itself would double its time."""
+
+
+@pytest.mark.slow
 def test_every_readme_command_runs_in_order_in_a_fresh_copy(open_tmp):
     """The newcomer: each shell command of the README, in order, in one shell, in a fresh copy
-    of the repository (the README's own test command included). A non-zero exit or a traceback
-    fails."""
+    of the repository (the test command as :data:`COLLECT_ONLY`). A non-zero exit or a traceback
+    fails; the fresh copy collects as many tests as this checkout."""
     work = _fresh_copy(open_tmp / "ocr")
     for folder in [work, *(p for p in work.rglob("*") if p.is_dir())]:
         os.chmod(folder, 0o755)
     commands = shell_commands()
-    script = "set -e\n" + "".join(f"echo '$ {c}'\n{c}\n" for c in commands)
+    assert TEST_COMMAND in commands
+    run = [COLLECT_ONLY if c == TEST_COMMAND else c for c in commands]
+    script = "set -e\n" + "".join(f"echo '$ {c}'\n{c}\n" for c in run)
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH")}
     env["PATH"] = os.pathsep.join(p for p in env["PATH"].split(os.pathsep)
                                   if not p.startswith(sys.prefix))
-    env[NESTED] = "1"
     done = subprocess.run(["bash", "-c", script], cwd=work, env=env, capture_output=True,
                           text=True, timeout=1500)
     log = done.stdout + done.stderr
@@ -81,8 +87,13 @@ def test_every_readme_command_runs_in_order_in_a_fresh_copy(open_tmp):
                      if not line.startswith(noise))[-4000:]
     assert done.returncode == 0, f"README command failed: {ran[-1] if ran else '?'}\n{tail}"
     assert "Traceback" not in log, tail
-    for command in commands:
+    for command in run:
         assert f"$ {command}" in done.stdout
+    collected = re.search(r"^(\d+) tests collected", done.stdout, re.MULTILINE)
+    here = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", ""],
+                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    expected = re.search(r"^(\d+) tests collected", here.stdout, re.MULTILINE)
+    assert collected and expected and collected.group(1) == expected.group(1), tail
 
 
 def test_progress_off_a_terminal_is_a_line_per_run(tmp_path):

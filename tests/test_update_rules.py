@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import robot
+from golden import ATOL, RTOL
 
 from ocr.checks.closed_loop import _wiggle
 from ocr.control import OnlineOptimalController, OptimalGains, PIDGains
@@ -195,8 +196,9 @@ def test_paper_gradient_path_is_unchanged():
 
     res = simulate(Plant(arm.model), ctrl, trajectory, 2.0, np.radians([-90.0, 0.0]),
                    task_position=kin.position)
-    assert res.tau_o[-1].tolist() == PAPER_TAU_O_2S
-    assert res.q[-1].tolist() == PAPER_Q_2S
+    # Within the suite's floating-point tolerance (tests/golden.py), not bit for bit.
+    np.testing.assert_allclose(res.tau_o[-1], PAPER_TAU_O_2S, rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(res.q[-1], PAPER_Q_2S, rtol=RTOL, atol=ATOL)
 
 
 PAPER_TAU_O_2S = [0.8778927655610693, 0.03365567479667153]

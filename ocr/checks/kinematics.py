@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ocr.checks.finite_diff import fd_task_derivatives
+from ocr.checks.finite_diff import fd_derivative, fd_task_derivatives
 from ocr.kinematics.task import TaskKinematics
 from ocr.robots.model import RobotModel
 
@@ -43,7 +43,8 @@ def relative_error(value: np.ndarray, reference: np.ndarray) -> tuple[float, flo
 def verify_kinematics(
     robot: RobotModel, samples: int = 5, seed: int = 0, tolerance: float = 1e-6
 ) -> list[Check]:
-    """Compare J, N and ∂(JᵀF)/∂q with central differences at random states.
+    """Compare J, N, ∂(JᵀF)/∂q, ∂g/∂q and the null-space torque's ∂τ_n/∂q (which holds the
+    projector's derivative) with central differences at random states.
 
     Args:
         robot: Arm and task.
@@ -53,16 +54,36 @@ def verify_kinematics(
     """
     rng = np.random.default_rng(seed)
     kin = TaskKinematics(robot)
-    worst = {"J": (0.0, 0.0), "N": (0.0, 0.0), "dJtF_dq": (0.0, 0.0)}
+    from ocr.control.defaults import default_nullspace_gains
+    from ocr.control.nullspace import GravityTerm, NullSpaceGains, NullSpaceTerm
+
+    gravity = GravityTerm(robot.model)
+    null = None
+    if robot.nv > robot.m:  # a null space: posture, damping and a barrier over the whole range
+        ns = default_nullspace_gains(robot)
+        assert ns is not None
+        ns = NullSpaceGains.create(robot.nv, ns.stiffness, ns.damping,
+                                   np.maximum(ns.limit_stiffness, 1.0), 0.45)
+        null = NullSpaceTerm(robot.model, ns, robot.q_home, kin.jacobian(robot.q_home))
+    worst: dict[str, tuple[float, float]] = {}
     for _ in range(samples):
         q = robot.random_configuration(rng)
         v = rng.standard_normal(robot.nv)
         force = rng.standard_normal(robot.m)
         state = kin.compute(q, v)
         ref = fd_task_derivatives(kin, q, v, force)
-        mine = {"J": state.J, "N": state.N, "dJtF_dq": state.dJtF_dq(force)}
+        mine = {"J": state.J, "N": state.N, "dJtF_dq": state.dJtF_dq(force),
+                "dg_dq": gravity.evaluate(q)[1]}
+        ref["dg_dq"] = fd_derivative(robot.model, q, lambda qq: gravity.evaluate(qq)[0])
+        if null is not None:
+            mine["dtaun_dq"] = null.evaluate(q, v, state.J, state.H)[1]
+            ref["dtaun_dq"] = fd_derivative(robot.model, q, lambda qq, v=v: null.evaluate(
+                qq, v, kin.jacobian(qq), kin.compute(qq, v).H)[0])
         for key, value in mine.items():
             err = relative_error(value, ref[key])
-            worst[key] = (max(worst[key][0], err[0]), max(worst[key][1], err[1]))
-    labels = {"J": "J = dx/dq", "N": "N = d(J qdot)/dq", "dJtF_dq": "d(J^T F)/dq"}
+            old = worst.get(key, (0.0, 0.0))
+            worst[key] = (max(old[0], err[0]), max(old[1], err[1]))
+    labels = {"J": "J = dx/dq", "N": "N = d(J qdot)/dq", "dJtF_dq": "d(J^T F)/dq",
+              "dg_dq": "dg/dq (gravity feed-forward)",
+              "dtaun_dq": "d(tau_n)/dq (null space, projector derivative)"}
     return [Check(labels[k], a, r, tolerance) for k, (a, r) in worst.items()]
