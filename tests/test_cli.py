@@ -279,3 +279,43 @@ def test_verify_fails_when_gravity_or_the_projector_derivative_is_wrong(target, 
     assert main(["verify", "planar-3dof", "--samples", "2", "--no-closed-loop"]) == 1
     out = capsys.readouterr().out
     assert f"FAILED: {row}" in out
+
+
+MIMIC_ARM = """<robot name="mimic">
+  <link name="base"/>
+  <link name="l1"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l3"><inertial><mass value="0.5"/><origin xyz="0.05 0 0"/>
+    <inertia ixx="0.005" iyy="0.005" izz="0.005" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.2 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.2 0 0"/><axis xyz="0 1 0"/><mimic joint="j2" multiplier="-1"/>
+    <limit lower="-2" upper="2" effort="10" velocity="5"/></joint>
+  <joint name="tip_joint" type="fixed"><parent link="l3"/><child link="tip"/>
+    <origin xyz="0.1 0 0"/></joint>
+</robot>
+"""
+
+
+def test_the_yourdfpy_crosscheck_moves_mimic_joints_as_ocr_does(tmp_path):
+    """ocr moves a mimic joint on its own (with a warning); the second parser must too, or the
+    frames differ by the mimic joint's stroke (baxter's finger tips: 1.59 m)."""
+    import warnings
+
+    from ocr.checks.crosscheck import crosscheck_forward_kinematics
+    from ocr.robots import load_robot
+
+    path = tmp_path / "mimic.urdf"
+    path.write_text(MIMIC_ARM)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        arm = load_robot(str(path), frame="tip")
+    check = crosscheck_forward_kinematics(arm)
+    assert check is not None and check.ok, check

@@ -3,6 +3,11 @@
 Two independent URDF parsers that agree on where the end-effector frame is, at random
 configurations, rule out a whole class of silent parsing differences (axis conventions, rpy
 order, fixed-joint merging, joint locking). Used by ``ocr verify``.
+
+Both parsers are given the same model: ocr moves a ``<mimic>`` joint independently (and warns,
+:func:`ocr.robots.urdf_limits.warn_mimic`), while yourdfpy couples it to its leader, so the
+``<mimic>`` elements are removed from the text yourdfpy reads (baxter's finger tips were 1.59 m
+apart before: random finger strokes on one side, the leader's on the other).
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ def crosscheck_forward_kinematics(robot: RobotModel, samples: int = 5, seed: int
 
     frame = robot.model.frames[robot.frame_id]
     try:
-        urdf = yourdfpy.URDF.load(io.BytesIO(robot.urdf_text.encode("utf-8")),
+        urdf = yourdfpy.URDF.load(io.BytesIO(_without_mimic(robot.urdf_text).encode("utf-8")),
                                   load_meshes=False, build_collision_scene_graph=False,
                                   load_collision_meshes=False)
     except Exception:  # noqa: BLE001 - a second parser that cannot read the file has no opinion
@@ -51,3 +56,22 @@ def crosscheck_forward_kinematics(robot: RobotModel, samples: int = 5, seed: int
         theirs = urdf.get_transform(frame_to=robot.frame, frame_from=urdf.base_link)[:3, 3]
         worst = max(worst, float(np.max(np.abs(theirs - kin.full_position(q)))))
     return Check("frame position vs yourdfpy [m]", worst, worst, tolerance)
+
+
+def _without_mimic(urdf_text: str) -> str:
+    """The URDF text with its ``<mimic>`` elements removed (each joint then moves alone, as in
+    ocr's model); unchanged when it has none or does not parse."""
+    if "mimic" not in urdf_text:
+        return urdf_text
+    import xml.etree.ElementTree as ET
+
+    import defusedxml.ElementTree as SafeET
+
+    try:
+        root = SafeET.fromstring(urdf_text)
+    except (ET.ParseError, ValueError):
+        return urdf_text
+    for joint in root.iter("joint"):
+        for mimic in joint.findall("mimic"):
+            joint.remove(mimic)
+    return ET.tostring(root, encoding="unicode")
