@@ -170,6 +170,7 @@ def _wait_for_lock_holder(out: Path, proc: subprocess.Popen, timeout: float = 30
     raise AssertionError(f"the first sweep never locked {out}: {proc.poll()}")
 
 
+@pytest.mark.slow
 def test_a_second_sweep_into_the_same_folder_is_refused_naming_the_first(tmp_path):
     study = study_file(tmp_path, "long", '"experiment.duration" = [30.0, 30.1, 30.2, 30.3]')
     out = tmp_path / "out"
@@ -645,6 +646,7 @@ def test_a_second_ctrl_c_while_saving_waits_for_the_save(tmp_path):
     assert _scratch(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_the_leftover_of_a_save_killed_by_sigkill_is_cleaned_on_the_next_write(tmp_path):
     proc = _start_and_wait_for_save(tmp_path, "30", first_sigint_at=None)
     proc.kill()

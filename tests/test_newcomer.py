@@ -140,6 +140,7 @@ def _same_output(got: str, shown: str) -> bool:
     return True
 
 
+@pytest.mark.slow
 def test_the_readme_library_example_prints_what_the_readme_shows(tmp_path):
     (code, shown), = _python_blocks_with_output(README)
     assert shown is not None, "the README's example needs its output in a ```text block"
@@ -147,6 +148,7 @@ def test_the_readme_library_example_prints_what_the_readme_shows(tmp_path):
     assert _same_output(got, shown), f"README example printed:\n{got}\nthe README shows:\n{shown}"
 
 
+@pytest.mark.slow
 def test_the_tutorial_runs_block_by_block_and_prints_what_it_shows(tmp_path):
     pieces = _python_blocks_with_output(TUTORIAL)
     assert len(pieces) >= 4
