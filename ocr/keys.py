@@ -97,8 +97,28 @@ def fits(value: Any, kind: str) -> bool:
     return True
 
 
-def suggest(word: str, options: Iterable[str], what: str = "valid") -> str:
-    """``"did you mean 'x'?"`` for the closest option, else the list of options."""
+def suggest(word: str, options: Iterable[str], what: str = "valid", *, n: int = 1,
+            cutoff: float = 0.5, fallback: str | None = None) -> str:
+    """The one "did you mean" of ocr: the closest options to ``word``, else what there is.
+
+    Every message that suggests a name (keys, tables, controller types, trajectories, robots,
+    studies) is built here.
+
+    Args:
+        word: What the user wrote.
+        options: The valid names.
+        what: Label of the list shown when nothing is close (``"valid: a, b, c"``).
+        n: How many close names to offer at most.
+        cutoff: Similarity threshold of :func:`difflib.get_close_matches` (0 to 1).
+        fallback: Text shown instead of the list when nothing is close (e.g. where the list
+            is long: ``"run `ocr robots` for the list"``).
+
+    Returns:
+        ``"did you mean 'x'?"`` (``"did you mean 'x', 'y'?"``), else ``fallback`` or
+        ``"<what>: a, b, c"``.
+    """
     options = sorted(options)
-    close = difflib.get_close_matches(str(word), options, n=1, cutoff=0.5)
-    return f"did you mean {close[0]!r}?" if close else f"{what}: {', '.join(options)}"
+    close = difflib.get_close_matches(str(word), options, n=n, cutoff=cutoff)
+    if close:
+        return f"did you mean {', '.join(map(repr, close))}?"
+    return fallback if fallback is not None else f"{what}: {', '.join(options)}"

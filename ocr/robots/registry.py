@@ -8,7 +8,6 @@ network.
 
 from __future__ import annotations
 
-import difflib
 import math
 import os
 import re
@@ -17,6 +16,7 @@ from functools import cache
 from pathlib import Path
 
 from ocr.exceptions import UnknownRobotError
+from ocr.keys import suggest
 
 __all__ = ["GENERATED", "ROBOTS", "RobotSpec", "bundled_robots_dir", "get_spec",
            "is_urdf_path", "resolve_urdf_path"]
@@ -133,8 +133,7 @@ def get_spec(name: str) -> RobotSpec:
         generated = _generated_spec(name)
         if generated is not None:
             return generated
-        close = difflib.get_close_matches(name, ROBOTS, n=3, cutoff=0.4)
-        hint = f"did you mean {', '.join(close)}?" if close else "run `ocr robots` for the list"
+        hint = suggest(name, ROBOTS, n=3, cutoff=0.4, fallback="run `ocr robots` for the list")
         raise UnknownRobotError(
             f"unknown robot {name!r}: not a built-in name nor an existing URDF file; {hint}"
         ) from None

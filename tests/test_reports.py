@@ -1,0 +1,32 @@
+"""What the reports and the command line say: run warnings (limits, saturation), units by joint
+type, the run header's plant, one spelling of booleans, one "did you mean", one duration
+message, negative numbers after options, and ``--controller`` with a configuration file."""
+
+from __future__ import annotations
+
+import pytest
+from conftest import REPO
+
+from ocr.exceptions import UnknownRobotError
+from ocr.keys import suggest
+from ocr.robots.registry import get_spec
+
+
+def _error(capsys) -> str:
+    captured = capsys.readouterr()
+    lines = [line for line in captured.err.splitlines() if line.strip()]
+    assert len(lines) == 1, captured.err  # one line, no traceback
+    assert lines[0].startswith("ocr: error: ")
+    return lines[0]
+
+
+def test_one_did_you_mean_helper_builds_every_suggestion():
+    sources = [p for p in (REPO / "ocr").rglob("*.py")
+               if "get_close_matches" in p.read_text(encoding="utf-8")]
+    assert [p.relative_to(REPO).as_posix() for p in sources] == ["ocr/keys.py"]
+    with pytest.raises(UnknownRobotError, match=r"did you mean 'panda'"):
+        get_spec("pnda")
+    with pytest.raises(UnknownRobotError, match=r"run `ocr robots` for the list"):
+        get_spec("zzzzzz")
+    assert suggest("kpp", ["kp", "kd"]) == "did you mean 'kp'?"
+    assert suggest("zz", ["kp", "kd"], "its keys") == "its keys: kd, kp"
