@@ -4,9 +4,12 @@ message, negative numbers after options, and ``--controller`` with a configurati
 
 from __future__ import annotations
 
+import re
+
 import pytest
 from conftest import REPO
 
+from ocr.cli import main
 from ocr.exceptions import UnknownRobotError
 from ocr.keys import suggest
 from ocr.robots.registry import get_spec
@@ -30,3 +33,13 @@ def test_one_did_you_mean_helper_builds_every_suggestion():
         get_spec("zzzzzz")
     assert suggest("kpp", ["kp", "kd"]) == "did you mean 'kp'?"
     assert suggest("zz", ["kp", "kd"], "its keys") == "its keys: kd, kp"
+
+
+def test_controllers_spell_booleans_and_strings_as_a_file_does(capsys):
+    assert main(["controllers", "pid+oc", "--robot", "planar-3dof"]) == 0
+    out = capsys.readouterr().out
+    assert not re.search(r"\b(True|False)\b", out), out
+    ramp = next(line for line in out.splitlines() if line.startswith("ramp "))
+    assert ramp.split()[2:4] == ["true", "true"]  # default, then on the arm
+    update = next(line for line in out.splitlines() if line.startswith("update "))
+    assert update.split()[2:4] == ['"gauss-newton"', '"gauss-newton"']

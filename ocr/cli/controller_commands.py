@@ -20,6 +20,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_controllers)
 
 
+def _shown(value: object) -> str:
+    """A value on an arm as the default column and an experiment file spell it (TOML's
+    ``true``/``false``, quoted strings); lists of numbers space-separated, ``-`` for none."""
+    from ocr.experiments.toml_writer import toml_value
+
+    if value is None:
+        return "-"
+    if isinstance(value, (list, tuple)) and all(isinstance(v, (int, float)) for v in value):
+        return " ".join(f"{v:.4g}" for v in value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return toml_value(value)
+
+
 def cmd_controllers(args: argparse.Namespace) -> int:
     if args.type is None:
         rows = [(c.name, c.description) for c in CONTROLLERS.values()]
@@ -36,10 +50,7 @@ def cmd_controllers(args: argparse.Namespace) -> int:
     for key in ctype.keys:
         row = [key.name, key.unit or "-", key.describe_default(), key.doc]
         if args.robot:
-            value = on_arm.get(key.name, "-")
-            if isinstance(value, list):
-                value = " ".join(f"{v:.4g}" for v in value)
-            row.insert(3, value)
+            row.insert(3, _shown(on_arm.get(key.name)))
         rows.append(row)
     header = ["key", "unit", "default"] + ([f"on {args.robot}"] if args.robot else []) + \
         ["meaning"]
