@@ -43,3 +43,24 @@ def test_controllers_spell_booleans_and_strings_as_a_file_does(capsys):
     assert ramp.split()[2:4] == ["true", "true"]  # default, then on the arm
     update = next(line for line in out.splitlines() if line.startswith("update "))
     assert update.split()[2:4] == ['"gauss-newton"', '"gauss-newton"']
+
+
+DURATION = "must be a positive number of seconds (e.g. 2), got "
+
+
+@pytest.mark.parametrize("argv", [["run", "paper-arm"], ["reproduce"],
+                                  ["sweep", "paper-vs-redundant"]])
+@pytest.mark.parametrize("value", ["-1", "0", "nan"])
+def test_every_bad_duration_gets_the_same_words(argv, value, tmp_path, capsys):
+    assert main([*argv, "--duration", value, "--out", str(tmp_path / "o")]) == 2
+    assert _error(capsys) == f"ocr: error: --duration {DURATION}{value}"
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("value", ["-1", "0"])
+def test_a_files_bad_duration_gets_the_same_words(value, tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[experiment]\nduration = {value}\n[robot]\nname = "paper-arm"\n'
+                    '[[controllers]]\ntype = "pid"\n')
+    assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert _error(capsys).endswith(f"{path}: experiment.duration {DURATION}{value}")

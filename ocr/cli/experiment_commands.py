@@ -13,7 +13,7 @@ from ocr.control.registry import CONTROLLERS
 from ocr.experiments.config import ExperimentConfig, load_config
 from ocr.experiments.presets import TRAJECTORIES, default_config, paper_config
 from ocr.experiments.schema import ENGINES, default
-from ocr.sim.budget import MAX_SAMPLES
+from ocr.sim.budget import MAX_SAMPLES, check_duration
 from ocr.tables import format_table
 
 __all__ = ["register"]
@@ -93,13 +93,21 @@ def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
                           sample_time=args.sample_time, torque_limit=args.torque_limit, q0=q0)
 
 
+def _check_duration(args: argparse.Namespace) -> None:
+    """``--duration`` refused before anything is built, in the words of every bad duration."""
+    if args.duration is not None:
+        check_duration(args.duration, "--duration")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    _check_duration(args)
     config = with_engine(config_from_args(args), args.plant)
     out = args.out or config.output.get("dir") or f"results/{config.name}"
     return _run_and_report(config, args, out)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    _check_duration(args)
     return _run_and_report(with_engine(paper_config(), args.plant), args, args.out)
 
 

@@ -89,6 +89,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if not args.study:
         raise ConfigError("ocr sweep needs a study file or a bundled study name; "
                           "see `ocr sweep --list`")
+    if args.duration is not None:
+        from ocr.sim.budget import check_duration
+
+        check_duration(args.duration, "--duration")
     study = resolve_study(args.study)
     probe_folder(args.out or default_out(study))  # a read-only --out fails now, in one line
     result = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,

@@ -16,6 +16,7 @@ from typing import Any
 from ocr.control.registry import CONTROLLERS, controller_type
 from ocr.exceptions import ConfigError
 from ocr.experiments.schema import check_document, check_table, controller_keys, default
+from ocr.sim.budget import check_duration
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -120,8 +121,7 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
 
     experiment = data.get("experiment", {})
     duration = experiment.get("duration", default("experiment.duration"))
-    if not isinstance(duration, (int, float)) or not duration > 0:
-        raise ConfigError(f"{source}: experiment.duration must be a positive number of seconds")
+    duration = check_duration(duration, f"{source}: experiment.duration")
     return ExperimentConfig(
         name=str(experiment.get("name", Path(source).stem)), duration=float(duration),
         robot=robot, control=dict(data.get("control", {})), controllers=tuple(merged),

@@ -24,7 +24,7 @@ from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, RobotRef
-from ocr.sim.budget import check_budget
+from ocr.sim.budget import check_budget, check_duration
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
 from ocr.sim.trajectory_spec import make_trajectory
@@ -104,9 +104,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     kin = TaskKinematics(robot)
     with _where(config, "trajectory"):
         trajectory = make_trajectory(config.trajectory, robot.m, kin.position(q0))
-    duration = config.duration if duration is None else float(duration)
-    if not (duration > 0 and np.isfinite(duration)):
-        raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}")
+    duration = config.duration if duration is None else check_duration(duration)
     plant_table = config.plant
     control = config.control
     sample_time = float(control.get("sample_time", default("control.sample_time")))

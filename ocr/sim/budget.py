@@ -13,7 +13,8 @@ from typing import NamedTuple
 
 from ocr.exceptions import ConfigError
 
-__all__ = ["MAX_LOG_BYTES", "MAX_SAMPLES", "MAX_SUBSTEPS", "RunBudget", "check_budget"]
+__all__ = ["MAX_LOG_BYTES", "MAX_SAMPLES", "MAX_SUBSTEPS", "RunBudget", "check_budget",
+           "check_duration"]
 
 MAX_SAMPLES = 10_000_000
 """Default cap on the samples of one run (2.8 h simulated at 1 kHz); ``max_samples`` raises it."""
@@ -34,6 +35,26 @@ class RunBudget(NamedTuple):
     """Plant integration steps."""
 
 
+def check_duration(value: object, what: str = "duration") -> float:
+    """A run's simulated time [s], or the one ConfigError every bad duration gets.
+
+    The same words for ``--duration -1``, ``--duration 0``, ``--duration nan`` and a file's
+    ``experiment.duration``: a positive, finite number of seconds.
+
+    Args:
+        value: The duration as given.
+        what: How the message names it (``"--duration"``, ``"paper.toml: experiment.duration"``).
+
+    Raises:
+        ConfigError: not a number, or not finite and > 0.
+    """
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if number and math.isfinite(value) and value > 0:
+        return float(value)
+    shown = format(value, "g") if number else repr(value)
+    raise ConfigError(f"{what} must be a positive number of seconds (e.g. 2), got {shown}")
+
+
 def check_budget(duration: float, sample_time: float, *, nq: int, nv: int, m: int,
                  substeps: int = 1, max_samples: int | None = None) -> RunBudget:
     """The cost of a run, or a one-line ConfigError if it is beyond the caps.
@@ -50,8 +71,7 @@ def check_budget(duration: float, sample_time: float, *, nq: int, nv: int, m: in
         ConfigError: non-positive or non-finite values, a period longer than the run, or a run
             beyond the caps.
     """
-    if not (math.isfinite(duration) and duration > 0):
-        raise ConfigError(f"duration must be a positive number of seconds, got {duration!r}")
+    check_duration(duration)
     if not (math.isfinite(sample_time) and sample_time > 0):
         raise ConfigError(f"sample_time must be a positive number of seconds, "
                           f"got {sample_time!r}")
