@@ -64,3 +64,23 @@ def test_a_files_bad_duration_gets_the_same_words(value, tmp_path, capsys):
                     '[[controllers]]\ntype = "pid"\n')
     assert main(["run", str(path), "--out", str(tmp_path / "o")]) == 2
     assert _error(capsys).endswith(f"{path}: experiment.duration {DURATION}{value}")
+
+
+@pytest.mark.parametrize("q0", [["--q0", "-0.1,1.2"], ["--q0", "-0.1", "1.2"], ["--q0=-0.1,1.2"]])
+@pytest.mark.parametrize("gravity", [["--gravity", "0", "0", "-5"], ["--gravity", "0,0,-5"],
+                                     ["--gravity", "-0,0,-5"]])
+def test_negative_numbers_after_q0_and_gravity_parse(q0, gravity, tmp_path):
+    import tomllib
+
+    out = tmp_path / "r"
+    assert main(["run", *q0, *gravity, "paper-arm", "--controller", "pid", "--duration", "0.02",
+                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+    robot = tomllib.loads((out / "config.toml").read_text())["robot"]
+    assert robot["q0"] == [-0.1, 1.2] and robot["gravity"] == [0.0, 0.0, -5.0]
+
+
+def test_a_negative_single_number_in_exponent_form_reaches_the_check(tmp_path, capsys):
+    assert main(["run", "paper-arm", "--torque-limit", "-1e3", "--out", str(tmp_path)]) == 2
+    assert "torque limit" in _error(capsys)  # ocr's own message, not argparse's
+    assert main(["verify", "paper-arm", "--q0", "-0.1", "--samples", "1"]) == 2
+    assert "--q0 '-0.1' needs 2 finite numbers" in _error(capsys)

@@ -48,8 +48,10 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 success, 1 a failed check, 2 bad input)."""
+    from ocr.cli.common import join_number_values
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_number_values(sys.argv[1:] if argv is None else argv))
     from ocr.lifecycle import terminate_like_interrupt
 
     terminate_like_interrupt()  # SIGTERM/SIGHUP clean up (workers, servers) like Ctrl-C

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
+from collections.abc import Sequence
 
 from ocr.exceptions import RobotError
 from ocr.robots import RobotModel, RobotRef
 
-__all__ = ["add_robot_arguments", "parse_floats", "parse_lock", "positive_int", "robot_from_args",
-           "robot_ref_from_args"]
+__all__ = ["LIST_OPTIONS", "add_robot_arguments", "join_number_values", "parse_floats",
+           "parse_lock", "positive_int", "robot_from_args", "robot_ref_from_args"]
 
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,7 +24,50 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lock", metavar="JOINT[=VALUE],...",
                         help="joints to lock, comma-separated, at VALUE rad/m (default 0); "
                         "'none' locks nothing")
-    parser.add_argument("--gravity", metavar="GX,GY,GZ", help="gravity [m/s^2], default 0,0,-9.81")
+    parser.add_argument("--gravity", metavar="GX,GY,GZ", help="gravity [m/s^2], comma- or "
+                        "space-separated, e.g. --gravity 0,0,-9.81 or --gravity 0 0 -9.81 "
+                        "(the default)")
+
+
+LIST_OPTIONS = ("--q0", "--gravity")
+"""Options that take a list of numbers, comma- or space-separated (``--q0 -0.1 0.2``)."""
+
+_NUMBERS = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?"
+                      r"(,[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)*,?|[-+]?(nan|inf)",
+                      re.IGNORECASE)
+_NEGATIVE = re.compile(r"-(\d|\.\d|nan|inf)", re.IGNORECASE)
+
+
+def join_number_values(argv: Sequence[str]) -> list[str]:
+    """The command line with number values that argparse would take for options glued to
+    their option (``--q0 -0.1,0.2`` → ``--q0=-0.1,0.2``).
+
+    argparse reads a token that starts with ``-`` as an option unless it is a plain negative
+    number (``-1``, ``-0.5``): ``--q0 -0.1,0.2`` or ``--torque-limit -1e3`` would fail with
+    "expected one argument". Any ``--option`` followed by a negative number (or a list of
+    them) takes it as its value; the options of :data:`LIST_OPTIONS` also take every number
+    token that follows (``--gravity 0 0 -9.81`` → ``--gravity=0 0 -9.81``). No positional
+    argument of ocr is a number, so nothing else can be meant.
+    """
+    out: list[str] = []
+    tokens = list(argv)
+    i = 0
+    while i < len(tokens):
+        token = tokens[i]
+        i += 1
+        if not token.startswith("--") or "=" in token or token == "--":
+            out.append(token)
+            continue
+        values: list[str] = []
+        if token in LIST_OPTIONS:
+            while i < len(tokens) and _NUMBERS.fullmatch(tokens[i]):
+                values.append(tokens[i])
+                i += 1
+        elif i < len(tokens) and _NEGATIVE.match(tokens[i]) and _NUMBERS.fullmatch(tokens[i]):
+            values.append(tokens[i])
+            i += 1
+        out.append(f"{token}={' '.join(values)}" if values else token)
+    return out
 
 
 def parse_lock(text: str | None) -> dict[str, float] | None:
@@ -55,7 +100,8 @@ def parse_floats(text: str, what: str, count: int) -> list[float]:
     except ValueError:
         values = []
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise RobotError(f"{what} {text!r} needs {count} numbers separated by commas (finite)")
+        raise RobotError(f"{what} {text!r} needs {count} finite numbers, comma- or "
+                         f"space-separated (e.g. {what} {','.join(['0'] * count)})")
     return values
 
 

@@ -24,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a tracking experiment from a TOML file, or on any arm "
                        "(built-in name or URDF) with working defaults")
     add_robot_arguments(p)
-    p.add_argument("--q0", metavar="Q1,Q2,...", help="initial joint values [rad] (default home)")
+    p.add_argument("--q0", metavar="Q1,Q2,...", help="initial joint values [rad, or m for a "
+                   "prismatic joint], comma- or space-separated, e.g. --q0 -0.1,0.2 or --q0 "
+                   "-0.1 0.2 (default home)")
     p.add_argument("--controller", default="pid,pid+oc",
                    help=f"comma-separated controller types among {', '.join(CONTROLLERS)} "
                    "(default pid,pid+oc; `ocr controllers` lists them with their gains)")

@@ -27,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "start posture and PID gains are checked.")
     add_robot_arguments(p)
     p.add_argument("--q0", metavar="Q1,Q2,...", help="start posture of the closed-loop check "
-                   "[rad] (default home)")
+                   "[rad, or m for a prismatic joint], comma- or space-separated, e.g. --q0 "
+                   "-0.1,0.2 (default home)")
     p.add_argument("--samples", type=positive_int, default=5,
                    help="random states per check (default 5)")
     p.add_argument("--seed", type=int, default=0)
