@@ -4,6 +4,7 @@ message, negative numbers after options, and ``--controller`` with a configurati
 
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
@@ -11,6 +12,7 @@ from conftest import REPO
 
 from ocr.cli import main
 from ocr.exceptions import UnknownRobotError
+from ocr.experiments.config import tomllib
 from ocr.keys import suggest
 from ocr.robots.registry import get_spec
 
@@ -70,8 +72,6 @@ def test_a_files_bad_duration_gets_the_same_words(value, tmp_path, capsys):
 @pytest.mark.parametrize("gravity", [["--gravity", "0", "0", "-5"], ["--gravity", "0,0,-5"],
                                      ["--gravity", "-0,0,-5"]])
 def test_negative_numbers_after_q0_and_gravity_parse(q0, gravity, tmp_path):
-    import tomllib
-
     out = tmp_path / "r"
     assert main(["run", *q0, *gravity, "paper-arm", "--controller", "pid", "--duration", "0.02",
                  "--out", str(out), "--quiet", "--no-plots"]) == 0
@@ -83,4 +83,76 @@ def test_a_negative_single_number_in_exponent_form_reaches_the_check(tmp_path, c
     assert main(["run", "paper-arm", "--torque-limit", "-1e3", "--out", str(tmp_path)]) == 2
     assert "torque limit" in _error(capsys)  # ocr's own message, not argparse's
     assert main(["verify", "paper-arm", "--q0", "-0.1", "--samples", "1"]) == 2
-    assert "--q0 '-0.1' needs 2 finite numbers" in _error(capsys)
+    assert "--q0 '-0.1' needs 2 numbers (finite)" in _error(capsys)
+
+
+TWO_CONTROLLERS = """[experiment]
+name = "two"
+duration = 0.05
+[robot]
+name = "paper-arm"
+[pid]
+kp = [400.0, 400.0]
+[trajectory]
+type = "paper"
+[[controllers]]
+name = "plain"
+type = "pid"
+[[controllers]]
+name = "gradient"
+type = "pid+oc"
+update = "gradient"
+"""
+
+
+def _ran(out) -> dict:
+    summary = json.loads((out / "summary.json").read_text())
+    tables = tomllib.loads((out / "config.toml").read_text())["controllers"]
+    assert list(summary["controllers"]) == [t["name"] for t in tables]
+    return {t["name"]: t for t in tables}
+
+
+@pytest.mark.parametrize(("words", "names"), [("plain", ["plain"]), ("pid+oc", ["gradient"]),
+                                              ("gradient,plain", ["gradient", "plain"])])
+def test_controller_with_a_file_selects_among_its_controllers(words, names, tmp_path):
+    path = tmp_path / "two.toml"
+    path.write_text(TWO_CONTROLLERS)
+    out = tmp_path / "r"
+    assert main(["run", str(path), "--controller", words, "--out", str(out), "--quiet",
+                 "--no-plots"]) == 0
+    ran = _ran(out)
+    assert list(ran) == names
+    if "gradient" in ran:
+        assert ran["gradient"]["update"] == "gradient"  # the file's gains, not the defaults
+
+
+def test_controller_with_a_file_adds_a_type_it_lacks_with_its_defaults(tmp_path, capsys):
+    path = tmp_path / "two.toml"
+    path.write_text(TWO_CONTROLLERS)
+    out = tmp_path / "r"
+    assert main(["run", str(path), "--controller", "plain,osc,pid+g", "--out", str(out),
+                 "--quiet", "--no-plots"]) == 0
+    ran = _ran(out)
+    assert list(ran) == ["plain", "osc", "pid+g"]
+    assert ran["pid+g"]["kp"] == [400.0, 400.0]  # the file's shared [pid] table
+    err = capsys.readouterr().err
+    assert "osc: not in" in err and "added with its type's defaults" in err
+
+
+def test_controller_with_a_file_refuses_an_unknown_name(tmp_path, capsys):
+    path = tmp_path / "two.toml"
+    path.write_text(TWO_CONTROLLERS)
+    assert main(["run", str(path), "--controller", "plian", "--out", str(tmp_path / "r")]) == 2
+    line = _error(capsys)
+    assert "'plian' is neither a controller of" in line and "plain (pid), gradient (pid+oc)" in line
+    assert "did you mean 'plain'?" in line
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("option", [["--trajectory", "circle"], ["--q0", "0,1"],
+                                    ["--sample-time", "0.002"], ["--frame", "tip"]])
+def test_arm_options_with_a_file_are_refused_not_ignored(option, tmp_path, capsys):
+    path = tmp_path / "two.toml"
+    path.write_text(TWO_CONTROLLERS)
+    assert main(["run", str(path), *option, "--out", str(tmp_path / "r")]) == 2
+    assert f"{option[0]} sets up the default experiment of an arm" in _error(capsys)

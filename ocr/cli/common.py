@@ -100,7 +100,7 @@ def parse_floats(text: str, what: str, count: int) -> list[float]:
     except ValueError:
         values = []
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise RobotError(f"{what} {text!r} needs {count} finite numbers, comma- or "
+        raise RobotError(f"{what} {text!r} needs {count} numbers (finite), comma- or "
                          f"space-separated (e.g. {what} {','.join(['0'] * count)})")
     return values
 

@@ -10,7 +10,8 @@ import sys
 from ocr.cli.common import add_robot_arguments, parse_floats, positive_int, robot_ref_from_args
 from ocr.cli.viz_args import add_viz_arguments
 from ocr.control.registry import CONTROLLERS
-from ocr.experiments.config import ExperimentConfig, load_config
+from ocr.exceptions import ConfigError
+from ocr.experiments.config import ExperimentConfig, load_config, select_controllers
 from ocr.experiments.presets import TRAJECTORIES, default_config, paper_config
 from ocr.experiments.schema import ENGINES, default
 from ocr.sim.budget import MAX_SAMPLES, check_duration
@@ -27,10 +28,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--q0", metavar="Q1,Q2,...", help="initial joint values [rad, or m for a "
                    "prismatic joint], comma- or space-separated, e.g. --q0 -0.1,0.2 or --q0 "
                    "-0.1 0.2 (default home)")
-    p.add_argument("--controller", default="pid,pid+oc",
+    p.add_argument("--controller", metavar="NAME,...",
                    help=f"comma-separated controller types among {', '.join(CONTROLLERS)} "
-                   "(default pid,pid+oc; `ocr controllers` lists them with their gains)")
-    p.add_argument("--trajectory", choices=TRAJECTORIES, default="circle",
+                   "(default pid,pid+oc; `ocr controllers` lists them with their gains). With "
+                   "a file: which of its controllers run, by name or type (default all); a type "
+                   "the file does not have runs with its defaults and the file's [pid]/"
+                   "[optimal] tables")
+    p.add_argument("--trajectory", choices=TRAJECTORIES,
                    help="desired motion (default: a circle through the start position)")
     p.add_argument("--radius", type=float, help="circle radius [m] (default: 10%% of the "
                    "estimated reach)")
@@ -83,14 +87,23 @@ def _add_output_arguments(p: argparse.ArgumentParser, default_out: str | None = 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     """The experiment ``ocr run`` was asked for: a configuration file, or the default one for
     an arm (the command line's strings parsed into typed values first)."""
+    controllers = None if args.controller is None else \
+        [c.strip() for c in args.controller.split(",") if c.strip()]
     if args.robot.endswith(".toml"):
-        return load_config(args.robot)
+        _refuse_arm_options(args)
+        config = load_config(args.robot)
+        if controllers is None:
+            return config
+        config, added = select_controllers(config, controllers)
+        for line in added:
+            print(line, file=sys.stderr)
+        return config
     ref = robot_ref_from_args(args)
     q0 = None
     if args.q0:
         q0 = parse_floats(args.q0, "--q0", ref.load().nv)
-    controllers = [c.strip() for c in args.controller.split(",") if c.strip()]
-    return default_config(ref, controllers=controllers, trajectory=args.trajectory,
+    return default_config(ref, controllers=("pid", "pid+oc") if controllers is None
+                          else controllers, trajectory=args.trajectory or "circle",
                           radius=args.radius, duration=args.duration,
                           sample_time=args.sample_time, torque_limit=args.torque_limit, q0=q0)
 
@@ -99,6 +112,22 @@ def _check_duration(args: argparse.Namespace) -> None:
     """``--duration`` refused before anything is built, in the words of every bad duration."""
     if args.duration is not None:
         check_duration(args.duration, "--duration")
+
+
+_ARM_OPTIONS = {"q0": "[robot] q0", "frame": "[robot] frame", "axes": "[robot] axes",
+                "lock": "[robot] lock", "gravity": "[robot] gravity",
+                "trajectory": "[trajectory]", "radius": "[trajectory]",
+                "sample_time": "[control] sample_time", "torque_limit": "[control] torque_limit"}
+
+
+def _refuse_arm_options(args: argparse.Namespace) -> None:
+    """Options that build the default experiment of an arm mean nothing with a file: refused,
+    naming the key of the file to edit instead (never silently ignored)."""
+    for option, key in _ARM_OPTIONS.items():
+        if getattr(args, option, None) is not None:
+            flag = "--" + option.replace("_", "-")
+            raise ConfigError(f"{flag} sets up the default experiment of an arm; with the file "
+                              f"{args.robot} set {key} in it instead (or leave out {flag})")
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -8,7 +8,9 @@ default.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +18,7 @@ from typing import Any
 from ocr.control.registry import CONTROLLERS, controller_type
 from ocr.exceptions import ConfigError
 from ocr.experiments.schema import check_document, check_table, controller_keys, default
+from ocr.keys import suggest
 from ocr.sim.budget import check_duration
 
 if sys.version_info >= (3, 11):
@@ -23,7 +26,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ExperimentConfig", "load_config", "parse_config", "tomllib"]
+__all__ = ["ExperimentConfig", "load_config", "parse_config", "select_controllers", "tomllib"]
 
 
 @dataclass(frozen=True)
@@ -145,3 +148,52 @@ def load_config(path: str | Path) -> ExperimentConfig:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot be read ({exc})") from None
     return parse_config(text, source=str(path), base_dir=path.parent)
+
+
+def select_controllers(config: ExperimentConfig, wanted: Sequence[str]
+                       ) -> tuple[ExperimentConfig, list[str]]:
+    """The configuration with only the controllers ``wanted`` (``ocr run FILE --controller``).
+
+    Each word picks, in the order given, the file's controller of that name, else every one of
+    the file's controllers of that type; a registered type the file does not have is added with
+    its type's defaults and the file's shared tables (``[pid]``, ``[optimal]``), as a
+    ``[[controllers]]`` table ``type = "..."`` in the file would be.
+
+    Args:
+        config: The file's configuration.
+        wanted: Controller names or types.
+
+    Returns:
+        The configuration, and one line per controller that was added, saying so.
+
+    Raises:
+        ConfigError: a word that is neither a controller of the file nor a registered type (the
+            message lists what the file has), or no word at all.
+    """
+    have = {c["name"]: c for c in config.controllers}
+    listed = ", ".join(f"{n} ({c['type']})" if n != c["type"] else n for n, c in have.items())
+    if not wanted:
+        raise ConfigError(f"--controller names no controller; {config.source} has {listed}")
+    chosen: dict[str, dict[str, Any]] = {}
+    added: list[str] = []
+    data: dict[str, Any] | None = None
+    for word in wanted:
+        matches = [have[word]] if word in have else \
+            [c for c in config.controllers if c["type"] == word]
+        if not matches and word in CONTROLLERS:
+            if data is None:
+                data = tomllib.loads(config.text) if config.text else {}
+            entry: dict[str, Any] = {}
+            for table in CONTROLLERS[word].shared_tables:
+                entry |= data.get(table, {})
+            matches = [{**entry, "type": word, "name": word}]
+            shared = [f"[{t}]" for t in CONTROLLERS[word].shared_tables if data.get(t)]
+            added.append(f"{word}: not in {config.source}; added with its type's defaults"
+                         + (f" and the file's {', '.join(shared)}" if shared else ""))
+        if not matches:
+            raise ConfigError(
+                f"--controller {word!r} is neither a controller of {config.source} ({listed}) "
+                f"nor a controller type; {suggest(word, [*have, *CONTROLLERS], 'choose among')}")
+        for entry in matches:
+            chosen.setdefault(entry["name"], entry)
+    return dataclasses.replace(config, controllers=tuple(chosen.values())), added
