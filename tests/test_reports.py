@@ -156,3 +156,26 @@ def test_arm_options_with_a_file_are_refused_not_ignored(option, tmp_path, capsy
     path.write_text(TWO_CONTROLLERS)
     assert main(["run", str(path), *option, "--out", str(tmp_path / "r")]) == 2
     assert f"{option[0]} sets up the default experiment of an arm" in _error(capsys)
+
+
+@pytest.mark.parametrize(("engine", "plant"), [
+    (None, "plant: pinocchio (ocr's ABA, RK4, 2 substeps)"),
+    ("mujoco", "plant: mujoco (RK4, 2 substeps, URDF joint limits)")])
+def test_the_run_header_names_the_plant(engine, plant, tmp_path, capsys):
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+    assert main(["run", "paper-arm", "--controller", "pid", "--duration", "0.02", "--out",
+                 str(tmp_path / "r"), "--quiet", "--no-plots",
+                 *(["--plant", engine] if engine else [])]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("paper-arm: paper-arm, axes xz")
+    assert lines[1] == plant
+
+
+def test_the_run_header_names_the_plant_options():
+    from ocr.experiments.factory import describe_plant
+
+    text = describe_plant({"substeps": 1, "friction": {"viscous": 0.1}, "urdf_damping": True,
+                           "mismatch": {"mass": 0.1}, "joint_limits": {"stiffness": 1e3}})
+    assert text == "pinocchio (ocr's ABA, RK4, 1 substep, end stops, mismatch, friction, URDF " \
+        "damping)"

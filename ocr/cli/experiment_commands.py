@@ -147,6 +147,7 @@ def _fmt(value: float | None, spec: str) -> str:
 
 
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
+    from ocr.experiments.factory import describe_plant
     from ocr.experiments.outputs import check_output_file
     from ocr.experiments.results import check_writable
     from ocr.experiments.runner import run_experiment, save_experiment
@@ -160,6 +161,7 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
                          strict=args.strict or None, max_samples=args.max_samples)
     print(f"{config.name}: {run.robot.name}, axes {run.robot.axes}, frame {run.robot.frame}, "
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")
+    print(f"plant: {describe_plant(config.plant)}")
     if config.source.endswith("(generated)") and config.experiment.get("description"):
         print(f"path: {config.experiment['description']}")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()

@@ -14,7 +14,7 @@ from ocr.sim.mismatch import Mismatch
 from ocr.sim.mujoco_plant import MujocoPlant
 from ocr.sim.plant import Encoder, Friction, JointLimits, Plant
 
-__all__ = ["make_encoder", "make_plant"]
+__all__ = ["describe_plant", "make_encoder", "make_plant"]
 
 
 def make_plant(robot: RobotModel, table: dict[str, Any]) -> Plant | MujocoPlant:
@@ -53,3 +53,31 @@ def make_plant(robot: RobotModel, table: dict[str, Any]) -> Plant | MujocoPlant:
 def make_encoder(table: dict[str, Any]) -> Encoder:
     """The measurement model from a ``[plant]`` table's ``encoder`` entry."""
     return Encoder(**table.get("encoder", {}))
+
+
+def describe_plant(table: dict[str, Any]) -> str:
+    """One line naming the simulator of a ``[plant]`` table and its options that are on, e.g.
+    ``"mujoco (RK4, 2 substeps, URDF joint limits)"`` or ``"pinocchio (ocr's ABA, RK4,
+    1 substep, friction)"`` (substeps: integration steps per control period), for the header
+    of a run."""
+    engine = table.get("engine", default("plant.engine"))
+    substeps = int(table.get("substeps", default("plant.substeps")))
+    parts = [f"{substeps} substep{'s' if substeps != 1 else ''}"]
+    if engine == "mujoco":
+        options = table.get("mujoco", {})
+        parts.insert(0, str(options.get("integrator", default("plant.mujoco.integrator"))))
+        if options.get("joint_limits", default("plant.mujoco.joint_limits")):
+            parts.append("URDF joint limits")
+    else:
+        parts[:0] = ["ocr's ABA", "RK4"]
+        if table.get("joint_limits") is not None:
+            parts.append("end stops")
+    if Mismatch(**table.get("mismatch", {})).active:
+        parts.append("mismatch")
+    if table.get("friction"):
+        parts.append("friction")
+    if table.get("urdf_damping", default("plant.urdf_damping")):
+        parts.append("URDF damping")
+    if table.get("encoder"):
+        parts.append("encoder")
+    return f"{engine} ({', '.join(parts)})"
