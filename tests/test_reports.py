@@ -8,7 +8,7 @@ import json
 import re
 
 import pytest
-from conftest import REPO
+from conftest import DATA, REPO
 
 from ocr.cli import main
 from ocr.exceptions import UnknownRobotError
@@ -179,3 +179,203 @@ def test_the_run_header_names_the_plant_options():
                            "mismatch": {"mass": 0.1}, "joint_limits": {"stiffness": 1e3}})
     assert text == "pinocchio (ocr's ABA, RK4, 1 substep, end stops, mismatch, friction, URDF " \
         "damping)"
+
+
+# --------------------------------------------------------------------------- run warnings
+
+
+def _run(k: int = 11, q_last: float = 0.0, q_peak: float = 0.0, saturated: int = 0):
+    """A crafted 2-joint run: joint2 moves from 0 to ``q_last``, through ``q_peak`` at t = 0.5;
+    ``saturated`` of its k samples have joint1 at its bound."""
+    import numpy as np
+
+    from ocr.sim import SimResult
+
+    t = np.linspace(0.0, 1.0, k)
+    q = np.zeros((k, 2))
+    q[:, 1] = np.linspace(0.0, q_last, k)
+    q[k // 2, 1] = q_peak
+    sat = np.zeros((k, 2), dtype=bool)
+    sat[:saturated, 0] = True
+    z = np.zeros((k, 2))
+    return SimResult(controller="pid", t=t, q=q, v=z, x=z, x_d=z, xd_d=z, e=z, edot=z, tau=z,
+                     tau_task=z, tau_o=z, saturated=sat, cost=np.zeros(k), wall_time=0.1)
+
+
+def _joints():
+    from ocr.robots.joints import JointInfo, JointLimit
+
+    return JointInfo(("j1", "j2"), ("revolute", "prismatic"),
+                     (JointLimit("j1", 0, -1.0, 1.0, "revolute"),
+                      JointLimit("j2", 1, -0.5, 0.5, "prismatic")))
+
+
+def test_a_run_past_a_limit_at_its_end_says_so():
+    from ocr.experiments.report import comparison_table
+    from ocr.experiments.summary import summarize
+
+    s = summarize(_run(q_last=-0.62), "xz", _joints())
+    assert [(e.joint, e.limit, e.bound, e.unit) for e in s.ended_past_limits] == \
+        [("j2", "lower", -0.5, "m")]
+    assert s.ended_past_limits[0].by == pytest.approx(0.12)
+    assert s.max_limit_excess == s.ended_past_limits[0]
+    assert s.flags == ["past-limits", "ended-past-limits"]
+    assert s.warnings == ["ended past a joint limit: j2 at -0.620 m, 0.120 m below its lower "
+                          "limit -0.500 m"]
+    table = comparison_table({"pid": s}, "xz", joints=_joints())
+    assert "completed, past limits" in table.splitlines()[2]
+    assert "warning: pid: ended past a joint limit: j2 at -0.620 m" in table
+    assert "tau_rms [N m or N]" in table
+
+
+def test_an_excursion_past_a_limit_is_reported_with_its_time():
+    from ocr.experiments.summary import summarize
+
+    s = summarize(_run(q_last=0.2, q_peak=0.8), "xz", _joints())
+    assert s.ended_past_limits == []
+    worst = s.max_limit_excess
+    assert (worst.joint, worst.limit, worst.time) == ("j2", "upper", 0.5)
+    assert worst.by == pytest.approx(0.3)
+    assert s.flags == ["past-limits"]
+    assert s.warnings == ["went past a joint limit, most at t = 0.50 s: j2 at 0.800 m, 0.300 m "
+                          "above its upper limit 0.500 m"]
+
+
+@pytest.mark.parametrize(("q_last", "saturated", "flags"), [
+    (-0.5009, 0, []),                    # within the 1e-3 tolerance
+    (-0.5011, 0, ["past-limits", "ended-past-limits"]),
+    (0.0, 2, []),                        # 2 of 11 samples: 18 %
+    (0.0, 3, ["saturated"]),             # 3 of 11: 27 %, from 20 %
+])
+def test_the_thresholds_are_the_stated_ones(q_last, saturated, flags):
+    from ocr.experiments.flags import LIMIT_TOLERANCE, SATURATION_WARNING
+    from ocr.experiments.summary import summarize
+
+    assert (LIMIT_TOLERANCE, SATURATION_WARNING) == (1e-3, 0.2)
+    s = summarize(_run(q_last=q_last, saturated=saturated), "xz", _joints())
+    assert s.flags == flags and len(s.warnings) == len([f for f in flags if f != "past-limits"])
+
+
+def test_without_the_joints_limits_are_not_checked_and_saturation_still_is():
+    from ocr.experiments.summary import summarize
+
+    s = summarize(_run(q_last=-3.0, saturated=11), "xz")
+    assert s.ended_past_limits is None and s.max_limit_excess is None
+    assert s.flags == ["saturated"]
+    assert s.warnings == ["saturated 100.0 % of the time (some joint at its torque bound; "
+                          "reported from 20 %)"]
+
+
+def test_summary_json_records_the_warnings_and_the_thresholds(tmp_path):
+    from ocr.experiments.results import read_summary, write_results
+
+    out = write_results(tmp_path / "r", {"pid": _run(q_last=-0.62, saturated=5)}, axes="xz",
+                        joint_names=["j1", "j2"], joint_info=_joints())
+    summary = read_summary(out)
+    entry = summary["controllers"]["pid"]
+    assert entry["ended_past_limits"] == [{"joint": "j2", "limit": "lower", "bound": -0.5,
+                                           "position": -0.62, "by": pytest.approx(0.12),
+                                           "unit": "m", "time": 1.0}]
+    assert entry["max_limit_excess"]["joint"] == "j2"
+    assert entry["saturation_any"] == pytest.approx(5 / 11)
+    assert entry["flags"] == ["past-limits", "ended-past-limits", "saturated"]
+    assert len(entry["warnings"]) == 2
+    assert summary["warnings"] == [f"pid: {w}" for w in entry["warnings"]]
+    assert summary["thresholds"] == {"limit_tolerance": 1e-3, "saturation_warning": 0.2}
+    assert summary["units"]["joints"]["j2"] == {"position": "m", "velocity": "m/s",
+                                                "torque": "N"}
+    assert summary["units"]["torque"] == "N m or N" and summary["units"]["limit"] == "rad or m"
+
+
+def test_ocr_run_reports_a_run_that_ended_past_a_limit_and_saturated(tmp_path, capsys):
+    """The paper arm started beyond joint2's upper limit (pi), held there with a weak motor."""
+    out = tmp_path / "r"
+    assert main(["run", "paper-arm", "--controller", "pid", "--trajectory", "hold", "--q0",
+                 "-0.5,3.2", "--torque-limit", "0.5", "--duration", "0.2", "--out", str(out),
+                 "--quiet", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    row = next(line for line in text.splitlines() if line.startswith("pid "))
+    assert "completed, past limits, saturated" in row
+    assert "warning: pid: ended past a joint limit: joint2 at" in text
+    assert "warning: pid: saturated" in text
+    entry = json.loads((out / "summary.json").read_text())["controllers"]["pid"]
+    assert entry["ended_past_limits"][0]["joint"] == "joint2"
+    assert entry["flags"] == ["past-limits", "ended-past-limits", "saturated"]
+
+
+# --------------------------------------------------------------------------- units by joint type
+
+
+def test_inspect_shows_prismatic_joints_in_m_n_and_m_per_s(capsys):
+    assert main(["inspect", str(DATA / "mixed_joints.urdf")]) == 0
+    rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines()
+            if line.startswith("j")}
+    assert rows["j3"][1:] == ["PX", "-0.050", "0.100", "m", "50", "N", "1", "m/s", "0.5"]
+    assert rows["j2"][4:9] == ["rad", "20", "N", "m", "3"] and rows["j2"][9] == "rad/s"
+
+
+def test_run_tables_label_each_joint_in_its_unit(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert main(["run", str(DATA / "mixed_joints.urdf"), "--controller", "pid", "--duration",
+                 "0.05", "--detail", "--out", str(out), "--quiet", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert "tau_rms [N m or N]" in text and "limit margin [rad or m]" in text
+    assert "self-motion [rad or m]" in text and "tau_rms [N m]" not in text
+    units = {line.split()[1]: line.split()[4:-1] for line in text.splitlines()
+             if line.startswith("pid ") and line.split()[1].startswith("j")}
+    assert units["j3"] == ["N"] and units["j2"] == ["N", "m"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["units"]["joints"]["j3"] == {"position": "m", "velocity": "m/s",
+                                                "torque": "N"}
+    assert summary["units"]["joints"]["j1"]["torque"] == "N m"
+
+
+def test_an_arm_of_revolute_joints_keeps_its_plain_labels(tmp_path, capsys):
+    assert main(["run", "paper-arm", "--controller", "pid", "--duration", "0.02", "--detail",
+                 "--out", str(tmp_path / "r"), "--quiet", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert "tau_rms [N m]" in text and "tau_peak [N m]" in text and "limit margin [rad]" in text
+    assert "unit" not in text.split()
+
+
+def test_torque_figures_label_prismatic_joints_in_newtons(monkeypatch, tmp_path):
+    from ocr.experiments import plots
+
+    labels: list[str] = []
+
+    def keep(fig, path):
+        labels.extend(ax.get_ylabel() for ax in fig.axes)
+        labels.extend(t.get_text() for ax in fig.axes if ax.get_legend()
+                      for t in ax.get_legend().get_texts())
+        return path
+
+    monkeypatch.setattr(plots, "_save", keep)
+    run = _run()
+    run.tau_o = run.tau + 1.0
+    plots.plot_torques({"pid": run}, ["j1", "j2"], tmp_path / "t.png", bound=[2.0, 50.0],
+                       torque_units=["N m", "N"])
+    plots.plot_torque_composition(run, ["j1", "j2"], tmp_path / "c.png", ["N m", "N"])
+    assert labels.count("τ j1 [N m]") == 3 and labels.count("τ j2 [N]") == 3
+    assert "bound ±50 N" in labels and "bound ±2 N m" in labels
+
+
+def test_the_study_table_says_which_runs_were_past_limits_or_saturated():
+    from types import SimpleNamespace
+
+    from ocr.cli.study_commands import summary_table
+
+    def row(controller, sample, margin, sat):
+        return {"arm": "planar-3dof", "controller": controller, "sample": str(sample),
+                "status": "completed", "rms_error": "0.01", "rms_error_2nd_half": "0.02",
+                "tau_rms_max": "1.0", "saturation_fraction": sat, "limit_margin": margin}
+
+    rows = [row("pid", 0, "0.3", "0.01"), row("pid+oc", 0, "-0.2", "0.76"),
+            row("osc", 0, "-0.0005", "0.1"), row("osc", 1, "-0.01", "0.25")]
+    study = SimpleNamespace(monte_carlo=SimpleNamespace(distributions=[]),
+                            param_columns=["arm", "sample"])
+    lines = summary_table(SimpleNamespace(study=study, rows=rows)).splitlines()
+    by = {(line.split()[0], line.split()[1]): line for line in lines[2:]}
+    assert "1 completed  " in by[("planar-3dof", "pid")]
+    assert "1 completed, past limits, saturated  " in by[("planar-3dof", "pid+oc")]
+    # Monte Carlo samples pooled: one within the 1e-3 tolerance and below 20 %, one not
+    assert "2 completed, 1 past limits, 1 saturated  " in by[("planar-3dof", "osc")]

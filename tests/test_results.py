@@ -13,14 +13,9 @@ from conftest import robot
 from ocr.control import CartesianPID, PIDGains, Target
 from ocr.exceptions import ResultsError
 from ocr.experiments import results as results_mod
+from ocr.experiments.report import comparison_table, detail_table, format_ratio
 from ocr.experiments.results import read_results, read_summary, safe_names, write_results
-from ocr.experiments.summary import (
-    comparison_table,
-    detail_table,
-    format_ratio,
-    second_half,
-    summarize,
-)
+from ocr.experiments.summary import second_half, summarize
 from ocr.kinematics import TaskKinematics
 from ocr.sim import Plant, SimResult, simulate
 

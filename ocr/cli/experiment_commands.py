@@ -149,9 +149,10 @@ def _fmt(value: float | None, spec: str) -> str:
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
     from ocr.experiments.factory import describe_plant
     from ocr.experiments.outputs import check_output_file
+    from ocr.experiments.report import comparison_table, detail_table
     from ocr.experiments.results import check_writable
     from ocr.experiments.runner import run_experiment, save_experiment
-    from ocr.experiments.summary import comparison_table, detail_table
+    from ocr.robots.joints import JointInfo
     from ocr.studies.metrics import joint_limit_margin
 
     check_writable(out, overwrite=args.overwrite)  # fail before a long run, not after
@@ -166,12 +167,13 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
         print(f"path: {config.experiment['description']}")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
                if len(res.t)}
-    print(comparison_table(run.summaries, run.robot.axes, margins))
+    joints = JointInfo.of(run.robot)
+    print(comparison_table(run.summaries, run.robot.axes, margins, joints))
     if args.detail:
         from ocr.studies.metrics import redundancy_metrics
 
         print()
-        print(detail_table(run.summaries, run.robot.axes))
+        print(detail_table(run.summaries, run.robot.axes, joints))
         rows = []
         for name, res in run.results.items():
             if len(res.t):
@@ -180,7 +182,8 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
                              _fmt(m["limit_margin"], "+.3f"), m["limit_joint"] or "-",
                              _fmt(m["manipulability_min"], ".4f")])
         print()
-        print(format_table(["controller", "self-motion [rad]", "limit margin [rad]",
+        unit = joints.unit("position")
+        print(format_table(["controller", f"self-motion [{unit}]", f"limit margin [{unit}]",
                             "closest joint", "min manipulability"], rows))
     path = save_experiment(run, out, overwrite=args.overwrite,
                            plots=not args.no_plots and config.output.get("plots", True))

@@ -7,6 +7,7 @@ import argparse
 
 from ocr.cli.common import add_robot_arguments, parse_floats, positive_int, robot_from_args
 from ocr.robots import ROBOTS
+from ocr.robots.joints import JOINT_UNITS, joint_kinds
 from ocr.tables import format_table
 
 __all__ = ["register"]
@@ -58,14 +59,16 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         iq, iv = model.idx_qs[j], model.idx_vs[j]
         joint = model.joints[j]
         bounded = joint.nq == joint.nv
+        units = JOINT_UNITS[joint_kinds(model)[iv]]
         rows.append((
             model.names[j], joint.shortname().replace("JointModel", ""),
             f"{model.lowerPositionLimit[iq]:.3f}" if bounded else "-",
-            f"{model.upperPositionLimit[iq]:.3f}" if bounded else "-",
-            f"{robot.effort_limit[iv]:g}", f"{model.velocityLimit[iv]:g}",
+            f"{model.upperPositionLimit[iq]:.3f}" if bounded else "-", units["position"],
+            f"{robot.effort_limit[iv]:g} {units['torque']}",
+            f"{model.velocityLimit[iv]:g} {units['velocity']}",
             f"{model.inertias[j].mass:.4g}",
         ))
-    print(format_table(("joint", "type", "lower", "upper", "effort [N m]", "vel [rad/s]",
+    print(format_table(("joint", "type", "lower", "upper", "unit", "effort", "velocity",
                         "body mass [kg]"), rows))
     frames = [f.name for f in model.frames if f.name != "universe"]
     print(f"frames ({len(frames)}): {', '.join(frames)}")

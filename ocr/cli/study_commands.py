@@ -44,11 +44,28 @@ def _floats(rows: list[dict[str, str]], column: str) -> list[float]:
     return [float(r[column]) for r in rows if r.get(column)]
 
 
+def _flags(rows: list[dict[str, str]]) -> list[str]:
+    """``"saturated"`` and ``"past limits"`` (anywhere in the run) of the runs that were, with
+    their count when some of the pooled runs were not (thresholds of
+    :mod:`ocr.experiments.flags`)."""
+    from ocr.experiments.flags import LIMIT_TOLERANCE, SATURATION_WARNING
+
+    counts = {
+        "past limits": sum(1 for r in rows if r.get("limit_margin")
+                           and float(r["limit_margin"]) < -LIMIT_TOLERANCE),
+        "saturated": sum(1 for r in rows if r.get("saturation_fraction")
+                         and float(r["saturation_fraction"]) >= SATURATION_WARNING),
+    }
+    return [word if n == len(rows) else f"{n} {word}" for word, n in counts.items() if n]
+
+
 def summary_table(result: StudyResult) -> str:
-    """One line per grid point (Monte Carlo samples pooled): status counts, then over the
-    completed runs the mean RMS of the true error |x_d - x| over the run and its second half
-    [mm] (and the worst run's), the mean of the largest joint RMS torque [N m] and the mean
-    time in saturation [%].
+    """One line per grid point (Monte Carlo samples pooled): status counts, with ``past
+    limits`` and ``saturated`` when runs were (:mod:`ocr.experiments.flags`: beyond a position
+    limit by more than 1e-3 rad or m somewhere in the run; some joint at its torque bound in at
+    least 20 % of the samples), then over the completed runs the mean RMS of the true error
+    |x_d - x| over the run and its second half [mm] (and the worst run's), the mean of the
+    largest joint RMS torque [N m] and the mean time in saturation [%].
 
     Args:
         result: A :class:`~ocr.studies.runner.StudyResult`.
@@ -64,7 +81,8 @@ def summary_table(result: StudyResult) -> str:
               "tau_rms max [N m]", "saturated [%]"]
     lines = []
     for key, rows in groups.items():
-        status = ", ".join(f"{n} {s}" for s, n in Counter(r["status"] for r in rows).items())
+        status = ", ".join([*(f"{n} {s}" for s, n in Counter(r["status"] for r in rows).items()),
+                            *_flags(rows)])
         done = [r for r in rows if r["status"] == "completed"]
         half = _floats(done, "rms_error_2nd_half")
         tau, sat = _floats(done, "tau_rms_max"), _floats(done, "saturation_fraction")

@@ -197,14 +197,16 @@ def _bounds(bound: float | Sequence[float] | np.ndarray | None, n: int) -> np.nd
 
 def plot_torques(results: dict[str, SimResult], joint_names: Sequence[str],
                  path: str | os.PathLike,
-                 bound: float | Sequence[float] | np.ndarray | None = None) -> Path:
+                 bound: float | Sequence[float] | np.ndarray | None = None,
+                 torque_units: Sequence[str] | None = None) -> Path:
     """Applied joint torques against time, one panel per joint (Figs. 4, 7).
 
     Args:
         results: Controller name → run.
         joint_names: Names of the n joints.
         path: PNG file to write.
-        bound: Torque bound [N m] drawn as ±lines: one value or one per joint.
+        bound: Torque bound [N m, or N] drawn as ±lines: one value or one per joint.
+        torque_units: Unit per joint (``"N m"``, ``"N"`` for a prismatic joint; default N m).
 
     Returns:
         The written file.
@@ -225,8 +227,9 @@ def plot_torques(results: dict[str, SimResult], joint_names: Sequence[str],
         if b is not None:
             for sign in (1.0, -1.0):
                 ax.axhline(sign * b[i], color="red", linestyle=":", linewidth=1.2,
-                           label=f"bound ±{b[i]:g} N m" if sign > 0 else None)
-        ax.set_ylabel(f"τ {joint} [N m]")
+                           label=f"bound ±{b[i]:g} {_unit(torque_units, i)}" if sign > 0
+                           else None)
+        ax.set_ylabel(f"τ {joint} [{_unit(torque_units, i)}]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axs[-1, 0].set_xlabel("time [s]")
@@ -234,14 +237,20 @@ def plot_torques(results: dict[str, SimResult], joint_names: Sequence[str],
     return _save(fig, path)
 
 
+def _unit(units: Sequence[str] | None, i: int) -> str:
+    return "N m" if units is None else units[i]
+
+
 def plot_torque_composition(result: SimResult, joint_names: Sequence[str],
-                            path: str | os.PathLike) -> Path:
+                            path: str | os.PathLike,
+                            torque_units: Sequence[str] | None = None) -> Path:
     """Per joint, the feedback ``J^T F_PID``, the optimal part τ_o and the applied τ (Figs. 8, 9).
 
     Args:
         result: One run (typically PID + on-line optimal control).
         joint_names: Names of the n joints.
         path: PNG file to write.
+        torque_units: Unit per joint (``"N m"``, ``"N"`` for a prismatic joint; default N m).
 
     Returns:
         The written file.
@@ -263,7 +272,7 @@ def plot_torque_composition(result: SimResult, joint_names: Sequence[str],
             ax.plot(t[m], result.tau[m, i], color="black", linewidth=0.9, linestyle="--",
                     label="applied τ")
             ax.axhline(0.0, color="grey", linewidth=0.5)
-            ax.set_ylabel(f"τ {joint} [N m]")
+            ax.set_ylabel(f"τ {joint} [{_unit(torque_units, i)}]")
             ax.grid(True, alpha=0.3)
             if i == 0:
                 ax.set_title("whole run" if j == 0 else "zoom: second half (steady state)")
@@ -277,9 +286,11 @@ def plot_torque_composition(result: SimResult, joint_names: Sequence[str],
 
 def plot_all(results: dict[str, SimResult], axes: str, joint_names: Sequence[str],
              out_dir: str | os.PathLike,
-             bound: float | Sequence[float] | np.ndarray | None = None) -> list[Path]:
+             bound: float | Sequence[float] | np.ndarray | None = None,
+             torque_units: Sequence[str] | None = None) -> list[Path]:
     """Every figure into ``out_dir``: ``path.png``, ``errors.png``, ``torques.png`` and
-    ``composition_<controller>.png`` for each run whose τ_o is not identically zero.
+    ``composition_<controller>.png`` for each run whose τ_o is not identically zero; torques in
+    ``torque_units`` per joint (default N m).
 
     ``<controller>`` is the safe file stem of :func:`ocr.experiments.results.safe_names`
     (``pid+oc`` → ``pid_oc``).
@@ -290,10 +301,12 @@ def plot_all(results: dict[str, SimResult], axes: str, joint_names: Sequence[str
     out = Path(out_dir)
     written = [plot_path(results, axes, out / "path.png"),
                plot_errors(results, axes, out / "errors.png"),
-               plot_torques(results, joint_names, out / "torques.png", bound=bound)]
+               plot_torques(results, joint_names, out / "torques.png", bound=bound,
+                            torque_units=torque_units)]
     stems = safe_names(list(results))
     for name, res in results.items():
         if len(res.t) and np.any(np.asarray(res.tau_o) != 0):
             written.append(plot_torque_composition(res, joint_names,
-                                                   out / f"composition_{stems[name]}.png"))
+                                                   out / f"composition_{stems[name]}.png",
+                                                   torque_units))
     return written

@@ -3,8 +3,11 @@
 Layout of a results folder::
 
     summary.json     {"format", "axes", "joints", "files": {name: {"npz", "csv"}},
-                      "units": {...}, "controllers": {name: summarize(...).to_dict()},
-                      "partial": [names of runs that did not complete], "extra_files": [...]}
+                      "units": {..., "joints": {joint: {"position", "velocity", "torque"}}},
+                      "thresholds": {"limit_tolerance", "saturation_warning"},
+                      "controllers": {name: summarize(...).to_dict()},
+                      "partial": [names of runs that did not complete],
+                      "warnings": ["<name>: <warning>", ...], "extra_files": [...]}
     <file>.npz       every series of one run, plus controller, status, message, wall_time
                      and meta (a JSON string): the exact record, read back by read_results
     <file>.csv       t, q, v, x, x_d, e, tau, tau_task, tau_o, saturated, cost for other tools
@@ -33,10 +36,12 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from ocr.exceptions import ResultsError
+from ocr.experiments.flags import THRESHOLDS
 from ocr.experiments.outputs import probe_folder
-from ocr.experiments.summary import UNITS, summarize
+from ocr.experiments.summary import summarize, units_of
 from ocr.lifecycle import clean_stale_scratch, saving, scratch_prefix
 from ocr.robots import RobotRef, is_urdf_path
+from ocr.robots.joints import JointInfo
 from ocr.sim.simulate import SimResult
 
 __all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "robot_ref_of",
@@ -148,7 +153,8 @@ def _extra_path(stage: Path, rel: str, taken: set[str]) -> Path:
 
 
 def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[str],
-          config_text: str | None, extra_files: dict[str, bytes]) -> None:
+          config_text: str | None, extra_files: dict[str, bytes],
+          joint_info: JointInfo | None) -> None:
     stems = safe_names(list(results))
     files = {name: {"npz": f"{stem}.npz", "csv": f"{stem}.csv"} for name, stem in stems.items()}
     for name, res in results.items():
@@ -163,11 +169,12 @@ def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[st
         target.write_bytes(bytes(payload))
     if config_text is not None:
         (stage / "config.toml").write_text(config_text, encoding="utf-8")
-    summaries = {name: summarize(res, axes) for name, res in results.items()}
+    summaries = {name: summarize(res, axes, joint_info) for name, res in results.items()}
     summary = {"format": FORMAT, "axes": axes, "joints": list(joints), "files": files,
-               "units": UNITS,
+               "units": units_of(joint_info), "thresholds": THRESHOLDS,
                "controllers": {name: s.to_dict() for name, s in summaries.items()},
                "partial": [name for name, s in summaries.items() if not s.completed],
+               "warnings": [f"{name}: {w}" for name, s in summaries.items() for w in s.warnings],
                "extra_files": sorted(extra_files)}
     (stage / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n",
                                         encoding="utf-8")
@@ -204,7 +211,8 @@ def check_writable(out_dir: str | os.PathLike, *, overwrite: bool = False) -> Pa
 
 def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, axes: str,
                   joint_names: list[str], config_text: str | None = None,
-                  extra_files: dict[str, bytes] | None = None, overwrite: bool = False) -> Path:
+                  extra_files: dict[str, bytes] | None = None, overwrite: bool = False,
+                  joint_info: JointInfo | None = None) -> Path:
     """Write a results folder atomically (see the module docstring for the layout).
 
     Args:
@@ -217,6 +225,9 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
         overwrite: Replace an existing non-empty results folder (one with a valid
             ``summary.json``; any other folder is refused); the old one is deleted only once the
             new one is in place.
+        joint_info: The arm's joints (:meth:`~ocr.robots.joints.JointInfo.of`): the units of
+            each joint and the joint-limit figures and warnings of the summary (without it,
+            revolute units and no limit check).
 
     Returns:
         The results folder.
@@ -227,13 +238,17 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
     """
     joints = [str(j) for j in joint_names]
     _check(results, axes, joints)
+    if joint_info is not None and list(joint_info.names) != joints:
+        raise ResultsError(f"joint_info names {list(joint_info.names)} but joint_names are "
+                           f"{joints}; pass the same robot's")
     out = check_writable(out_dir, overwrite=overwrite)
     with saving(f"the results to {out}"):  # a Ctrl-C now waits for the save (one line says so)
-        return _write(out, results, axes, joints, config_text, extra_files)
+        return _write(out, results, axes, joints, config_text, extra_files, joint_info)
 
 
 def _write(out: Path, results: dict[str, SimResult], axes: str, joints: list[str],
-           config_text: str | None, extra_files: dict[str, bytes] | None) -> Path:
+           config_text: str | None, extra_files: dict[str, bytes] | None,
+           joint_info: JointInfo | None = None) -> Path:
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         clean_stale_scratch(out.parent)  # what a process killed while saving left behind
@@ -246,7 +261,7 @@ def _write(out: Path, results: dict[str, SimResult], axes: str, joints: list[str
     try:
         stage = scratch / "new"
         stage.mkdir()  # made by mkdir, not mkdtemp: honours the umask like any other folder
-        _fill(stage, results, axes, joints, config_text, dict(extra_files or {}))
+        _fill(stage, results, axes, joints, config_text, dict(extra_files or {}), joint_info)
         if out.exists():
             os.replace(out, aside)
             moved_aside = True

@@ -24,6 +24,7 @@ from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, RobotRef
+from ocr.robots.joints import JointInfo
 from ocr.sim.budget import check_budget, check_duration
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
@@ -149,7 +150,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         results[ctrl.name] = res
         if res.status == "interrupted":
             break
-    summaries = {name: summarize(res, robot.axes) for name, res in results.items()}
+    joints = JointInfo.of(robot)
+    summaries = {name: summarize(res, robot.axes, joints) for name, res in results.items()}
     effective = effective_config(config, robot, controllers, duration)
     return ExperimentRun(config, robot, q0, results, summaries, effective)
 
@@ -249,7 +251,8 @@ def save_experiment(run: ExperimentRun, out_dir: str | Path, *, overwrite: bool 
         return write_results(out_dir, run.results, axes=run.robot.axes,
                              joint_names=run.robot.joint_names,
                              config_text=run.effective or run.config.text,
-                             extra_files=extra, overwrite=overwrite)
+                             extra_files=extra, overwrite=overwrite,
+                             joint_info=JointInfo.of(run.robot))
 
 
 def _figures(run: ExperimentRun) -> dict[str, bytes]:
@@ -260,5 +263,5 @@ def _figures(run: ExperimentRun) -> dict[str, bytes]:
     bound = run.config.control.get("torque_limit")
     with tempfile.TemporaryDirectory() as tmp:
         paths = plot_all(run.results, run.robot.axes, run.robot.joint_names, Path(tmp),
-                         bound=bound)
+                         bound=bound, torque_units=JointInfo.of(run.robot).units("torque"))
         return {f"figures/{p.name}": p.read_bytes() for p in paths}

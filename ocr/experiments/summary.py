@@ -1,4 +1,4 @@
-"""Figures of merit of closed-loop runs, and a plain-text table comparing controllers.
+"""Figures of merit of closed-loop runs (the tables that show them: :mod:`ocr.experiments.report`).
 
 The numbers come from the TRUE Cartesian error ``x_d - x`` (what the arm really did), not from
 the error the controller saw through its encoders. "Second half" means the samples with
@@ -8,20 +8,31 @@ the error the controller saw through its encoders. "Second half" means the sampl
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ocr.exceptions import ResultsError
+from ocr.experiments.flags import LimitExcess, limit_excess, run_flags, run_warnings
+from ocr.robots.joints import JointInfo
 from ocr.sim.simulate import SimResult
-from ocr.tables import format_table
 
-__all__ = ["UNITS", "AxisError", "RunSummary", "comparison_table", "detail_table", "format_ratio",
-           "second_half", "summarize"]
+__all__ = ["UNITS", "AxisError", "RunSummary", "second_half", "summarize", "units_of"]
 
 UNITS = {"error": "m", "torque": "N m", "time": "s", "saturation": "fraction of samples"}
-"""Units of the summary's values (the terminal tables show errors in mm)."""
+"""Units of the summary's values on an arm of revolute joints (the terminal tables show errors
+in mm); :func:`units_of` gives those of a given arm."""
+
+
+def units_of(joints: JointInfo | None) -> dict[str, Any]:
+    """The ``units`` of ``summary.json``: :data:`UNITS` with ``torque`` [N m, or N for a
+    prismatic joint] and ``limit`` [rad or m] labelled for the arm's joints, and ``joints``,
+    the position, velocity and torque units of each joint by name."""
+    if joints is None:
+        return dict(UNITS)
+    return {**UNITS, "torque": joints.unit("torque"), "limit": joints.unit("position"),
+            "joints": joints.to_dict()}
 
 
 def second_half(t: np.ndarray) -> np.ndarray:
@@ -97,19 +108,31 @@ class RunSummary:
     error: dict[str, AxisError]
     """Per task-axis letter, statistics of the true error [m]."""
     torque_rms: list[float | None]
-    """RMS torque per joint [N m], of length n."""
+    """RMS torque per joint [N m, or N for a prismatic joint], of length n."""
     torque_peak: list[float | None]
-    """Peak |torque| per joint [N m], of length n."""
+    """Peak |torque| per joint [N m or N], of length n."""
     saturation_fraction: list[float | None]
     """Fraction of samples in saturation, per joint."""
     saturation_any: float | None
     """Fraction of samples with any joint saturated."""
     tau_o_final: list[float | None]
-    """Final optimal torque τ_o [N m], of length n."""
+    """Final optimal torque τ_o [N m or N], of length n."""
     wall_time: float
     """Wall-clock duration [s]."""
     real_time_factor: float | None
     """Simulated time / wall time (above 1 is faster than real time)."""
+    ended_past_limits: list[LimitExcess] | None = None
+    """The joints beyond a position limit at the last sample by more than
+    :data:`~ocr.experiments.flags.LIMIT_TOLERANCE`, largest first; None: not checked (the
+    summary was made without the arm's joints)."""
+    max_limit_excess: LimitExcess | None = None
+    """The largest excursion beyond a position limit over the run (by more than the tolerance),
+    with its time; None if there was none (or it was not checked)."""
+    flags: list[str] = field(default_factory=list)
+    """``"past-limits"``, ``"ended-past-limits"``, ``"saturated"``
+    (:func:`~ocr.experiments.flags.run_flags`)."""
+    warnings: list[str] = field(default_factory=list)
+    """One sentence per flag, as the terminal report prints them."""
 
     @property
     def completed(self) -> bool:
@@ -139,12 +162,14 @@ class RunSummary:
         return asdict(self)
 
 
-def summarize(result: SimResult, axes: str) -> RunSummary:
+def summarize(result: SimResult, axes: str, joints: JointInfo | None = None) -> RunSummary:
     """Figures of merit of one run.
 
     Args:
         result: The run.
         axes: Its task axes, one letter per column of ``result.x`` (e.g. ``"xz"``).
+        joints: The arm's joints (:meth:`JointInfo.of`), for the joint-limit figures; without
+            them, those are not checked (``ended_past_limits`` is None).
 
     Raises:
         ResultsError: ``axes`` does not match the number of task columns.
@@ -167,112 +192,19 @@ def summarize(result: SimResult, axes: str) -> RunSummary:
     tau_o_final = (np.asarray(result.tau_o, dtype=float)[-1] if len(result.tau_o)
                    else np.full(tau.shape[1], np.nan))
     wall = float(result.wall_time)
+    saturation_any = (_num(_mean(np.any(sat, axis=1).astype(float))) if sat.ndim == 2
+                      else None)
+    ended, worst = (None, None) if joints is None else limit_excess(t, result.q, joints)
     return RunSummary(
         controller=str(result.controller), status=str(result.status),
         message=str(result.message), samples=int(t.size), duration=duration, error=error,
         torque_rms=[_num(v) for v in _rms(tau)],
         torque_peak=[_num(v) for v in _max_abs(tau)],
         saturation_fraction=[_num(v) for v in _mean(sat.astype(float))],
-        saturation_any=_num(_mean(np.any(sat, axis=1).astype(float))) if sat.ndim == 2
-        else None,
+        saturation_any=saturation_any,
         tau_o_final=[_num(v) for v in tau_o_final], wall_time=wall,
         real_time_factor=_num(duration / wall) if wall > 0 else None,
+        ended_past_limits=ended, max_limit_excess=worst,
+        flags=run_flags(ended, worst, saturation_any),
+        warnings=run_warnings(ended, worst, saturation_any),
     )
-
-
-def _mm(value: float | None) -> str:
-    return "-" if value is None else f"{1e3 * value:.3f}"
-
-
-def format_ratio(reference: RunSummary, run: RunSummary, value: str) -> str:
-    """``reference / run`` of a figure (a :class:`RunSummary` attribute, e.g.
-    ``"worst_rms_second_half"``), as ``"12.3x"``: only where both runs completed (a diverged
-    run's early samples are no score), ``"-"`` otherwise; large ratios in powers of ten."""
-    a, b = getattr(reference, value), getattr(run, value)
-    if not (reference.completed and run.completed) or a is None or b is None or b == 0:
-        return "-"
-    ratio = a / b
-    return f"{ratio:.2f}x" if ratio < 100 else (f"{ratio:.0f}x" if ratio < 1e4
-                                                 else f"{ratio:.1e}x")
-
-
-def _check(summaries: dict[str, RunSummary], axes: str) -> None:
-    if not summaries:
-        raise ResultsError("no results to compare; run at least one controller")
-    for name, summary in summaries.items():
-        missing = [a for a in axes if a not in summary.error]
-        if missing:
-            raise ResultsError(f"summary of {name!r} has no axis {missing[0]!r}; "
-                               f"pass the axes of the run (it has {''.join(summary.error)!r})")
-
-
-def comparison_table(summaries: dict[str, RunSummary], axes: str,
-                     margins: dict[str, float | None] | None = None) -> str:
-    """A table comparing controllers, one row each, for a 100-column terminal.
-
-    Columns: status; over the second half (the steady state) the worst-axis RMS and max of the
-    true error [mm]; the largest joint RMS torque [N m]; the time with any joint saturated
-    [%]; optionally the smallest joint-limit margin [rad] (``margins``, by name); and the
-    improvement of this controller over the first (the first's worst-axis second-half RMS over
-    this one's: above 1 is better), only where both runs completed.
-
-    Args:
-        summaries: Controller name → :func:`summarize`; the first is the reference.
-        axes: Task axes, e.g. ``"xz"``.
-        margins: Smallest joint-limit margin per controller [rad] (negative: past a limit).
-
-    Raises:
-        ResultsError: no summaries, or a summary lacks one of the axes.
-    """
-    _check(summaries, axes)
-    names = list(summaries)
-    ref_name, ref = names[0], summaries[names[0]]
-    header = ["controller", "status", "rms [mm]", "max [mm]", "tau_rms [N m]", "sat [%]"]
-    if margins is not None:
-        header.append("limit margin [rad]")
-    header.append(f"vs {ref_name}")
-    rows = []
-    for name in names:
-        s = summaries[name]
-        sat = s.saturation_any
-        tau = s.torque_rms_max
-        row: list[object] = [name, s.status, _mm(s.worst_rms_second_half),
-                             _mm(s.worst_max_second_half), "-" if tau is None else f"{tau:.3f}",
-                             "-" if sat is None else f"{100 * sat:.1f}"]
-        if margins is not None:
-            margin = margins.get(name)
-            row.append("-" if margin is None else f"{margin:+.3f}")
-        row.append(format_ratio(ref, s, "worst_rms_second_half"))
-        rows.append(row)
-    note = (f"errors: second half of the run, worst task axis ({axes}); vs {ref_name}: its RMS\n"
-            "over this one's (above 1 is better; only between completed runs)")
-    return f"{format_table(header, rows)}\n{note}"
-
-
-def detail_table(summaries: dict[str, RunSummary], axes: str) -> str:
-    """Per-axis and per-joint detail: RMS over the run and its second half, and the max over the
-    second half of the true error on each axis [mm], one row per controller and axis; then the
-    RMS and peak torque [N m] and time in saturation of each joint.
-
-    Raises:
-        ResultsError: no summaries, or a summary lacks one of the axes.
-    """
-    _check(summaries, axes)
-    rows = []
-    for name, s in summaries.items():
-        for a in axes:
-            e = s.error[a]
-            rows.append([name, a, _mm(e.rms), _mm(e.rms_second_half), _mm(e.max_second_half),
-                         _mm(e.max)])
-    axes_table = format_table(["controller", "axis", "rms [mm]", "rms 2nd half [mm]",
-                               "max 2nd half [mm]", "max [mm]"], rows)
-    joints = []
-    for name, s in summaries.items():
-        for j, (rms, peak, sat) in enumerate(zip(s.torque_rms, s.torque_peak,
-                                                 s.saturation_fraction, strict=True)):
-            joints.append([name, j + 1, "-" if rms is None else f"{rms:.3f}",
-                           "-" if peak is None else f"{peak:.3f}",
-                           "-" if sat is None else f"{100 * sat:.1f}"])
-    joints_table = format_table(["controller", "joint", "tau_rms [N m]", "tau_peak [N m]",
-                                 "saturated [%]"], joints)
-    return f"{axes_table}\n\n{joints_table}"

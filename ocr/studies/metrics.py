@@ -18,6 +18,7 @@ import pinocchio as pin
 
 from ocr.exceptions import ResultsError, RobotError
 from ocr.kinematics import TaskKinematics
+from ocr.robots.joints import JointInfo
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
 
@@ -130,34 +131,18 @@ def null_space_drift(result: SimResult, robot: RobotModel) -> NullSpaceDrift:
     return NullSpaceDrift(self_motion, net, path, self_motion / path if path > 0 else None)
 
 
-def _limited_joints(robot: RobotModel) -> list[tuple[str, int, float, float]]:
-    """(name, q index, lower, upper) of every 1-coordinate joint with a finite, positive range."""
-    model, out = robot.model, []
-    for i in range(1, model.njoints):
-        joint = model.joints[i]
-        if joint.nq != 1:  # continuous joints (cos, sin) have no position limit
-            continue
-        lo = float(model.lowerPositionLimit[joint.idx_q])
-        hi = float(model.upperPositionLimit[joint.idx_q])
-        with np.errstate(over="ignore"):
-            span = hi - lo
-        if np.isfinite(span) and span > 0:
-            out.append((model.names[i], joint.idx_q, lo, hi))
-    return out
-
-
 def joint_limit_margin(result: SimResult, robot: RobotModel) -> JointLimitMargin:
     """Closest approach of the run to a position limit, in rad (m) and as a fraction of range."""
     _check(result, robot)
-    joints = _limited_joints(robot)
+    joints = JointInfo.of(robot).limits
     if not joints:
         return JointLimitMargin(None, None, None, None, 0)
-    idx = np.array([j[1] for j in joints])
-    lo, hi = np.array([j[2] for j in joints]), np.array([j[3] for j in joints])
+    idx = np.array([j.index for j in joints])
+    lo, hi = np.array([j.lower for j in joints]), np.array([j.upper for j in joints])
     q = result.q[:, idx]
     dist = np.minimum(q - lo, hi - q)  # (K, joints)
     k, j = np.unravel_index(np.argmin(dist), dist.shape)
-    return JointLimitMargin(float(dist[k, j]), float(np.min(dist / (hi - lo))), joints[j][0],
+    return JointLimitMargin(float(dist[k, j]), float(np.min(dist / (hi - lo))), joints[j].name,
                             float(result.t[k]), len(joints))
 
 
