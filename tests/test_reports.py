@@ -379,3 +379,12 @@ def test_the_study_table_says_which_runs_were_past_limits_or_saturated():
     assert "1 completed, past limits, saturated  " in by[("planar-3dof", "pid+oc")]
     # Monte Carlo samples pooled: one within the 1e-3 tolerance and below 20 %, one not
     assert "2 completed, 1 past limits, 1 saturated  " in by[("planar-3dof", "osc")]
+
+
+def test_controllers_on_an_arm_with_a_prismatic_joint_say_how_to_read_the_units(capsys):
+    assert main(["controllers", "pid+g", "--robot", str(DATA / "mixed_joints.urdf")]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == (
+        "prismatic joints (j3): read m for rad and N for N m in the units of their per-joint "
+        "values")
+    assert main(["controllers", "pid+g", "--robot", "paper-arm"]) == 0
+    assert "prismatic" not in capsys.readouterr().out

@@ -42,10 +42,16 @@ def cmd_controllers(args: argparse.Namespace) -> int:
         return 0
     ctype = controller_type(args.type)
     on_arm: dict = {}
+    prismatic: list[str] = []
     if args.robot:
         from ocr.robots import RobotRef
+        from ocr.robots.joints import JointInfo
 
-        on_arm = ctype.effective(RobotRef.create(args.robot).load(), {})
+        arm = RobotRef.create(args.robot).load()
+        on_arm = ctype.effective(arm, {})
+        joints = JointInfo.of(arm)
+        prismatic = [n for n, k in zip(joints.names, joints.kinds, strict=True)
+                     if k == "prismatic"]
     rows = []
     for key in ctype.keys:
         row = [key.name, key.unit or "-", key.describe_default(), key.doc]
@@ -58,4 +64,7 @@ def cmd_controllers(args: argparse.Namespace) -> int:
     if ctype.shared_tables:
         print(f"shares the experiment tables {', '.join(f'[{t}]' for t in ctype.shared_tables)}")
     print(format_table(header, rows))
+    if prismatic:
+        print(f"prismatic joints ({', '.join(prismatic)}): read m for rad and N for N m in the "
+              "units of their per-joint values")
     return 0

@@ -42,8 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"{default('experiment.duration'):g}, or the configuration's)")
     p.add_argument("--sample-time", type=float, default=None, help="control period [s] "
                    f"(default {default('control.sample_time'):g})")
-    p.add_argument("--torque-limit", type=float, default=None, help="torque bound [N m] "
-                   "(default the URDF's effort limits)")
+    p.add_argument("--torque-limit", type=float, default=None, help="torque bound [N m, "
+                   "or N for a prismatic joint] (default the URDF's effort limits)")
     _add_plant_argument(p)
     _add_output_arguments(p)
     p.set_defaults(func=cmd_run)

@@ -203,8 +203,8 @@ def simulate(
                 q, v = plant_step(q, v, tau, dt)
                 if not _state_ok(q, v, max_velocity):
                     raise DivergenceError(
-                        f"joint velocity ran away (|v| > {max_velocity:g} rad/s or non-finite) "
-                        f"at t = {t + dt:.4f} s; lower the gains or the sample time"
+                        f"joint velocity ran away (|v| > {max_velocity:g} rad/s or m/s, or "
+                        f"non-finite) at t = {t + dt:.4f} s; lower the gains or the sample time"
                     )
             if progress is not None and (k % 500 == 0 or done == steps):
                 progress(done, steps)
