@@ -6,15 +6,26 @@ from __future__ import annotations
 
 import json
 import re
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from conftest import DATA, REPO
 
 from ocr.cli import main
+from ocr.cli.study_commands import summary_table
 from ocr.exceptions import UnknownRobotError
+from ocr.experiments import plots
 from ocr.experiments.config import tomllib
+from ocr.experiments.factory import describe_plant
+from ocr.experiments.flags import LIMIT_TOLERANCE, SATURATION_WARNING
+from ocr.experiments.report import comparison_table
+from ocr.experiments.results import read_summary, write_results
+from ocr.experiments.summary import summarize
 from ocr.keys import suggest
+from ocr.robots.joints import JointInfo, JointLimit
 from ocr.robots.registry import get_spec
+from ocr.sim import SimResult
 
 
 def _error(capsys) -> str:
@@ -173,8 +184,6 @@ def test_the_run_header_names_the_plant(engine, plant, tmp_path, capsys):
 
 
 def test_the_run_header_names_the_plant_options():
-    from ocr.experiments.factory import describe_plant
-
     text = describe_plant({"substeps": 1, "friction": {"viscous": 0.1}, "urdf_damping": True,
                            "mismatch": {"mass": 0.1}, "joint_limits": {"stiffness": 1e3}})
     assert text == "pinocchio (ocr's ABA, RK4, 1 substep, end stops, mismatch, friction, URDF " \
@@ -187,9 +196,7 @@ def test_the_run_header_names_the_plant_options():
 def _run(k: int = 11, q_last: float = 0.0, q_peak: float = 0.0, saturated: int = 0):
     """A crafted 2-joint run: joint2 moves from 0 to ``q_last``, through ``q_peak`` at t = 0.5;
     ``saturated`` of its k samples have joint1 at its bound."""
-    import numpy as np
 
-    from ocr.sim import SimResult
 
     t = np.linspace(0.0, 1.0, k)
     q = np.zeros((k, 2))
@@ -203,17 +210,12 @@ def _run(k: int = 11, q_last: float = 0.0, q_peak: float = 0.0, saturated: int =
 
 
 def _joints():
-    from ocr.robots.joints import JointInfo, JointLimit
-
     return JointInfo(("j1", "j2"), ("revolute", "prismatic"),
                      (JointLimit("j1", 0, -1.0, 1.0, "revolute"),
                       JointLimit("j2", 1, -0.5, 0.5, "prismatic")))
 
 
 def test_a_run_past_a_limit_at_its_end_says_so():
-    from ocr.experiments.report import comparison_table
-    from ocr.experiments.summary import summarize
-
     s = summarize(_run(q_last=-0.62), "xz", _joints())
     assert [(e.joint, e.limit, e.bound, e.unit) for e in s.ended_past_limits] == \
         [("j2", "lower", -0.5, "m")]
@@ -229,8 +231,6 @@ def test_a_run_past_a_limit_at_its_end_says_so():
 
 
 def test_an_excursion_past_a_limit_is_reported_with_its_time():
-    from ocr.experiments.summary import summarize
-
     s = summarize(_run(q_last=0.2, q_peak=0.8), "xz", _joints())
     assert s.ended_past_limits == []
     worst = s.max_limit_excess
@@ -248,17 +248,12 @@ def test_an_excursion_past_a_limit_is_reported_with_its_time():
     (0.0, 3, ["saturated"]),             # 3 of 11: 27 %, from 20 %
 ])
 def test_the_thresholds_are_the_stated_ones(q_last, saturated, flags):
-    from ocr.experiments.flags import LIMIT_TOLERANCE, SATURATION_WARNING
-    from ocr.experiments.summary import summarize
-
     assert (LIMIT_TOLERANCE, SATURATION_WARNING) == (1e-3, 0.2)
     s = summarize(_run(q_last=q_last, saturated=saturated), "xz", _joints())
     assert s.flags == flags and len(s.warnings) == len([f for f in flags if f != "past-limits"])
 
 
 def test_without_the_joints_limits_are_not_checked_and_saturation_still_is():
-    from ocr.experiments.summary import summarize
-
     s = summarize(_run(q_last=-3.0, saturated=11), "xz")
     assert s.ended_past_limits is None and s.max_limit_excess is None
     assert s.flags == ["saturated"]
@@ -267,8 +262,6 @@ def test_without_the_joints_limits_are_not_checked_and_saturation_still_is():
 
 
 def test_summary_json_records_the_warnings_and_the_thresholds(tmp_path):
-    from ocr.experiments.results import read_summary, write_results
-
     out = write_results(tmp_path / "r", {"pid": _run(q_last=-0.62, saturated=5)}, axes="xz",
                         joint_names=["j1", "j2"], joint_info=_joints())
     summary = read_summary(out)
@@ -339,8 +332,6 @@ def test_an_arm_of_revolute_joints_keeps_its_plain_labels(tmp_path, capsys):
 
 
 def test_torque_figures_label_prismatic_joints_in_newtons(monkeypatch, tmp_path):
-    from ocr.experiments import plots
-
     labels: list[str] = []
 
     def keep(fig, path):
@@ -360,9 +351,6 @@ def test_torque_figures_label_prismatic_joints_in_newtons(monkeypatch, tmp_path)
 
 
 def test_the_study_table_says_which_runs_were_past_limits_or_saturated():
-    from types import SimpleNamespace
-
-    from ocr.cli.study_commands import summary_table
 
     def row(controller, sample, margin, sat):
         return {"arm": "planar-3dof", "controller": controller, "sample": str(sample),
