@@ -196,8 +196,6 @@ def test_the_run_header_names_the_plant_options():
 def _run(k: int = 11, q_last: float = 0.0, q_peak: float = 0.0, saturated: int = 0):
     """A crafted 2-joint run: joint2 moves from 0 to ``q_last``, through ``q_peak`` at t = 0.5;
     ``saturated`` of its k samples have joint1 at its bound."""
-
-
     t = np.linspace(0.0, 1.0, k)
     q = np.zeros((k, 2))
     q[:, 1] = np.linspace(0.0, q_last, k)
