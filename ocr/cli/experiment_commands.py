@@ -10,10 +10,11 @@ import sys
 from ocr.cli.common import add_robot_arguments, parse_floats, positive_int, robot_ref_from_args
 from ocr.cli.viz_args import add_viz_arguments
 from ocr.control.registry import CONTROLLERS
-from ocr.experiments.config import ExperimentConfig, load_config
+from ocr.exceptions import ConfigError
+from ocr.experiments.config import ExperimentConfig, load_config, select_controllers
 from ocr.experiments.presets import TRAJECTORIES, default_config, paper_config
 from ocr.experiments.schema import ENGINES, default
-from ocr.sim.budget import MAX_SAMPLES
+from ocr.sim.budget import MAX_SAMPLES, check_duration
 from ocr.tables import format_table
 
 __all__ = ["register"]
@@ -24,11 +25,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a tracking experiment from a TOML file, or on any arm "
                        "(built-in name or URDF) with working defaults")
     add_robot_arguments(p)
-    p.add_argument("--q0", metavar="Q1,Q2,...", help="initial joint values [rad] (default home)")
-    p.add_argument("--controller", default="pid,pid+oc",
+    p.add_argument("--q0", metavar="Q1,Q2,...", help="initial joint values [rad, or m for a "
+                   "prismatic joint], comma- or space-separated, e.g. --q0 -0.1,0.2 or --q0 "
+                   "-0.1 0.2 (default home)")
+    p.add_argument("--controller", metavar="NAME,...",
                    help=f"comma-separated controller types among {', '.join(CONTROLLERS)} "
-                   "(default pid,pid+oc; `ocr controllers` lists them with their gains)")
-    p.add_argument("--trajectory", choices=TRAJECTORIES, default="circle",
+                   "(default pid,pid+oc; `ocr controllers` lists them with their gains). With "
+                   "a file: which of its controllers run, by name or type (default all); a type "
+                   "the file does not have runs with its defaults and the file's [pid]/"
+                   "[optimal] tables")
+    p.add_argument("--trajectory", choices=TRAJECTORIES,
                    help="desired motion (default: a circle through the start position)")
     p.add_argument("--radius", type=float, help="circle radius [m] (default: 10%% of the "
                    "estimated reach)")
@@ -36,8 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"{default('experiment.duration'):g}, or the configuration's)")
     p.add_argument("--sample-time", type=float, default=None, help="control period [s] "
                    f"(default {default('control.sample_time'):g})")
-    p.add_argument("--torque-limit", type=float, default=None, help="torque bound [N m] "
-                   "(default the URDF's effort limits)")
+    p.add_argument("--torque-limit", type=float, default=None, help="torque bound [N m, "
+                   "or N for a prismatic joint] (default the URDF's effort limits)")
     _add_plant_argument(p)
     _add_output_arguments(p)
     p.set_defaults(func=cmd_run)
@@ -81,25 +87,58 @@ def _add_output_arguments(p: argparse.ArgumentParser, default_out: str | None = 
 def config_from_args(args: argparse.Namespace) -> ExperimentConfig:
     """The experiment ``ocr run`` was asked for: a configuration file, or the default one for
     an arm (the command line's strings parsed into typed values first)."""
+    controllers = None if args.controller is None else \
+        [c.strip() for c in args.controller.split(",") if c.strip()]
     if args.robot.endswith(".toml"):
-        return load_config(args.robot)
+        _refuse_arm_options(args)
+        config = load_config(args.robot)
+        if controllers is None:
+            return config
+        config, added = select_controllers(config, controllers)
+        for line in added:
+            print(line, file=sys.stderr)
+        return config
     ref = robot_ref_from_args(args)
     q0 = None
     if args.q0:
         q0 = parse_floats(args.q0, "--q0", ref.load().nv)
-    controllers = [c.strip() for c in args.controller.split(",") if c.strip()]
-    return default_config(ref, controllers=controllers, trajectory=args.trajectory,
+    return default_config(ref, controllers=("pid", "pid+oc") if controllers is None
+                          else controllers, trajectory=args.trajectory or "circle",
                           radius=args.radius, duration=args.duration,
                           sample_time=args.sample_time, torque_limit=args.torque_limit, q0=q0)
 
 
+def _check_duration(args: argparse.Namespace) -> None:
+    """``--duration`` refused before anything is built, in the words of every bad duration."""
+    if args.duration is not None:
+        check_duration(args.duration, "--duration")
+
+
+_ARM_OPTIONS = {"q0": "[robot] q0", "frame": "[robot] frame", "axes": "[robot] axes",
+                "lock": "[robot] lock", "gravity": "[robot] gravity",
+                "trajectory": "[trajectory]", "radius": "[trajectory]",
+                "sample_time": "[control] sample_time", "torque_limit": "[control] torque_limit"}
+
+
+def _refuse_arm_options(args: argparse.Namespace) -> None:
+    """Options that build the default experiment of an arm mean nothing with a file: refused,
+    naming the key of the file to edit instead (never silently ignored)."""
+    for option, key in _ARM_OPTIONS.items():
+        if getattr(args, option, None) is not None:
+            flag = "--" + option.replace("_", "-")
+            raise ConfigError(f"{flag} sets up the default experiment of an arm; with the file "
+                              f"{args.robot} set {key} in it instead (or leave out {flag})")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    _check_duration(args)
     config = with_engine(config_from_args(args), args.plant)
     out = args.out or config.output.get("dir") or f"results/{config.name}"
     return _run_and_report(config, args, out)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    _check_duration(args)
     return _run_and_report(with_engine(paper_config(), args.plant), args, args.out)
 
 
@@ -108,10 +147,12 @@ def _fmt(value: float | None, spec: str) -> str:
 
 
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
+    from ocr.experiments.factory import describe_plant
     from ocr.experiments.outputs import check_output_file
+    from ocr.experiments.report import comparison_table, detail_table
     from ocr.experiments.results import check_writable
     from ocr.experiments.runner import run_experiment, save_experiment
-    from ocr.experiments.summary import comparison_table, detail_table
+    from ocr.robots.joints import JointInfo
     from ocr.studies.metrics import joint_limit_margin
 
     check_writable(out, overwrite=args.overwrite)  # fail before a long run, not after
@@ -121,16 +162,18 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
                          strict=args.strict or None, max_samples=args.max_samples)
     print(f"{config.name}: {run.robot.name}, axes {run.robot.axes}, frame {run.robot.frame}, "
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")
+    print(f"plant: {describe_plant(config.plant)}")
     if config.source.endswith("(generated)") and config.experiment.get("description"):
         print(f"path: {config.experiment['description']}")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
                if len(res.t)}
-    print(comparison_table(run.summaries, run.robot.axes, margins))
+    joints = JointInfo.of(run.robot)
+    print(comparison_table(run.summaries, run.robot.axes, margins, joints))
     if args.detail:
         from ocr.studies.metrics import redundancy_metrics
 
         print()
-        print(detail_table(run.summaries, run.robot.axes))
+        print(detail_table(run.summaries, run.robot.axes, joints))
         rows = []
         for name, res in run.results.items():
             if len(res.t):
@@ -139,7 +182,8 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
                              _fmt(m["limit_margin"], "+.3f"), m["limit_joint"] or "-",
                              _fmt(m["manipulability_min"], ".4f")])
         print()
-        print(format_table(["controller", "self-motion [rad]", "limit margin [rad]",
+        unit = joints.unit("position")
+        print(format_table(["controller", f"self-motion [{unit}]", f"limit margin [{unit}]",
                             "closest joint", "min manipulability"], rows))
     path = save_experiment(run, out, overwrite=args.overwrite,
                            plots=not args.no_plots and config.output.get("plots", True))
