@@ -68,7 +68,8 @@ def _add_output_arguments(p: argparse.ArgumentParser, default_out: str | None = 
         f" (default {default_out})" if default_out else " (default results/<name>)"))
     p.add_argument("--overwrite", action="store_true", help="replace an existing results folder")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--strict", action="store_true", help="refuse an unreachable trajectory")
+    p.add_argument("--strict", action="store_true", help="refuse a trajectory that leaves the "
+                   "workspace or cannot be followed inside the joint limits (else a warning)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--max-samples", type=positive_int, metavar="N", help="raise the cap on a "
                    f"run's samples (default {MAX_SAMPLES:.0e}, with its log's memory)")
@@ -123,6 +124,8 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")
     if config.source.endswith("(generated)") and config.experiment.get("description"):
         print(f"path: {config.experiment['description']}")
+    if config.source.endswith("(generated)") and config.experiment.get("start"):
+        print(f"start: {config.experiment['start']}")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
                if len(res.t)}
     print(comparison_table(run.summaries, run.robot.axes, margins))

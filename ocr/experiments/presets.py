@@ -19,11 +19,14 @@ from ocr.experiments.toml_writer import dumps_toml
 from ocr.keys import suggest
 from ocr.robots import RobotModel, RobotRef
 
-__all__ = ["PRESET_SUBSTEPS", "TRAJECTORIES", "default_config", "paper_config"]
+__all__ = ["FITTED", "PRESET_SUBSTEPS", "TRAJECTORIES", "default_config", "fit_circle", "fit_path",
+           "paper_config"]
 
 PAPER_CONFIG = "configs/paper.toml"
 TRAJECTORIES = ("circle", "figure8", "minjerk", "paper", "hold")
 """Trajectories of :func:`default_config`."""
+FITTED = ("circle", "figure8", "minjerk")
+"""Trajectories of :func:`default_config` fitted to the arm by :func:`fit_path`."""
 PRESET_SUBSTEPS = 2
 """Plant RK4 steps per period of :func:`default_config` (lighter than the schema's default;
 the written configuration records it)."""
@@ -40,7 +43,13 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
                    duration: float | None = None, sample_time: float | None = None,
                    torque_limit: float | None = None,
                    q0: Sequence[float] | None = None) -> ExperimentConfig:
-    """An experiment on any arm: a path through its start position, sized to its reach.
+    """An experiment on any arm: a path through its start position, fitted to the arm.
+
+    The start is home, unless home is singular (:mod:`ocr.sim.posture`): it then moves to a
+    well-conditioned posture nearby, written as ``q0`` into the ``[robot]`` table and said in
+    ``[experiment] start``. A circle, figure 8 or min-jerk move of the default size is fitted
+    inside the workspace and the joint limits by :func:`fit_path` (moved, then shrunk), and
+    ``[experiment] description`` says what was chosen and why.
 
     Args:
         robot: The arm (a :class:`~ocr.robots.RobotRef`, or a built-in name or URDF path).
@@ -53,10 +62,12 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
         duration: Simulated time [s]; default the schema's.
         sample_time: Control period [s]; default the schema's.
         torque_limit: Torque bound [N m]; default the URDF's effort limits.
-        q0: Initial joint coordinates [rad], one per joint; default home.
+        q0: Initial joint coordinates [rad], one per joint, kept as given; default home (moved
+            when singular).
 
     Raises:
-        ConfigError: unknown controller or trajectory. OcrError: the robot does not load.
+        ConfigError: unknown controller or trajectory, or no default path of the size fits
+            the arm. OcrError: the robot does not load.
     """
     from ocr.experiments.runner import initial_configuration
     from ocr.kinematics import TaskKinematics
@@ -74,23 +85,26 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
     robot_table = ref.resolved(arm).to_table()
     if ref.lock is None:  # the built-in's locks stay implicit, as a user would write it
         robot_table.pop("lock", None)
-    q_start = arm.q_home
+    q_start, start_note = arm.q_home, None
     if q0 is not None:
         robot_table["q0"] = [float(v) for v in q0]
         q_start = initial_configuration(arm, robot_table)
+    else:
+        q_start, start_note = _fit_start(arm, robot_table)
     x_start = TaskKinematics(arm).position(q_start)
     size = radius or round(0.1 * estimate_workspace(arm).r_max, 4)
     duration = default("experiment.duration") if duration is None else duration
     path = _trajectory(trajectory, list(x_start), size, arm.m)
     description = f"{trajectory} through the start position"
-    if trajectory == "circle" and arm.m >= 2 and radius is None:
-        path, description = fit_circle(arm, x_start, size, float(duration))
+    if trajectory in FITTED and radius is None and (arm.m >= 2 or trajectory == "minjerk"):
+        path, description = fit_path(arm, trajectory, x_start, size, float(duration), q_start)
     control: dict = {"sample_time": default("control.sample_time") if sample_time is None
                      else sample_time}
     if torque_limit is not None:
         control["torque_limit"] = torque_limit
     data = {
-        "experiment": {"name": arm.name, "description": description, "duration": duration},
+        "experiment": {"name": arm.name, "description": description, "duration": duration,
+                       **({"start": start_note} if start_note else {})},
         "robot": robot_table, "control": control,
         "controllers": [{"name": name, "type": name} for name in controllers],
         "trajectory": path, "plant": {"substeps": PRESET_SUBSTEPS},
@@ -98,47 +112,140 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
     return parse_config(dumps_toml(data), source=f"{arm.name} (generated)")
 
 
-def fit_circle(robot: RobotModel, x_start: np.ndarray, radius: float, duration: float
-               ) -> tuple[dict, str]:
-    """The default circle, fitted inside the arm's estimated workspace.
+def _fit_start(arm: RobotModel, robot_table: dict) -> tuple[np.ndarray, str | None]:
+    """The home posture, or a well-conditioned one near it when home is singular (written
+    into ``robot_table["q0"]``); and the one-line note of the move, or None."""
+    import pinocchio as pin
 
-    The circle passes through the start position in the plane of the first and last task
-    axes. Its centre is tried first at ``-radius`` along the first axis (the historical
-    default), then towards the workspace's centre, then along the other plane directions; if
-    no direction keeps the whole circle reachable, the radius is halved (three times at most)
-    and the first circle found is kept with its warning.
+    from ocr.experiments.runner import initial_configuration
+    from ocr.sim.posture import describe_posture, start_conditioning, well_conditioned_start
 
-    Returns:
-        The ``[trajectory]`` table and a one-line description of what was chosen.
-    """
-    from ocr.sim.reach import check_reachable, estimate_workspace
-    from ocr.sim.trajectory_spec import make_trajectory
+    found = start_conditioning(arm, arm.q_home)
+    if not found.singular:
+        return arm.q_home, None
+    moved = well_conditioned_start(arm, arm.q_home)
+    robot_table["q0"] = [round(float(v), 6) for v in
+                         pin.difference(arm.model, pin.neutral(arm.model), moved)]
+    q_start = initial_configuration(arm, robot_table)
+    kind = "singular" if found.kind == "singular" else f"singular: {found.kind}"
+    return q_start, (f"moved from {describe_posture(arm, arm.q_home)} ({kind}) to "
+                     f"{describe_posture(arm, q_start)}")
 
+
+def fit_circle(robot: RobotModel, x_start: np.ndarray, radius: float, duration: float,
+               q0: np.ndarray | None = None) -> tuple[dict, str]:
+    """The default circle, fitted inside the arm's workspace and joint limits
+    (:func:`fit_path` with ``kind="circle"``)."""
+    return fit_path(robot, "circle", x_start, radius, duration,
+                    robot.q_home if q0 is None else q0)
+
+
+def _candidates(robot: RobotModel, kind: str, x_start: np.ndarray) -> list[np.ndarray]:
+    """Directions of the path's offset from the start: in the plane of the first and last task
+    axes for a circle (the historical one first, then towards the workspace's centre), along
+    each task axis for a min-jerk move, none (the centre is the start) for a figure 8."""
+    from ocr.sim.reach import estimate_workspace
+
+    if kind == "figure8":
+        return [np.zeros(2)]
+    if kind == "minjerk":
+        eye = np.eye(robot.m)
+        return [sign * eye[i] for i in range(robot.m) for sign in (1.0, -1.0)]
     a, b = 0, robot.m - 1
     to_origin = np.asarray(estimate_workspace(robot).origin - x_start)[[a, b]]
-    candidates = [np.array([-1.0, 0.0])]
+    out = [np.array([-1.0, 0.0])]
     if np.linalg.norm(to_origin) > 1e-9:
-        candidates.append(to_origin / np.linalg.norm(to_origin))
-    candidates += [np.array(d) for d in ((1.0, 0.0), (0.0, -1.0), (0.0, 1.0))]
-    first = None
-    for size in (radius, radius / 2, radius / 4, radius / 8):
-        for d in candidates:
-            center = np.array(x_start, dtype=float)
-            center[[a, b]] += size * d
-            table = {"type": "circle", "center": center.tolist(), "radius": round(size, 6),
-                     "plane": [a, b], "omega": 1.0}
-            phase = float(np.arctan2(-d[1], -d[0]))
-            if abs(phase) > 1e-12:
-                table["phase"] = phase
-            first = first or table
-            if not check_reachable(robot, make_trajectory(table, robot.m, x_start), duration):
-                where = "" if (d == candidates[0]).all() else \
-                    f", centred {size:.3g} m along ({d[0]:+.2f}, {d[1]:+.2f}) of axes " \
-                    f"{robot.axes[a]}{robot.axes[b]} to stay in reach"
-                return table, (f"circle of radius {size:.4g} m through the start position"
-                               f"{where}")
-    return first, (f"circle of radius {radius:.4g} m through the start position (no circle "
-                   "of this size stays inside the estimated workspace)")
+        out.append(to_origin / np.linalg.norm(to_origin))
+    return out + [np.array(d) for d in ((1.0, 0.0), (0.0, -1.0), (0.0, 1.0))]
+
+
+def _table(robot: RobotModel, kind: str, x_start: np.ndarray, size: float,
+           d: np.ndarray) -> dict:
+    a, b = 0, robot.m - 1
+    if kind == "minjerk":
+        return {"type": "minjerk", "relative": True, "duration": 4.0,
+                "waypoints": [[0.0] * robot.m, (size * d).tolist(), [0.0] * robot.m]}
+    center = np.array(x_start, dtype=float)
+    if kind == "figure8":
+        return {"type": "figure8", "center": center.tolist(), "size": round(size, 6),
+                "plane": [a, b], "omega": 1.0}
+    center[[a, b]] += size * d
+    table = {"type": "circle", "center": center.tolist(), "radius": round(size, 6),
+             "plane": [a, b], "omega": 1.0}
+    phase = float(np.arctan2(-d[1], -d[0]))
+    if abs(phase) > 1e-12:
+        table["phase"] = phase
+    return table
+
+
+def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, duration: float,
+             q0: np.ndarray) -> tuple[dict, str]:
+    """A default path through the start position, fitted to the arm (docs/method.md).
+
+    Each candidate must stay inside the estimated workspace
+    (:func:`~ocr.sim.reach.check_reachable`) and be followed by a bounded IK inside the joint
+    limits with every joint at least :data:`~ocr.sim.feasibility.LIMIT_MARGIN` of its range
+    from either limit, missing it by at most :data:`~ocr.sim.feasibility.MISS_TOLERANCE`
+    (:func:`~ocr.sim.feasibility.check_feasible`). The directions of :func:`_candidates` are
+    tried in turn, then the same at half the size, down to a sixteenth.
+
+    Args:
+        robot: The arm and its task.
+        kind: ``"circle"``, ``"figure8"`` or ``"minjerk"``.
+        x_start: Start position on the task axes [m], of shape (m,).
+        size: Radius / figure-8 half-width / min-jerk distance [m] to try first.
+        duration: Length of the run [s].
+        q0: Start posture, of shape (nq,).
+
+    Returns:
+        The ``[trajectory]`` table and a one-line description of what was chosen and why.
+
+    Raises:
+        ConfigError: no candidate down to a sixteenth of the size is feasible.
+    """
+    from ocr.sim.feasibility import LIMIT_MARGIN, check_feasible
+    from ocr.sim.reach import check_reachable
+    from ocr.sim.trajectory_spec import make_trajectory
+
+    word = {"circle": "circle of radius", "figure8": "figure 8 of half-width",
+            "minjerk": "min-jerk move out and back over"}[kind]
+    candidates, reason = _candidates(robot, kind, x_start), None
+    for scale in (1, 2, 4, 8, 16):
+        for i, d in enumerate(candidates):
+            table = _table(robot, kind, x_start, size / scale, d)
+            path = make_trajectory(table, robot.m, x_start)
+            why = None
+            if check_reachable(robot, path, duration):
+                why = "in reach"
+            else:
+                found = check_feasible(robot, path, duration, q0, margin=LIMIT_MARGIN)
+                if not found.feasible:
+                    why = (f"inside the joint limits of {found.joint}" if found.joint
+                           else "in reach")
+            reason = reason or why
+            if why is None:
+                return table, _describe(robot, kind, word, size, scale, d, i, reason)
+    axes = f"{robot.axes[0]}{robot.axes[-1]}"
+    raise ConfigError(f"{robot.name}: no default {kind} of size {size:.3g} m down to "
+                      f"{size / 16:.2g} m through the start position stays {reason} (plane "
+                      f"{axes}, {LIMIT_MARGIN:.0%} margin); give a smaller --radius, another "
+                      "start posture with --q0, or a trajectory in a configuration file")
+
+
+def _describe(robot: RobotModel, kind: str, word: str, size: float, scale: int, d: np.ndarray,
+              index: int, reason: str | None) -> str:
+    text = f"{word} {size / scale:.4g} m through the start position"
+    if kind == "minjerk":
+        axis = robot.axes[int(np.argmax(np.abs(d)))]
+        text = f"{word} {size / scale:.4g} m along {'+' if d.max() > 0 else '-'}{axis}"
+    if index and kind == "circle":
+        text += (f", centred {size / scale:.3g} m along ({d[0]:+.2f}, {d[1]:+.2f}) of axes "
+                 f"{robot.axes[0]}{robot.axes[-1]}")
+    if scale > 1:
+        text += f", shrunk from {size:.4g} m"
+    if index or scale > 1:
+        text += f" to stay {reason}"
+    return text
 
 
 def _trajectory(kind: str, x_start: list[float], size: float, m: int) -> dict:

@@ -29,6 +29,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("name", STR, "", None, "label of the run, and of `results/<name>` without --out",
             "the file name"),
         Key("description", STR, "", None, "one line"),
+        Key("start", STR, "", None, "how the start posture was chosen, one line (written by "
+            "`ocr run ARM` when it moved a singular home)"),
         Key("duration", NUMBER, "s", 10.0, "simulated time (--duration overrides)"),
         Key("max_samples", INT, "", None, "cap on a run's samples, with its log's memory "
             "(--max-samples overrides)", "10000000 (4 GiB of log)"),
@@ -72,7 +74,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("joint_limits", TABLE, "", None, "spring-damper end stops at the position limits, "
             "pinocchio engine (keys below)", "none (joints pass their limits)"),
         Key("seed", INT, "", 0, "seed of the measurement noise"),
-        Key("strict", BOOL, "", False, "refuse an unreachable trajectory"),
+        Key("strict", BOOL, "", False, "refuse a trajectory that leaves the workspace or "
+            "cannot be followed inside the joint limits (else a warning)"),
     ),
     "plant.mismatch": (
         Key("mass", NUMBER, "", 0.0, "relative spread of the link masses, in [0, 1)"),
