@@ -25,6 +25,8 @@ from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, RobotRef
 from ocr.sim.budget import check_budget
+from ocr.sim.feasibility import ensure_feasible
+from ocr.sim.posture import warn_singular_start
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
 from ocr.sim.trajectory_spec import make_trajectory
@@ -88,8 +90,10 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         config: Validated configuration.
         duration: Override of the simulated time [s] (e.g. a short check).
         progress: Show a progress bar per controller (tqdm).
-        strict: Refuse an unreachable trajectory instead of warning (default: the
-            configuration's ``plant.strict``, else False).
+        strict: Refuse a trajectory that leaves the workspace or cannot be followed inside
+            the joint limits (:func:`~ocr.sim.feasibility.ensure_feasible`) instead of
+            warning (default: the configuration's ``plant.strict``, else False). A singular
+            start posture only warns (:func:`~ocr.sim.posture.warn_singular_start`).
         on_divergence: ``"stop"``: a controller whose loop diverges keeps its samples so far
             with status ``"diverged"`` and the others still run; ``"raise"``: raise
             :class:`~ocr.exceptions.DivergenceError`.
@@ -115,9 +119,11 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     check_budget(duration, sample_time, nq=robot.nq, nv=robot.nv, m=robot.m,
                  substeps=int(plant_table.get("substeps", default("plant.substeps"))),
                  max_samples=max_samples)  # before any work: refuse absurd runs in one line
-    ensure_reachable(robot, trajectory, duration,
-                     strict=bool(plant_table.get("strict", default("plant.strict"))
-                                 if strict is None else strict))
+    strict = bool(plant_table.get("strict", default("plant.strict")) if strict is None
+                  else strict)
+    ensure_reachable(robot, trajectory, duration, strict=strict)
+    ensure_feasible(robot, trajectory, duration, q0, strict=strict)  # inside the joint limits
+    warn_singular_start(robot, q0)
     context = BuildContext(sample_time, control.get("torque_limit"), q0=q0)
     with _where(config, "plant"):
         encoder = make_encoder(plant_table)
