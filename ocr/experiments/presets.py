@@ -203,7 +203,7 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
     Raises:
         ConfigError: no candidate down to a sixteenth of the size is feasible.
     """
-    from ocr.sim.feasibility import LIMIT_MARGIN, check_feasible
+    from ocr.sim.feasibility import LIMIT_MARGIN, MISS_TOLERANCE, check_feasible
     from ocr.sim.reach import check_reachable
     from ocr.sim.trajectory_spec import make_trajectory
 
@@ -218,7 +218,8 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
             if check_reachable(robot, path, duration):
                 why = "in reach"
             else:
-                found = check_feasible(robot, path, duration, q0, margin=LIMIT_MARGIN)
+                found = check_feasible(robot, path, duration, q0, margin=LIMIT_MARGIN,
+                                       stop_above=MISS_TOLERANCE)
                 if not found.feasible:
                     why = (f"inside the joint limits of {found.joint}" if found.joint
                            else "in reach")

@@ -29,13 +29,15 @@ from ocr.control.nullspace import bounded_joints
 from ocr.exceptions import TrajectoryError
 from ocr.robots.model import RobotModel
 
-__all__ = ["LIMIT_MARGIN", "MISS_TOLERANCE", "SINGULAR_RATIO", "FeasibilityWarning",
+__all__ = ["AT_LIMIT", "LIMIT_MARGIN", "MISS_TOLERANCE", "SINGULAR_RATIO", "FeasibilityWarning",
            "PathFeasibility", "check_feasible", "ensure_feasible"]
 
 MISS_TOLERANCE = 1e-3
 """Largest miss [m] of the bounded IK for a path to count as feasible."""
 LIMIT_MARGIN = 0.05
 """Share of each joint's range that a default path keeps clear of either limit."""
+AT_LIMIT = 0.005
+"""A feasible path whose IK comes closer to a joint limit than this share of the range warns."""
 SINGULAR_RATIO = 0.05
 """A start posture is singular when the smallest singular value of the task-position Jacobian
 divided by the arm's reach is below this (see :mod:`ocr.sim.posture`)."""
@@ -107,7 +109,7 @@ class _Solver:
         self.iq, self.iv, self.lo, self.hi, self.span = iq, iv, lo, hi, span
         self.clo, self.chi = lo + margin * span, hi - margin * span
         self.mid = 0.5 * (lo + hi)
-        self.lam2 = (_DAMPING * reach) ** 2
+        self.lam2 = (_DAMPING * reach) ** 2 * np.eye(len(self.rows))
         self.prismatic = np.array([self.model.joints[j].shortname().startswith("JointModelP")
                                    for j in range(1, self.model.njoints)])
 
@@ -129,15 +131,16 @@ class _Solver:
         """A few bounded damped Newton steps towards target; (q, miss [m])."""
         free = np.zeros(len(self.iq), dtype=bool) if free is None else free
         e, jac = self.error(q, target)
+        miss = float(np.linalg.norm(e))
         for _ in range(steps):
-            if np.linalg.norm(e) < 0.05 * MISS_TOLERANCE:
+            if miss < 0.05 * MISS_TOLERANCE:
                 break
             active = np.ones(self.model.nv, dtype=bool)
             z = np.zeros(self.model.nv)  # null-space step towards the middle of the ranges
             z[self.iv] = _CENTRING * (self.mid - q[self.iq]) * ~free
             for _ in range(2):  # drop the joints at a bound that the step pushes outward
                 ja = jac * active
-                pinv = ja.T @ np.linalg.inv(ja @ ja.T + self.lam2 * np.eye(len(e)))
+                pinv = ja.T @ np.linalg.inv(ja @ ja.T + self.lam2)
                 dq = pinv @ e + (z - pinv @ (ja @ z)) * active  # task, then centring
                 qi, d = q[self.iq], dq[self.iv]
                 pushed = ~free & (((qi <= self.clo + 1e-12) & (d < 0))
@@ -148,7 +151,10 @@ class _Solver:
             dq *= min(1.0, _MAX_STEP / max(np.max(np.abs(dq)), 1e-300))
             q = self.clamp(pin.integrate(self.model, q, dq), free)
             e, jac = self.error(q, target)
-        return q, float(np.linalg.norm(e))
+            last, miss = miss, float(np.linalg.norm(e))
+            if miss > 0.99 * last and miss > MISS_TOLERANCE:  # stalled at a bound
+                break
+        return q, miss
 
     def at_bound(self, q: np.ndarray) -> np.ndarray:
         """-1 / +1 for bounded joints at their lower / upper clamp, else 0, of shape (nb,)."""
@@ -157,8 +163,8 @@ class _Solver:
 
 
 def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], duration: float,
-                   q0: np.ndarray, *, margin: float = 0.0, samples: int = _SAMPLES
-                   ) -> PathFeasibility:
+                   q0: np.ndarray, *, margin: float = 0.0, samples: int = _SAMPLES,
+                   stop_above: float | None = None) -> PathFeasibility:
     """Follow a path with a bounded IK from q0 and report its worst miss and tightest joint.
 
     Args:
@@ -169,6 +175,8 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], dur
         margin: Share of each joint's range kept clear of either limit by the IK, in [0, 0.5)
             (0: the limits themselves; :data:`LIMIT_MARGIN` for the defaults).
         samples: Number of path samples, evenly spaced over [0, duration].
+        stop_above: Stop at the first sample missed by more than this [m] (a quick "no"); the
+            result then covers the samples up to it (None: the whole path).
 
     Returns:
         A :class:`PathFeasibility`.
@@ -199,6 +207,9 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], dur
     for k, target in enumerate(targets):
         q, errors[k] = solver.solve(q, target, 40 if k == 0 else _STEPS)
         qs[k] = q
+        if stop_above is not None and errors[k] > stop_above:
+            times, targets, errors, qs = times[:k + 1], targets[:k + 1], errors[:k + 1], qs[:k + 1]
+            break
     worst = int(np.argmax(errors))
     joint, side, overshoot = None, "", 0.0
     if errors[worst] > MISS_TOLERANCE and len(solver.iq):
@@ -234,7 +245,8 @@ def joint_unit(robot: RobotModel, name: str | None) -> str:
 def ensure_feasible(robot: RobotModel, trajectory: Callable[[float], Target], duration: float,
                     q0: np.ndarray, strict: bool = False) -> PathFeasibility:
     """Warn (:class:`FeasibilityWarning`) when the path cannot be followed inside the joint
-    limits, or raise if strict.
+    limits, or raise if strict; a feasible path that needs a joint within :data:`AT_LIMIT` of
+    its range from a limit also warns (never raises).
 
     Returns:
         The :class:`PathFeasibility` of :func:`check_feasible` (limits without margin).
@@ -244,6 +256,12 @@ def ensure_feasible(robot: RobotModel, trajectory: Callable[[float], Target], du
     """
     found = check_feasible(robot, trajectory, duration, q0)
     if found.feasible:
+        if found.margin < AT_LIMIT:
+            warnings.warn(f"the path can be followed inside the joint limits only with "
+                          f"{found.margin_joint} {found.margin:.1%} of its range from a limit "
+                          f"at t = {found.margin_time:.2f} s (bounded IK); the controllers may "
+                          "cross it: shrink or move the path, or start elsewhere (q0)",
+                          FeasibilityWarning, stacklevel=2)
         return found
     text = (f"the path cannot be followed inside the joint limits: a bounded IK "
             f"{found.describe(joint_unit(robot, found.joint))}")
