@@ -110,8 +110,6 @@ class _Solver:
         self.clo, self.chi = lo + margin * span, hi - margin * span
         self.mid = 0.5 * (lo + hi)
         self.lam2 = (_DAMPING * reach) ** 2 * np.eye(len(self.rows))
-        self.prismatic = np.array([self.model.joints[j].shortname().startswith("JointModelP")
-                                   for j in range(1, self.model.njoints)])
 
     def error(self, q: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Task error [m] (m,) and task Jacobian [m/rad] (m, nv) at q."""
