@@ -93,6 +93,9 @@ def test_the_default_circle_of_a_bundled_arm_is_feasible_with_its_margin(name):
     assert found.feasible and found.miss < 1e-3, found.describe()
     assert found.margin >= LIMIT_MARGIN - 1e-9 and found.joint is None
     assert found.q.shape == (200, arm.nq) and found.errors.shape == found.times.shape == (200,)
+    # the bundled default was already feasible: kept as it was (the golden records agree)
+    assert cfg.experiment["description"].endswith(" m through the start position")
+    assert "q0" not in cfg.robot and "start" not in cfg.experiment
 
 
 def test_the_check_takes_a_fraction_of_a_second_on_panda():
@@ -199,6 +202,7 @@ def test_a_stretched_default_start_is_moved_and_written_to_the_config(tmp_path, 
     assert code == 0 and "warning" not in out.err
     line = next(x for x in out.out.splitlines() if x.startswith("start: "))
     assert line.startswith("start: moved from q = 0 (singular: arm stretched) to q = (")
+    assert line.endswith(")") and "\n" not in line
     saved = tomllib.loads((tmp_path / "out" / "config.toml").read_text(encoding="utf-8"))
     q0 = np.array(saved["robot"]["q0"])
     assert not start_conditioning(arm, q0).singular

@@ -12,8 +12,9 @@ how much of the arm's size the frame moves per radian in its worst direction.
 
 A singular start is moved (:func:`well_conditioned_start`) to the nearest of seeded candidates
 ``q0 ⊕ u`` (u uniform in ±0.25, ±0.5, ±1 rad, 48 each, the joints kept inside their limits
-with :data:`~ocr.sim.feasibility.LIMIT_MARGIN`) whose s is at least three times the threshold;
-if none is, the best candidate.
+with :data:`~ocr.sim.feasibility.LIMIT_MARGIN`) whose s is at least three times the threshold,
+with each joint's offset then undone where the conditioning does not need it (a base yaw, say);
+if no candidate is that good, the best one.
 """
 
 from __future__ import annotations
@@ -80,15 +81,25 @@ def well_conditioned_start(robot: RobotModel, q0: np.ndarray, seed: int = 0) -> 
     iq, _, lo, hi = bounded_joints(model)
     lo, hi = lo + LIMIT_MARGIN * (hi - lo), hi - LIMIT_MARGIN * (hi - lo)
     rng = np.random.default_rng(seed)
+
+    def inside(u: np.ndarray) -> np.ndarray:
+        q = pin.integrate(model, q0, u)
+        q[iq] = np.clip(q[iq], lo, hi)
+        return q
+
     best, best_ratio = np.asarray(q0, dtype=float), -1.0
     for spread in (0.25, 0.5, 1.0):
         us = rng.uniform(-spread, spread, (48, robot.nv))
         for u in us[np.argsort(np.linalg.norm(us, axis=1))]:
-            q = pin.integrate(model, q0, u)
-            q[iq] = np.clip(q[iq], lo, hi)
+            q = inside(u)
             ratio = _ratio(robot, data, q, reach)
             if ratio >= 3 * SINGULAR_RATIO:
-                return q
+                for j in np.argsort(np.abs(u)):  # undo the offsets the conditioning needs not
+                    trial = u.copy()
+                    trial[j] = 0.0
+                    if _ratio(robot, data, inside(trial), reach) >= 3 * SINGULAR_RATIO:
+                        u = trial
+                return inside(u)
             if ratio > best_ratio:
                 best, best_ratio = q, ratio
     return best
