@@ -101,7 +101,13 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    return _run_and_report(with_engine(paper_config(), args.plant), args, args.out)
+    import warnings
+
+    from ocr.sim.posture import SingularStartWarning
+
+    with warnings.catch_warnings():  # the paper's arm starts hanging straight down, by choice
+        warnings.simplefilter("ignore", SingularStartWarning)
+        return _run_and_report(with_engine(paper_config(), args.plant), args, args.out)
 
 
 def _fmt(value: float | None, spec: str) -> str:

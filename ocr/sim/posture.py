@@ -121,7 +121,8 @@ def warn_singular_start(robot: RobotModel, q0: np.ndarray) -> StartConditioning:
         warnings.warn(f"the start posture {describe_posture(robot, q0)} is singular "
                       f"({found.kind}: smallest task singular value {found.ratio:.3f} of the "
                       f"reach per rad, below {SINGULAR_RATIO}); the controllers may lose the "
-                      f"path: bend it, e.g. --q0 {_q0_text(robot, moved)}",
+                      f"path: bend it, e.g. --q0 {_q0_text(robot, moved)} (in a file: q0 = "
+                      f"[{_q0_text(robot, moved).replace(',', ', ')}])",
                       SingularStartWarning, stacklevel=2)
     return found
 
