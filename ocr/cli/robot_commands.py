@@ -40,6 +40,10 @@ def cmd_robots(args: argparse.Namespace) -> int:
     rows = [(s.name, s.dof, s.frame, s.axes, s.source, s.description) for s in ROBOTS.values()]
     rows.append(("planar-N", "N", "tip", "xz", "generated",
                  "N uniform links of the paper arm's length and mass, e.g. planar-7"))
+    rows.append(("random-SEED", "3-8", "tool", "xyz", "random",
+                 "random serial arm drawn from SEED (0-999999), home bent, e.g. random-17"))
+    rows.append(("random-SEED-zero", "3-8", "tool", "xyz", "random",
+                 "the same arm with home q = 0 (stretched and singular on straight arms)"))
     print(format_table(("name", "dof", "frame", "axes", "source", "description"), rows))
     return 0
 

@@ -34,7 +34,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
             "(--max-samples overrides)", "10000000 (4 GiB of log)"),
     ),
     "robot": (
-        Key("name", STR, "", None, "a built-in (`ocr robots`), or a generated `planar-N`"),
+        Key("name", STR, "", None, "a built-in (`ocr robots`), a generated `planar-N` or a "
+            "random `random-SEED`"),
         Key("path", STR, "", None, "a URDF file instead, relative to the configuration file"),
         Key("frame", STR, "", None, "end-effector frame",
             "the built-in's, or the frame at the end of the longest chain"),

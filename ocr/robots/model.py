@@ -225,9 +225,14 @@ def load_robot(
     else:
         spec = get_spec(text)
         name = spec.name
-        path, package_dirs = (None, ()) if spec.source == "generated" else \
+        path, package_dirs = (None, ()) if spec.source in ("generated", "random") else \
             resolve_urdf_path(spec)
-    if path is None:
+    if path is None and spec.source == "random":
+        from ocr.robots.random_arm import random_arm_urdf
+
+        urdf_text = random_arm_urdf(int(spec.urdf))
+        check_urdf_text(urdf_text, name)
+    elif path is None:
         from ocr.robots.planar import planar_arm_urdf, uniform_planar_links
 
         urdf_text = planar_arm_urdf(uniform_planar_links(int(spec.urdf)), name=name)

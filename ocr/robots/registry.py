@@ -18,7 +18,7 @@ from pathlib import Path
 
 from ocr.exceptions import UnknownRobotError
 
-__all__ = ["GENERATED", "ROBOTS", "RobotSpec", "bundled_robots_dir", "get_spec",
+__all__ = ["GENERATED", "RANDOM", "ROBOTS", "RobotSpec", "bundled_robots_dir", "get_spec",
            "is_urdf_path", "resolve_urdf_path"]
 
 _DEG = math.pi / 180.0
@@ -31,9 +31,11 @@ class RobotSpec:
     Attributes:
         name: Registry name, as typed on the command line.
         description: One line for ``ocr robots``.
-        source: ``"bundled"`` (a file in ``robots/``), ``"example-robot-data"`` or
-            ``"generated"`` (a ``planar-N`` arm, made in memory).
-        urdf: Bundled file name, or the example-robot-data robot name (or loader class name).
+        source: ``"bundled"`` (a file in ``robots/``), ``"example-robot-data"``,
+            ``"generated"`` (a ``planar-N`` arm, made in memory) or ``"random"`` (a
+            ``random-SEED`` arm, drawn in memory).
+        urdf: Bundled file name, the example-robot-data robot name (or loader class name), the
+            number of links of a generated arm, or the seed of a random arm.
         frame: Default end-effector frame.
         axes: Default task axes, a subset of ``"xyz"``.
         home: Home joint coordinates in the tangent space after locking [rad or m], one per
@@ -121,8 +123,26 @@ def _generated_spec(name: str) -> RobotSpec | None:
                      "tip", "xz" if n >= 2 else "x", home)
 
 
+RANDOM = re.compile(r"random-(0|[1-9][0-9]{0,5})(-zero)?")
+"""Names of random arms (``random-17``, home bent; ``random-17-zero``, home q = 0), seeds 0 to
+999999: :func:`ocr.robots.random_arm.random_arm`."""
+
+
+def _random_spec(name: str) -> RobotSpec | None:
+    match = RANDOM.fullmatch(name)
+    if match is None:
+        return None
+    from ocr.robots.random_arm import random_arm  # draws and sizes the arm (cached)
+
+    arm = random_arm(int(match.group(1)))
+    zero = match.group(2) is not None
+    home = (0.0,) * arm.dof if zero else arm.home
+    description = arm.description + ("; home q = 0" if zero else "; home bent")
+    return RobotSpec(name, description, "random", str(arm.seed), "tool", "xyz", home)
+
+
 def get_spec(name: str) -> RobotSpec:
-    """Look up a built-in robot (or a generated ``planar-N`` arm).
+    """Look up a built-in robot (or a generated ``planar-N`` or ``random-SEED`` arm).
 
     Raises:
         UnknownRobotError: the name is not registered; the message lists the close ones.
@@ -130,11 +150,13 @@ def get_spec(name: str) -> RobotSpec:
     try:
         return ROBOTS[name]
     except KeyError:
-        generated = _generated_spec(name)
+        generated = _generated_spec(name) or _random_spec(name)
         if generated is not None:
             return generated
         close = difflib.get_close_matches(name, ROBOTS, n=3, cutoff=0.4)
         hint = f"did you mean {', '.join(close)}?" if close else "run `ocr robots` for the list"
+        if name.startswith("random"):
+            hint = "random arms are random-SEED or random-SEED-zero with 0 <= SEED < 1000000"
         raise UnknownRobotError(
             f"unknown robot {name!r}: not a built-in name nor an existing URDF file; {hint}"
         ) from None
