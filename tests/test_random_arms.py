@@ -30,7 +30,7 @@ SEEDS = range(100)
 # The sha256 of random-0's URDF text. If this changes, either the generator changed on purpose
 # (update it and say so in CHANGELOG.md: the family's arms are different) or a numpy/Pinocchio
 # version or platform draws differently, which breaks the promise "same seed, same arm".
-RANDOM_0_SHA256 = "c38e0099cd7fa23a5ca667b04bca2cc5640f7996dbb818a0d521c884a1256b8d"
+RANDOM_0_SHA256 = "8e89b15f2ede8f1d325cced3b08050a768c652216a40fc80115c942396623ba0"
 
 
 @cache
@@ -157,8 +157,11 @@ def test_efforts_are_sized_from_the_worst_gravity_load():
             ratio = abs(pin.computeGeneralizedGravity(m, data, q)[j]) / effort[j]
             if arm.gravity_sized[j]:
                 assert 0.5 - 1e-5 <= ratio <= 0.7 + 1e-5, (arm.name, j)
-            else:
+            else:  # a yaw or a roll: no more than 70 %, and it can accelerate its inertia
                 assert ratio <= 0.7 + 1e-5, (arm.name, j)
+                inertia = max(pin.crba(m, data, pin.integrate(m, pin.neutral(m), np.array(p)))[
+                    j, j] for p in arm.gravity_postures)
+                assert effort[j] >= DEFAULT_FAMILY.min_acceleration * inertia * (1 - 1e-5)
         weak_wrist.append(effort[-1] < effort[: arm.dof // 2].max())
         assert sum(arm.gravity_sized) >= 1
     assert np.mean(weak_wrist) >= 0.9

@@ -10,7 +10,8 @@ chooses a home posture:
   that gravity loads takes ``effort = g_j / U(effort_ratio)``, so the worst gravity load needs
   50-70 % of its limit. A joint that gravity barely loads (worst load under 10 % of the distal
   weight times the distal length, a yaw or a roll) takes 60-100 % of the next loaded joint's
-  effort, or else 30-60 % of the previous one's: the wrists stay weak.
+  effort, or else 30-60 % of the previous one's (the wrists stay weak), but at least what
+  gives its largest inertia ``M_jj`` (over those postures) ``min_acceleration``.
 * **Home.** Among seeded postures inside the limits with a margin, above the base, the one
   where the smallest singular value of the ``tool`` frame's position Jacobian is largest. An
   arm whose best home is worse than 2 % of its reach is drawn again (same generator).
@@ -174,13 +175,16 @@ def _gravity_scale(model: pin.Model, arm: ArmGeometry) -> np.ndarray:
     return np.array(scale)
 
 
-def _efforts(model: pin.Model, arm: ArmGeometry, worst: np.ndarray,
+def _efforts(model: pin.Model, arm: ArmGeometry, postures: np.ndarray, worst: np.ndarray,
              rng: np.random.Generator, family: RandomArmFamily) -> tuple[np.ndarray, np.ndarray]:
     n = model.nv
     ratio = rng.uniform(*family.effort_ratio, size=n)
     share_next, share_prev = rng.uniform(0.6, 1.0, size=n), rng.uniform(0.3, 0.6, size=n)
     loaded = worst >= _LOADED * _gravity_scale(model, arm)
     effort = np.where(loaded, worst / ratio, 0.0)
+    data = model.createData()
+    inertia = np.max([np.diag(pin.crba(model, data, _config(model, v))) for v in postures],
+                     axis=0)  # the largest M_jj, over the stretched postures
     for j in np.flatnonzero(~loaded):
         after = [k for k in range(j + 1, n) if loaded[k]]
         before = [k for k in range(j) if loaded[k]]
@@ -188,9 +192,8 @@ def _efforts(model: pin.Model, arm: ArmGeometry, worst: np.ndarray,
             effort[j] = share_next[j] * effort[after[0]]
         elif before:
             effort[j] = share_prev[j] * effort[before[-1]]
-        else:  # nothing is loaded: accelerate the arm's inertia at 5 rad/s^2 or m/s^2
-            effort[j] = 5.0 * pin.crba(model, model.createData(), pin.neutral(model))[j, j]
-        effort[j] = max(effort[j], worst[j] / family.effort_ratio[1])
+        effort[j] = max(effort[j], worst[j] / family.effort_ratio[1],
+                        family.min_acceleration * inertia[j])
     return np.array([rnd(e) for e in effort]), loaded
 
 
@@ -222,7 +225,7 @@ def _cached(seed: int, family: RandomArmFamily) -> RandomArm:
         arm = draw_geometry(rng, family, n, straight)
         model = pin.buildModelFromXML(geometry_urdf(arm, [1.0] * n, name, visuals=False))
         postures, worst = _worst_gravity(model, arm, rng)
-        effort, loaded = _efforts(model, arm, worst, rng, family)
+        effort, loaded = _efforts(model, arm, postures, worst, rng, family)
         home, sigma_home = _home(model, arm, rng, family)
         if sigma_home >= _MIN_SIGMA * arm.reach:
             break

@@ -63,6 +63,8 @@ class RandomArmFamily:
         prismatic_speed: Velocity limit of a prismatic joint [m/s].
         effort_ratio: Share of its effort limit that the worst gravity load takes at a joint
             that gravity loads (effort = worst gravity / ratio).
+        min_acceleration: Acceleration that the effort of a joint gravity barely loads gives
+            its largest joint-space inertia M_jj [rad/s^2 or m/s^2], at least.
         home_margin: Margin of the home posture from each limit, as a share of the range.
         home_candidates: Seeded candidate postures for the home.
     """
@@ -89,6 +91,7 @@ class RandomArmFamily:
     revolute_speed: tuple[float, float] = (1.5, 3.0)
     prismatic_speed: tuple[float, float] = (0.3, 0.8)
     effort_ratio: tuple[float, float] = (0.5, 0.7)
+    min_acceleration: float = 20.0
     home_margin: float = 0.1
     home_candidates: int = 48
 
@@ -122,6 +125,8 @@ class RandomArmFamily:
                                  f"{getattr(self, name)!r}")
         if self.revolute_range[1] > 1.0 or self.effort_ratio[1] > 1.0 or self.taper[1] > 1.0:
             raise RobotError("random arms: revolute_range, effort_ratio and taper are at most 1")
+        if not (math.isfinite(self.min_acceleration) and self.min_acceleration >= 0):
+            raise RobotError("random arms: min_acceleration must be finite and >= 0")
         if not 0 < self.min_radius <= self.radius[0]:
             raise RobotError("random arms: need 0 < min_radius <= the smallest radius")
         if not 0.0 <= self.home_margin < 0.5 or self.home_candidates < 1:
