@@ -30,7 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.exceptions import RobotError
-from ocr.robots.random_draw import ArmGeometry, RandomArmFamily, draw_geometry, draw_shape, rnd
+from ocr.robots.random_draw import ArmGeometry, draw_geometry, draw_shape
+from ocr.robots.random_params import RandomArmFamily, rnd
 from ocr.robots.random_urdf import geometry_urdf
 
 __all__ = ["DEFAULT_FAMILY", "MAX_SEED", "RandomArm", "RandomArmFamily", "random_arm",

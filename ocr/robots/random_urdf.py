@@ -14,7 +14,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from ocr.exceptions import RobotError
-from ocr.robots.random_draw import ArmGeometry, JointDraw, frame_with_z, rnd, rpy_of
+from ocr.robots.random_draw import ArmGeometry, JointDraw
+from ocr.robots.random_params import frame_with_z, rnd, rpy_of
 
 __all__ = ["geometry_urdf"]
 
