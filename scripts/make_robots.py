@@ -4,6 +4,10 @@ Usage:
     python scripts/make_robots.py            # write missing files
     python scripts/make_robots.py --force    # overwrite existing files
     python scripts/make_robots.py --check    # exit 1 if a bundled file differs from the generator
+    python scripts/make_robots.py --random 17 42 --out-dir arms   # random-17.urdf, random-42.urdf
+
+Random arms (``random-SEED``, ocr/robots/random_arm.py) are not bundled: ocr draws them in
+memory; ``--random`` writes their URDF for other tools (into the current folder by default).
 """
 
 from __future__ import annotations
@@ -69,15 +73,46 @@ def render_all() -> dict[str, str]:
     return {fname: planar.planar_arm_urdf(**spec) for fname, spec in robot_specs().items()}
 
 
+def _write_random(seeds: Sequence[int], out_dir: Path, force: bool) -> int:
+    """Writes random-SEED.urdf for each seed; returns the exit status."""
+    _import_generator()
+    from ocr.exceptions import OcrError
+    from ocr.robots.random_arm import random_arm_urdf
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    status = 0
+    for seed in seeds:
+        path = out_dir / f"random-{seed}.urdf"
+        try:
+            text = random_arm_urdf(seed)
+            with open(path, "w" if force else "x", encoding="utf-8", newline="\n") as fh:
+                fh.write(text)
+        except FileExistsError:
+            print(f"exists, not overwritten (use --force): {path}", file=sys.stderr)
+            status = 1
+        except OcrError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            status = 2
+        else:
+            print(f"wrote {path}")
+    return status
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command-line entry point; returns the process exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--force", action="store_true", help="overwrite existing files")
     parser.add_argument("--check", action="store_true",
                         help="only verify that the bundled files are up to date")
-    parser.add_argument("--out-dir", type=Path, default=ROBOTS_DIR,
-                        help=f"output folder (default: {ROBOTS_DIR})")
+    parser.add_argument("--out-dir", type=Path, default=None,
+                        help=f"output folder (default: {ROBOTS_DIR}; with --random, the "
+                        "current folder)")
+    parser.add_argument("--random", type=int, nargs="+", metavar="SEED",
+                        help="write the URDF of random-SEED arms instead")
     args = parser.parse_args(argv)
+    if args.random:
+        return _write_random(args.random, args.out_dir or Path.cwd(), args.force)
+    args.out_dir = args.out_dir or ROBOTS_DIR
 
     planar = _import_generator()
     status = 0

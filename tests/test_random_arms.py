@@ -231,3 +231,19 @@ def test_the_family_parameters_are_validated_and_can_be_changed():
     arm = random_arm(11, family)
     assert arm.dof == 3 and arm.straight and arm.singular_at_zero
     assert "prismatic" not in arm.kinds
+
+
+def test_the_writer_script_dumps_a_random_arm_that_loads_as_a_file(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_robots", REPO / "scripts" /
+                                                  "make_robots.py")
+    make_robots = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(make_robots)
+    assert make_robots.main(["--random", "4", "--out-dir", str(tmp_path)]) == 0
+    path = tmp_path / "random-4.urdf"
+    assert path.read_text(encoding="utf-8") == random_arm_urdf(4)
+    from_file, by_name = load_robot(path), load_robot("random-4")
+    assert from_file.frame == "tool" and from_file.nv == by_name.nv
+    np.testing.assert_array_equal(from_file.effort_limit, by_name.effort_limit)
+    assert make_robots.main(["--random", "4", "--out-dir", str(tmp_path)]) == 1  # no overwrite
