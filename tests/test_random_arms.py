@@ -30,7 +30,7 @@ SEEDS = range(100)
 # The sha256 of random-0's URDF text. If this changes, either the generator changed on purpose
 # (update it and say so in CHANGELOG.md: the family's arms are different) or a numpy/Pinocchio
 # version or platform draws differently, which breaks the promise "same seed, same arm".
-RANDOM_0_SHA256 = "8e89b15f2ede8f1d325cced3b08050a768c652216a40fc80115c942396623ba0"
+RANDOM_0_SHA256 = "ddeb6223bb17c5874b95908d1f1ecd343968f6e3148c25bde90c2fa70d8a24e3"
 
 
 @cache
@@ -156,12 +156,12 @@ def test_efforts_are_sized_from_the_worst_gravity_load():
             q = pin.integrate(m, pin.neutral(m), np.array(posture))
             ratio = abs(pin.computeGeneralizedGravity(m, data, q)[j]) / effort[j]
             if arm.gravity_sized[j]:
-                assert 0.5 - 1e-5 <= ratio <= 0.7 + 1e-5, (arm.name, j)
+                assert 0.5 * (1 - 1e-3) <= ratio <= 0.7 * (1 + 1e-3), (arm.name, j)  # 4 digits
             else:  # a yaw or a roll: no more than 70 %, and it can accelerate its inertia
-                assert ratio <= 0.7 + 1e-5, (arm.name, j)
+                assert ratio <= 0.7 * (1 + 1e-3), (arm.name, j)
                 inertia = max(pin.crba(m, data, pin.integrate(m, pin.neutral(m), np.array(p)))[
                     j, j] for p in arm.gravity_postures)
-                assert effort[j] >= DEFAULT_FAMILY.min_acceleration * inertia * (1 - 1e-5)
+                assert effort[j] >= DEFAULT_FAMILY.min_acceleration * inertia * (1 - 1e-3)
         weak_wrist.append(effort[-1] < effort[: arm.dof // 2].max())
         assert sum(arm.gravity_sized) >= 1
     assert np.mean(weak_wrist) >= 0.9
@@ -173,7 +173,7 @@ def test_efforts_are_sized_from_the_worst_gravity_load():
         lo, hi = tangent_bounds(m)
         loads = np.array([pin.computeGeneralizedGravity(m, data, pin.integrate(
             m, pin.neutral(m), v)) for v in rng.uniform(lo, hi, size=(200, m.nv))])
-        assert np.all(np.abs(loads).max(axis=0) <= 0.7 * np.array(arm.effort) * (1 + 1e-6))
+        assert np.all(np.abs(loads).max(axis=0) <= 0.7 * np.array(arm.effort) * (1 + 1e-3))
 
 
 def test_names_resolve_in_the_registry_the_loader_and_the_cli():

@@ -119,7 +119,8 @@ def _bounds(arm: ArmGeometry, margin: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _ascend(model: pin.Model, data: pin.Data, j: int, v: np.ndarray, sign: float,
             lo: np.ndarray, hi: np.ndarray, steps: int = 20) -> np.ndarray:
-    """Projected gradient ascent on ``sign * g_j`` from ``v`` inside ``[lo, hi]``."""
+    """Projected gradient ascent on ``sign * g_j`` from ``v`` inside ``[lo, hi]``, through
+    postures rounded to six digits."""
     value = sign * pin.computeGeneralizedGravity(model, data, _config(model, v))[j]
     step = 0.3
     for _ in range(steps):
@@ -128,9 +129,9 @@ def _ascend(model: pin.Model, data: pin.Data, j: int, v: np.ndarray, sign: float
         if norm == 0.0:
             break
         while step > 1e-4:
-            trial = np.clip(v + step * grad / norm, lo, hi)
+            trial = np.array([rnd(x) for x in np.clip(v + step * grad / norm, lo, hi)])
             got = sign * pin.computeGeneralizedGravity(model, data, _config(model, trial))[j]
-            if got > value:
+            if got > value + 1e-9 * abs(value):  # a clear gain: the same steps everywhere
                 v, value, step = trial, got, 1.5 * step
                 break
             step *= 0.5
@@ -195,7 +196,8 @@ def _efforts(model: pin.Model, arm: ArmGeometry, postures: np.ndarray, worst: np
             effort[j] = share_prev[j] * effort[before[-1]]
         effort[j] = max(effort[j], worst[j] / family.effort_ratio[1],
                         family.min_acceleration * inertia[j])
-    return np.array([rnd(e) for e in effort]), loaded
+    # Four digits: a last-bit difference in Pinocchio's sums cannot change the text.
+    return np.array([rnd(e, 4) for e in effort]), loaded
 
 
 def _sigma(model: pin.Model, data: pin.Data, tool: int, q: np.ndarray) -> tuple[float, float]:

@@ -17,9 +17,9 @@ from ocr.exceptions import RobotError
 __all__ = ["RandomArmFamily", "frame_with_z", "rnd", "rotation_rpy", "rpy_of"]
 
 
-def rnd(x: float) -> float:
-    """``x`` rounded to six significant digits (``-0.0`` becomes ``0.0``)."""
-    return float(f"{float(x):.6g}") + 0.0
+def rnd(x: float, digits: int = 6) -> float:
+    """``x`` rounded to ``digits`` significant digits (``-0.0`` becomes ``0.0``)."""
+    return float(f"{float(x):.{digits}g}") + 0.0
 
 
 @dataclass(frozen=True)
