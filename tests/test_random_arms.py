@@ -176,7 +176,7 @@ def test_efforts_are_sized_from_the_worst_gravity_load():
         assert np.all(np.abs(loads).max(axis=0) <= 0.7 * np.array(arm.effort) * (1 + 1e-3))
 
 
-def test_names_resolve_in_the_registry_the_loader_and_the_cli():
+def test_names_resolve_in_the_registry_the_loader_and_the_cli(capsys):
     arm = random_arm(5)
     robot = load_robot("random-5")
     assert robot.nv == arm.dof and robot.frame == "tool" and robot.axes == "xyz"
@@ -191,6 +191,11 @@ def test_names_resolve_in_the_registry_the_loader_and_the_cli():
     assert random_family(2, zero=True) == ["random-0-zero", "random-1-zero"]
     with pytest.raises(RobotError):
         random_family(2, start=999_999)
+    from ocr.cli import main
+
+    assert main(["robots"]) == 0
+    listing = capsys.readouterr().out
+    assert "random-SEED " in listing and "random-SEED-zero" in listing
     done = subprocess.run([sys.executable, "-m", "ocr.cli", "inspect", "random-5"], cwd=REPO,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
