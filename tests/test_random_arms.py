@@ -216,11 +216,16 @@ def test_a_study_axis_over_the_family():
 
 @pytest.mark.parametrize("name", ["random--1", "random-99999999", "random-1000000", "random-007",
                                   "random-x", "random-1-zero-zero", "random-"])
-def test_names_outside_the_family_are_one_line_unknown_robot_errors(name):
+def test_names_outside_the_family_are_one_line_unknown_robot_errors(name, capsys):
+    from ocr.cli import main
+
     with pytest.raises(UnknownRobotError) as info:
         load_robot(name)
     message = str(info.value)
     assert "\n" not in message and "random-SEED" in message
+    assert main(["inspect", name]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and err[0].startswith("ocr: error: unknown robot")
 
 
 def test_the_family_parameters_are_validated_and_can_be_changed():
