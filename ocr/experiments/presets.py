@@ -182,9 +182,9 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
              q0: np.ndarray) -> tuple[dict, str]:
     """A default path through the start position, fitted to the arm (docs/method.md).
 
-    Each candidate must stay inside the estimated workspace
-    (:func:`~ocr.sim.reach.check_reachable`) and be followed by a bounded IK inside the joint
-    limits with every joint at least :data:`~ocr.sim.feasibility.LIMIT_MARGIN` of its range
+    Each candidate must be followed by a bounded IK inside the joint limits (which also shows
+    it in reach, whatever the sampled workspace estimate of :func:`~ocr.sim.reach.check_reachable`
+    says) with every joint at least :data:`~ocr.sim.feasibility.LIMIT_MARGIN` of its range
     from either limit, missing it by at most :data:`~ocr.sim.feasibility.MISS_TOLERANCE`
     (:func:`~ocr.sim.feasibility.check_feasible`). The directions of :func:`_candidates` are
     tried in turn, then the same at half the size, down to a sixteenth.
@@ -215,14 +215,13 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
             table = _table(robot, kind, x_start, size / scale, d)
             path = make_trajectory(table, robot.m, x_start)
             why = None
-            if check_reachable(robot, path, duration):
-                why = "in reach"
-            else:
-                found = check_feasible(robot, path, duration, q0, margin=LIMIT_MARGIN,
-                                       stop_above=MISS_TOLERANCE)
-                if not found.feasible:
-                    why = (f"inside the joint limits of {found.joint}" if found.joint
-                           else "in reach")
+            found = check_feasible(robot, path, duration, q0, margin=LIMIT_MARGIN,
+                                   stop_above=MISS_TOLERANCE)
+            if not found.feasible:  # the IK followed it: in reach, whatever the estimate says
+                why = (f"inside the joint limits of {found.joint}" if found.joint
+                       else "in reach")
+                if not found.joint and not check_reachable(robot, path, duration):
+                    why = "inside the estimated workspace"
             reason = reason or why
             if why is None:
                 return table, _describe(robot, kind, word, size, scale, d, i, reason)

@@ -45,7 +45,7 @@ divided by the arm's reach is below this (see :mod:`ocr.sim.posture`)."""
 _SAMPLES = 200
 _STEPS = 6          # damped Newton steps per sample (40 at the first)
 _MAX_STEP = 0.3     # [rad or m] largest joint change per Newton step
-_CENTRING = 0.05   # share of the way to mid-range per Newton step, in the task's null space
+_CENTRING = 0.05   # share of the way to mid-range per sample, in the task's null space
 _DAMPING = 1e-3     # damping λ relative to the arm's reach (λ² added to J Jᵀ, [m²])
 
 
@@ -130,12 +130,13 @@ class _Solver:
         free = np.zeros(len(self.iq), dtype=bool) if free is None else free
         e, jac = self.error(q, target)
         miss = float(np.linalg.norm(e))
-        for _ in range(steps):
-            if miss < 0.05 * MISS_TOLERANCE:
+        for step in range(steps):
+            if miss < 0.05 * MISS_TOLERANCE and step > 0:
                 break
             active = np.ones(self.model.nv, dtype=bool)
-            z = np.zeros(self.model.nv)  # null-space step towards the middle of the ranges
-            z[self.iv] = _CENTRING * (self.mid - q[self.iq]) * ~free
+            z = np.zeros(self.model.nv)  # null-space step towards the middle of the ranges,
+            if step == 0:  # once per sample: the later steps correct only the task error
+                z[self.iv] = _CENTRING * (self.mid - q[self.iq]) * ~free
             for _ in range(2):  # drop the joints at a bound that the step pushes outward
                 ja = jac * active
                 pinv = ja.T @ np.linalg.inv(ja @ ja.T + self.lam2)
@@ -150,7 +151,7 @@ class _Solver:
             q = self.clamp(pin.integrate(self.model, q, dq), free)
             e, jac = self.error(q, target)
             last, miss = miss, float(np.linalg.norm(e))
-            if miss > 0.99 * last and miss > MISS_TOLERANCE:  # stalled at a bound
+            if step > 0 and miss > 0.99 * last and miss > MISS_TOLERANCE:  # stalled at a bound
                 break
         return q, miss
 
