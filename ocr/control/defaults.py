@@ -26,6 +26,12 @@ TASK_REGULARISATION = 1e-2
 """ε_rel of the task-space inertia used for default gains."""
 TASK_CONDITIONING = 10.0
 """Largest ratio between the task-space inertias of two axes used for default gains."""
+NULL_MAX_RATE = 100.0
+"""Largest posture bandwidth and damping rate [1/s] of a joint's null-space term on its own
+inertia, a tenth of the 1 kHz sample rate."""
+NULL_EFFORT_SHARE = 0.25
+"""Largest share of a joint's effort limit its posture spring uses at 1 rad (and its damper at
+1 rad/s) [N m/rad, N m s/rad per N m]."""
 
 
 def _mass(robot: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -121,15 +127,21 @@ def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
     Ĩ_i = sqrt(I_i max_j I_j), I_i = 1/(M⁻¹(q))_ii (:func:`joint_inertia`). Scaling by I_i alone
     would make light wrist joints the cheapest way to absorb the task's motion (the posture's
     equilibrium minimises Σ K_n,i d_i² over the self-motion manifold), and they wander to their
-    limits; the geometric mean halves that preference (on a log scale) while a joint's own
-    posture bandwidth, bandwidth (max I / I_i)^¼, stays far below the sample rate (≤ 10 ×
-    bandwidth for a 10⁴ inertia ratio). The barrier is ``limit_ratio`` times stiffer than the
-    posture spring at the edge of its band (``limit_band`` of each range).
+    limits; the geometric mean halves that preference (on a log scale). Two caps keep a light,
+    weak joint's own loop sound: its posture bandwidth and damping rate on its own inertia stay
+    below :data:`NULL_MAX_RATE` (a wrist 3·10⁴ times lighter than the base got a damping rate
+    of 3600/s, which a 1 kHz loop cannot hold), and its spring and damper use at most
+    :data:`NULL_EFFORT_SHARE` of its effort limit at 1 rad and 1 rad/s from rest (a 0.05 N m
+    wrist got 1.7 N m/rad). The barrier is ``limit_ratio`` times stiffer than the posture
+    spring at the edge of its band (``limit_band`` of each range).
     """
     if robot.nv <= robot.m:
         return None
     own = joint_inertia(robot, q)
     inertia = np.sqrt(own * own.max())
-    kn = bandwidth**2 * inertia
-    return NullSpaceGains.create(robot.nv, kn, 2.0 * damping * bandwidth * inertia,
-                                 limit_ratio * kn, limit_band)
+    effort = np.asarray(robot.effort_limit, dtype=float)
+    kn = np.minimum.reduce([bandwidth**2 * inertia, NULL_MAX_RATE**2 * own,
+                            NULL_EFFORT_SHARE * effort])
+    bn = np.minimum.reduce([2.0 * damping * bandwidth * inertia,
+                            2.0 * damping * NULL_MAX_RATE * own, NULL_EFFORT_SHARE * effort])
+    return NullSpaceGains.create(robot.nv, kn, bn, limit_ratio * kn, limit_band)
