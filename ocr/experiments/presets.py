@@ -112,23 +112,42 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
     return parse_config(dumps_toml(data), source=f"{arm.name} (generated)")
 
 
+START_INSIDE = 0.25
+"""Share of its range a joint at a limit of the default start is moved inside it."""
+
+
 def _fit_start(arm: RobotModel, robot_table: dict) -> tuple[np.ndarray, str | None]:
-    """The home posture, or a well-conditioned one near it when home is singular (written
-    into ``robot_table["q0"]``); and the one-line note of the move, or None."""
+    """The home posture, or a well-conditioned one near it inside the joint limits with their
+    margin when home is singular or at a limit (written into ``robot_table["q0"]``); and the
+    one-line note of the move, or None."""
     import pinocchio as pin
 
+    from ocr.control.nullspace import bounded_joints
     from ocr.experiments.runner import initial_configuration
+    from ocr.sim.feasibility import LIMIT_MARGIN
     from ocr.sim.posture import describe_posture, start_conditioning, well_conditioned_start
 
     found = start_conditioning(arm, arm.q_home)
-    if not found.singular:
+    iq, iv, lo, hi = bounded_joints(arm.model)
+    q = arm.q_home[iq]
+    close = (q < lo + LIMIT_MARGIN * (hi - lo)) | (q > hi - LIMIT_MARGIN * (hi - lo))
+    if not found.singular and not close.any():
         return arm.q_home, None
-    moved = well_conditioned_start(arm, arm.q_home)
+    seed = arm.q_home.copy()  # joints at a limit start a quarter of their range inside it
+    seed[iq] = np.where(close, np.clip(q, lo + START_INSIDE * (hi - lo),
+                                       hi - START_INSIDE * (hi - lo)), q)
+    moved = well_conditioned_start(arm, seed)
     robot_table["q0"] = [round(float(v), 6) for v in
                          pin.difference(arm.model, pin.neutral(arm.model), moved)]
     q_start = initial_configuration(arm, robot_table)
-    kind = "singular" if found.kind == "singular" else f"singular: {found.kind}"
-    return q_start, (f"moved from {describe_posture(arm, arm.q_home)} ({kind}) to "
+    reasons = []
+    if found.singular:
+        reasons.append("singular" if found.kind == "singular" else f"singular: {found.kind}")
+    if close.any():
+        names = [arm.model.names[int(j) + 1] for j in iv[close]]
+        reasons.append(f"{', '.join(names[:3])}{' ...' if len(names) > 3 else ''} within "
+                       f"{LIMIT_MARGIN:.0%} of a limit")
+    return q_start, (f"moved from {describe_posture(arm, arm.q_home)} ({'; '.join(reasons)}) to "
                      f"{describe_posture(arm, q_start)}")
 
 

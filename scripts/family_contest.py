@@ -1,0 +1,180 @@
+"""The contest on the random-arm family (docs/comparison.md, "Random arms"): arms nobody tuned
+for, each controller with its defaults, on the path `ocr run ARM` fits, nominal, realistic and
+MuJoCo plants.
+
+``python scripts/family_contest.py --workers 2`` writes ``results/family/study.toml`` (the
+arms' fitted paths and start postures, so the study is reproducible as it stands), runs it as a
+resumable study in ``results/family`` and prints the pass rates; ``--report`` rewrites the
+generated block of docs/comparison.md from the CSV. ``--count``, ``--duration`` and
+``--controllers`` shrink it for a quick look.
+
+The arms: ``random-0`` ... ``random-{count-1}`` from their bent homes, and ``random-SEED-zero``
+(q = 0, stretched and singular) of every straight arm among them, whose default start ocr
+moves. A run passes (the issue's targets) when ``pid+g+oc`` completed, is at least 10x below
+``pid``'s worst-axis second-half RMS, below ``pid+g``'s, and no joint went past its limits by
+more than 1e-3 rad or m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import warnings
+from collections import Counter
+from pathlib import Path
+
+from contest import PLANTS, REPO, _rows, worst
+
+from ocr.experiments.presets import default_config
+from ocr.experiments.toml_writer import dumps_toml
+from ocr.robots.random_arm import random_arm, random_family
+from ocr.studies import parse_study, run_study
+
+CONTROLLERS = ["pid", "pid+g", "pid+g+oc", "osc"]
+FAMILY_PLANTS = ["nominal", "realistic-1", "mujoco"]
+LIMIT_TOLERANCE = 1e-3
+"""[rad or m] past a joint limit (the run reports' threshold)."""
+
+
+def arms(count: int) -> list[str]:
+    """The family's arms: bent homes, and q = 0 of the straight ones."""
+    names = random_family(count)
+    zero = [f"{n}-zero" for s, n in enumerate(names) if random_arm(s).singular_at_zero]
+    return names + zero
+
+
+def cases(names: list[str], duration: float) -> list[dict]:
+    """One case per arm: the path and start posture `ocr run ARM` chooses."""
+    out = []
+    for name in names:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            config = default_config(name, duration=duration)
+        robot = {"name": name, **{k: v for k, v in config.robot.items() if k == "q0"}}
+        out.append({"label": name, "robot": robot, "trajectory": config.trajectory})
+    return out
+
+
+def study_text(names: list[str], duration: float, controllers: list[str],
+               plants: list[str]) -> str:
+    """The study file of the contest on the family."""
+    grid = {"case": cases(names, duration), "controller": controllers,
+            "plant_kind": [{"label": p, **PLANTS[p]} for p in plants]}
+    base = {"experiment": {"duration": duration}, "control": {"sample_time": 1e-3},
+            "plant": {"substeps": 2}, "robot": {"name": names[0]}}
+    return dumps_toml({"name": "random-family",
+                       "description": "random arms x controllers x plants, defaults",
+                       "base": base, "grid": grid})
+
+
+def _past_limits(row: dict) -> bool:
+    margin = row.get("limit_margin", "")
+    return margin not in ("", None) and float(margin) < -LIMIT_TOLERANCE
+
+
+def verdicts(rows: list[dict]) -> dict[tuple[str, str], str]:
+    """(arm, plant) -> "pass" or the failure class of pid+g+oc."""
+    by = {(r["case"], r["plant_kind"], r["controller"]): r for r in rows}
+    out = {}
+    for arm, plant in sorted({(r["case"], r["plant_kind"]) for r in rows}):
+        mine, pid, pidg = (by.get((arm, plant, c)) for c in ("pid+g+oc", "pid", "pid+g"))
+        if mine is None or pid is None:
+            continue
+        ours, theirs = worst(mine), worst(pid)
+        gravity = worst(pidg) if pidg is not None else None
+        if ours is None:
+            out[(arm, plant)] = "did not complete"
+        elif theirs is not None and ours > theirs:
+            out[(arm, plant)] = "worse than pid"
+        elif _past_limits(mine):
+            out[(arm, plant)] = "past a joint limit"
+        elif theirs is not None and ours * 10 > theirs:
+            out[(arm, plant)] = "under 10x pid"
+        elif gravity is not None and ours > gravity:
+            out[(arm, plant)] = "above pid+g"
+        else:
+            out[(arm, plant)] = "pass"
+    return out
+
+
+def best_other(rows: list[dict], arm: str, plant: str) -> tuple[str, float] | None:
+    """The controller with the lowest worst-axis RMS on (arm, plant) among the completed."""
+    done = [(worst(r), r["controller"]) for r in rows
+            if r["case"] == arm and r["plant_kind"] == plant and worst(r) is not None]
+    return (min(done)[1], min(done)[0]) if done else None
+
+
+def summary(rows: list[dict]) -> str:
+    """Markdown: pass rates per plant, failure classes, and the arms where ours loses."""
+    found = verdicts(rows)
+    lines = ["| plant | arms | pass | did not complete | worse than pid | past a limit | "
+             "under 10x pid | above pid+g |", "|---|---|---|---|---|---|---|---|"]
+    for plant in sorted({p for _, p in found}, key=FAMILY_PLANTS.index):
+        counts = Counter(v for (_, p), v in found.items() if p == plant)
+        total = sum(counts.values())
+        lines.append(f"| {plant} | {total} | {counts['pass']} ({counts['pass'] / total:.0%}) | "
+                     + " | ".join(str(counts[k]) for k in (
+                         "did not complete", "worse than pid", "past a joint limit",
+                         "under 10x pid", "above pid+g")) + " |")
+    lines += ["", "| arm | plant | pid+g+oc | pid | pid+g | best [mm] | class |",
+              "|---|---|---|---|---|---|---|"]
+    by = {(r["case"], r["plant_kind"], r["controller"]): r for r in rows}
+
+    def mm(arm, plant, c):
+        r = by.get((arm, plant, c))
+        value = worst(r) if r else None
+        return "-" if value is None else f"{1e3 * value:.3g}"
+
+    for (arm, plant), verdict in sorted(found.items()):
+        if verdict == "pass":
+            continue
+        best = best_other(rows, arm, plant)
+        lines.append(f"| {arm} | {plant} | {mm(arm, plant, 'pid+g+oc')} | {mm(arm, plant, 'pid')}"
+                     f" | {mm(arm, plant, 'pid+g')} | "
+                     f"{'-' if best is None else f'{best[0]} {1e3 * best[1]:.3g}'} | {verdict} |")
+    return "\n".join(lines)
+
+
+def report(out: Path) -> None:
+    """Rewrite the generated block of docs/comparison.md from the study's CSV."""
+    doc = REPO / "docs" / "comparison.md"
+    text = doc.read_text(encoding="utf-8")
+    block = summary(_rows(out / "results.csv"))
+    begin, end = "<!-- family-begin -->", "<!-- family-end -->"
+    if begin not in text:
+        raise SystemExit(f"{doc} has no {begin} marker")
+    text = re.sub(f"{begin}.*?{end}", lambda _: f"{begin}\n{block}\n{end}", text, flags=re.S)
+    doc.write_text(text, encoding="utf-8")
+    print(f"wrote {doc}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="results/family")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--count", type=int, default=100)
+    parser.add_argument("--duration", type=float, default=8.0)
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--plants", default=",".join(FAMILY_PLANTS))
+    parser.add_argument("--report", action="store_true", help="only rewrite the docs block")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    if not args.report:
+        out.mkdir(parents=True, exist_ok=True)
+        study = out / "study.toml"
+        if not study.exists():
+            study.write_text(study_text(arms(args.count), args.duration,
+                                        args.controllers.split(","), args.plants.split(",")),
+                             encoding="utf-8")
+        run_study(parse_study(study.read_text(encoding="utf-8"), source=str(study)),
+                  out / "study", workers=args.workers, progress=not args.quiet)
+        print(summary(_rows(out / "study" / "results.csv")))
+        return 0
+    report(out / "study")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
