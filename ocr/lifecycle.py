@@ -9,8 +9,10 @@ and saves that a second Ctrl-C does not cut short.
   in the main thread, so that they clean up (workers, servers, partial results) like Ctrl-C.
 * :func:`saving` wraps a save: a Ctrl-C during it says, in one line, that the save goes on,
   and is delivered once the save is done.
-* :func:`clean_stale_scratch` removes the hidden ``.ocr-<pid>-*`` staging folders that a process
-  killed while saving left behind (older than this process, their owner gone).
+* :func:`make_scratch` makes a hidden ``.ocr-<pid>-*`` staging folder holding a marker file
+  (:data:`SCRATCH_MARKER`, ocr's own format); :func:`clean_stale_scratch` removes those that a
+  process killed while saving left behind (their owner gone), and nothing else: a folder without
+  the marker (a user's ``.ocr-cache``, say) is never touched.
 """
 
 from __future__ import annotations
@@ -26,13 +28,16 @@ import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["POLL_INTERVAL", "SCRATCH_PREFIX", "clean_stale_scratch", "process_start_time",
-           "saving", "scratch_prefix", "terminate_like_interrupt", "watch_parent"]
+__all__ = ["POLL_INTERVAL", "SCRATCH_MARKER", "SCRATCH_PREFIX", "clean_stale_scratch",
+           "make_scratch", "process_start_time", "saving", "scratch_prefix",
+           "terminate_like_interrupt", "watch_parent"]
 
 POLL_INTERVAL = 0.5
 """Seconds between two checks of the parent PID."""
 SCRATCH_PREFIX = ".ocr-"
 """Prefix of the hidden temporary folders in which results are staged."""
+SCRATCH_MARKER = ".ocr-scratch.json"
+"""File inside a staging folder that proves ocr made it: ``{"ocr_scratch": 1, "pid": PID}``."""
 _saving_depth = 0
 
 
@@ -138,6 +143,61 @@ def scratch_prefix() -> str:
     return f"{SCRATCH_PREFIX}{os.getpid()}-"
 
 
+def make_scratch(parent: str | os.PathLike) -> Path:
+    """A new staging folder ``.ocr-<pid>-*`` in ``parent``, with the marker that lets a later
+    :func:`clean_stale_scratch` remove it if this process dies before it does.
+
+    Raises:
+        OSError: the folder or its marker cannot be created.
+    """
+    import json
+    import tempfile
+
+    # Made under another name and renamed once marked, so that a folder named .ocr-<pid>-*
+    # always holds its marker (a kill in between leaves a .ocr~ folder, never deleted).
+    init = Path(tempfile.mkdtemp(dir=parent, prefix=f".ocr~{os.getpid()}-"))
+    scratch = Path(parent, scratch_prefix() + init.name.split("-", 1)[1])
+    try:
+        fd = os.open(init / SCRATCH_MARKER,
+                     os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+        with os.fdopen(fd, "w", encoding="ascii") as f:
+            json.dump({"ocr_scratch": 1, "pid": os.getpid()}, f)
+        os.rename(init, scratch)  # mkdtemp's random part: no folder of that name exists
+    except BaseException:
+        shutil.rmtree(init, ignore_errors=True)
+        raise
+    return scratch
+
+
+def _marker_pid(entry: Path) -> int | None:
+    """The PID in the marker of a staging folder, or None if it is not provably ocr's."""
+    import json
+    import stat
+
+    try:
+        if not stat.S_ISDIR(os.lstat(entry).st_mode):
+            return None
+        fd = os.open(entry / SCRATCH_MARKER, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK
+                     | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
+        data = json.loads(os.read(fd, 256).decode("ascii"))
+    except (OSError, ValueError):
+        return None
+    finally:
+        os.close(fd)
+    if not isinstance(data, dict) or data.get("ocr_scratch") != 1:
+        return None
+    pid = data.get("pid")
+    owner = entry.name[len(SCRATCH_PREFIX):].split("-", 1)[0]
+    if isinstance(pid, bool) or not isinstance(pid, int) or owner != str(pid):
+        return None
+    return pid
+
+
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -149,8 +209,9 @@ def _pid_alive(pid: int) -> bool:
 
 
 def clean_stale_scratch(parent: str | os.PathLike) -> list[Path]:
-    """Remove the leftover staging folders in ``parent``: hidden ``.ocr-<pid>-*`` folders whose
-    owner is not running, and ``.ocr-*`` folders without a PID older than this process.
+    """Remove the leftover staging folders in ``parent``: hidden ``.ocr-<pid>-*`` folders that
+    hold ocr's marker (:data:`SCRATCH_MARKER`, naming the same PID) and whose owner is not
+    running. Anything else named ``.ocr-*`` is left alone.
 
     A leftover holding ``old`` (results set aside by an interrupted ``--overwrite``, possibly
     the only copy) is kept, with one warning saying where they are.
@@ -159,26 +220,20 @@ def clean_stale_scratch(parent: str | os.PathLike) -> list[Path]:
         The folders removed.
     """
     removed: list[Path] = []
-    start = process_start_time()
     try:
         entries = list(Path(parent).glob(f"{SCRATCH_PREFIX}*"))
     except OSError:
         return removed
     for entry in entries:
-        owner = entry.name[len(SCRATCH_PREFIX):].split("-", 1)[0]
+        owner = _marker_pid(entry)
+        if owner is None or (owner != os.getpid() and _pid_alive(owner)):
+            continue
         try:
-            if entry.is_symlink() or not entry.is_dir():
-                continue
-            if owner.isdigit():  # ours: stale once its owner is gone (or is this process)
-                if int(owner) != os.getpid() and _pid_alive(int(owner)):
-                    continue
-            elif entry.stat().st_mtime >= start:  # an older ocr's: stale if older than us
+            if (entry / "old").exists():
+                warnings.warn(f"{entry} holds results set aside by an interrupted overwrite; "
+                              f"move {entry / 'old'} back or delete it", stacklevel=2)
                 continue
         except OSError:
-            continue
-        if (entry / "old").exists():
-            warnings.warn(f"{entry} holds results set aside by an interrupted overwrite; move "
-                          f"{entry / 'old'} back or delete it", stacklevel=2)
             continue
         shutil.rmtree(entry, ignore_errors=True)
         removed.append(entry)

@@ -23,7 +23,8 @@ from ocr.studies.study_file import parse_study
 # Layers, bottom up: a module may import its own layer and the ones below, never above. The
 # package's face (ocr/__init__.py) hands names on lazily and is not a layer.
 LAYERS = [
-    {"exceptions", "keys", "lifecycle", "numerics", "tables", "_version", "__init__"},
+    {"exceptions", "keys", "lifecycle", "numerics", "safe_paths", "tables", "_version",
+     "__init__"},
     {"robots"},
     {"kinematics"},
     {"control"},

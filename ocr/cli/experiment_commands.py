@@ -116,7 +116,7 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
 
     check_writable(out, overwrite=args.overwrite)  # fail before a long run, not after
     if args.html:
-        check_output_file(args.html, overwrite=args.overwrite)
+        check_output_file(args.html, overwrite=args.overwrite, results_dir=out)
     run = run_experiment(config, duration=args.duration, progress=not args.quiet,
                          strict=args.strict or None, max_samples=args.max_samples)
     print(f"{config.name}: {run.robot.name}, axes {run.robot.axes}, frame {run.robot.frame}, "

@@ -16,13 +16,17 @@ from typing import Any
 from ocr.control.registry import CONTROLLERS, controller_type
 from ocr.exceptions import ConfigError
 from ocr.experiments.schema import check_document, check_table, controller_keys, default
+from ocr.safe_paths import check_name, read_regular
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["ExperimentConfig", "load_config", "parse_config", "tomllib"]
+__all__ = ["ExperimentConfig", "load_config", "loads_toml", "parse_config", "read_text",
+           "tomllib"]
+
+_MAX_TEXT = 16 << 20  # [bytes] of a configuration or study file
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,37 @@ class ExperimentConfig:
         return None if value is None else int(value)
 
 
+def loads_toml(text: str, source: str) -> dict:
+    """``tomllib.loads`` with every failure, absurd nesting included, one ConfigError line.
+
+    Raises:
+        ConfigError: not valid TOML, or nested too deeply to parse.
+    """
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: nested too deeply to be a configuration; flatten its "
+                          "tables and arrays") from None
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of a configuration or study file; a FIFO or device is refused before it
+    can block, a file over 16 MB before it is read.
+
+    Raises:
+        ConfigError: not a regular file, too large, or not UTF-8. OSError: cannot be opened.
+    """
+    data = read_regular(path, what, ConfigError, limit=_MAX_TEXT)
+    if len(data) > _MAX_TEXT:
+        raise ConfigError(f"{path}: larger than {_MAX_TEXT >> 20} MB; is it a {what}?")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc})") from None
+
+
 def parse_config(text: str, source: str = "<config>", base_dir: Path | None = None
                  ) -> ExperimentConfig:
     """Parse and validate TOML text.
@@ -80,10 +115,7 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
     Raises:
         ConfigError: bad TOML, unknown keys, missing or ill-typed values.
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
+    data = loads_toml(text, source)
     check_document(data, source)
 
     robot = dict(data.get("robot", {}))
@@ -122,8 +154,10 @@ def parse_config(text: str, source: str = "<config>", base_dir: Path | None = No
     duration = experiment.get("duration", default("experiment.duration"))
     if not isinstance(duration, (int, float)) or not duration > 0:
         raise ConfigError(f"{source}: experiment.duration must be a positive number of seconds")
+    name = check_name(str(experiment.get("name", Path(source).stem)),
+                      f"{source}: experiment.name", ConfigError)  # before the run, not at the save
     return ExperimentConfig(
-        name=str(experiment.get("name", Path(source).stem)), duration=float(duration),
+        name=name, duration=float(duration),
         robot=robot, control=dict(data.get("control", {})), controllers=tuple(merged),
         trajectory=dict(data.get("trajectory", {"type": "circle"})),
         plant=dict(data.get("plant", {})), output=dict(data.get("output", {})),
@@ -139,9 +173,9 @@ def load_config(path: str | Path) -> ExperimentConfig:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, "configuration file")
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such configuration file; check the path") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise ConfigError(f"{path}: cannot be read ({exc})") from None
     return parse_config(text, source=str(path), base_dir=path.parent)

@@ -3,6 +3,7 @@ results folder or recording cannot be written."""
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
@@ -33,19 +34,43 @@ def probe_folder(path: str | os.PathLike, what: str = "--out") -> Path:
         raise ResultsError(f"{what} {target}: {base} is a file, not a folder; choose another "
                            "location")
     try:
-        handle, probe = tempfile.mkstemp(prefix=".ocr-probe-", dir=base)
+        _probe(base)
     except OSError as exc:
         raise ResultsError(f"{what} {target}: cannot write in {base} ({exc.strerror or exc}); "
                            "choose a writable location") from None
-    os.close(handle)
-    os.unlink(probe)
     return target
 
 
+def _probe(folder: Path) -> None:
+    """Create a file in ``folder`` and remove it: an unnamed one where the system can (Linux
+    ``O_TMPFILE``: nothing is left behind even if the process is killed), else a named one."""
+    flag = getattr(os, "O_TMPFILE", 0)
+    if flag:
+        try:
+            os.close(os.open(folder, flag | os.O_WRONLY | os.O_CLOEXEC, 0o600))
+            return
+        except OSError as exc:
+            if exc.errno not in (errno.EOPNOTSUPP, errno.EISDIR, errno.EINVAL):
+                raise
+    handle, probe = tempfile.mkstemp(prefix=".ocr-probe-", dir=folder)
+    os.close(handle)
+    os.unlink(probe)
+
+
+def _within(path: Path, folder: Path) -> bool:
+    try:
+        path.resolve().relative_to(folder.resolve())
+    except (ValueError, OSError):
+        return False
+    return True
+
+
 def check_output_file(path: str | os.PathLike, *, overwrite: bool = False,
-                      what: str = "--html") -> Path:
+                      what: str = "--html", results_dir: str | os.PathLike | None = None
+                      ) -> Path:
     """Check before the work that a file can be written at ``path``: its folder exists and is
-    writable, and it does not exist unless ``overwrite``.
+    writable, it does not exist unless ``overwrite``, and it is not inside ``results_dir`` (a
+    results folder, which holds only ocr's files).
 
     Raises:
         ResultsError: one line naming the problem and the way out.
@@ -53,6 +78,9 @@ def check_output_file(path: str | os.PathLike, *, overwrite: bool = False,
     target = Path(path).absolute()
     if target.is_dir():
         raise ResultsError(f"{what} {target} is a folder; give a file name")
+    if results_dir is not None and _within(target, Path(results_dir).absolute()):
+        raise ResultsError(f"{what} {target} is inside the results folder {results_dir}, whose "
+                           "files are ocr's (and replaced as a whole); write it elsewhere")
     if target.exists() and not overwrite:
         raise ResultsError(f"{what} {target} exists; pass --overwrite to replace it")
     if not target.parent.is_dir():

@@ -15,7 +15,8 @@ Layout of a results folder::
 (``.ocr-<pid>-*`` in the same parent) and renamed into place, so a failed or interrupted write
 never leaves a half-written results folder, and an existing folder is never silently replaced.
 A Ctrl-C during the write waits for it to finish; the leftovers of a process killed while
-writing are removed the next time a results folder is written in the same parent.
+writing are removed the next time a results folder is written in the same parent (only folders
+holding ocr's marker file: :func:`ocr.lifecycle.make_scratch`).
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ import json
 import os
 import re
 import shutil
-import tempfile
 import zipfile
 from dataclasses import fields
 from pathlib import Path, PurePosixPath
@@ -33,17 +33,15 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from ocr.exceptions import ResultsError
-from ocr.experiments.outputs import probe_folder
+from ocr.experiments.results_folder import FORMAT, check_writable, load_json, read_summary
 from ocr.experiments.summary import UNITS, summarize
-from ocr.lifecycle import clean_stale_scratch, saving, scratch_prefix
+from ocr.lifecycle import clean_stale_scratch, make_scratch, saving
 from ocr.robots import RobotRef, is_urdf_path
+from ocr.safe_paths import inside, open_no_follow, short_repr
 from ocr.sim.simulate import SimResult
 
 __all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "robot_ref_of",
            "safe_names", "write_results"]
-
-FORMAT = 1
-"""Version of the results-folder layout, stored in ``summary.json``."""
 
 _SERIES = tuple(f.name for f in fields(SimResult)
                 if f.name not in ("controller", "wall_time", "status", "message", "meta"))
@@ -173,35 +171,6 @@ def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[st
                                         encoding="utf-8")
 
 
-def _is_results_folder(folder: Path) -> bool:
-    try:
-        read_summary(folder)
-    except ResultsError:
-        return False
-    return True
-
-
-def check_writable(out_dir: str | os.PathLike, *, overwrite: bool = False) -> Path:
-    """The absolute results folder, if results may be written there; check before a long run.
-
-    Raises:
-        ResultsError: the path is a file, or a non-empty folder and ``overwrite`` is false, or a
-            non-empty folder that is not an ocr results folder, or it cannot be written.
-    """
-    out = Path(out_dir).absolute()
-    if out.is_file() or (out.is_symlink() and not out.exists()):
-        raise ResultsError(f"{out} exists and is not a folder; choose another --out")
-    if out.is_dir() and any(out.iterdir()):
-        if not overwrite:
-            raise ResultsError(f"{out} exists; pass --overwrite to replace it or choose another "
-                               "--out")
-        if not _is_results_folder(out):
-            raise ResultsError(f"{out} is not an ocr results folder (no valid summary.json); "
-                               "refusing to replace it: choose another --out")
-    probe_folder(out)
-    return out
-
-
 def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, axes: str,
                   joint_names: list[str], config_text: str | None = None,
                   extra_files: dict[str, bytes] | None = None, overwrite: bool = False) -> Path:
@@ -237,7 +206,7 @@ def _write(out: Path, results: dict[str, SimResult], axes: str, joints: list[str
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         clean_stale_scratch(out.parent)  # what a process killed while saving left behind
-        scratch = Path(tempfile.mkdtemp(dir=out.parent, prefix=scratch_prefix()))
+        scratch = make_scratch(out.parent)
     except OSError as exc:
         raise ResultsError(f"cannot create results in {out.parent} ({_one_line(exc)}); "
                            "choose another --out") from exc
@@ -271,35 +240,51 @@ def _write(out: Path, results: dict[str, SimResult], axes: str, joints: list[str
     return out
 
 
-def read_summary(out_dir: str | os.PathLike) -> dict:
-    """The parsed ``summary.json`` of a results folder.
+def _check_members(handle) -> None:
+    """Refuse an archive whose array headers declare more data than it holds (a tampered header
+    would make the load allocate terabytes)."""
+    from numpy.lib import format as npformat
 
-    Raises:
-        ResultsError: the folder does not exist or has no readable summary.
-    """
-    out = Path(out_dir)
-    if not out.is_dir():
-        raise ResultsError(f"results folder {out} does not exist; check --out or run the "
-                           "experiment first")
-    try:
-        summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise ResultsError(f"{out} has no readable summary.json ({_one_line(exc)}); is it an "
-                           "ocr results folder?") from exc
-    if (not isinstance(summary, dict) or not isinstance(summary.get("files"), dict)
-            or summary.get("format") != FORMAT):
-        raise ResultsError(f"{out / 'summary.json'} is not an ocr results summary of format "
-                           f"{FORMAT}; rerun the experiment")
-    return summary
+    with zipfile.ZipFile(handle) as zf:
+        for info in zf.infolist():
+            with zf.open(info) as member:
+                version = npformat.read_magic(member)
+                read = (npformat.read_array_header_1_0 if version == (1, 0)
+                        else npformat.read_array_header_2_0)
+                shape, _, dtype = read(member)
+            declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if declared > info.file_size:
+                raise ValueError(f"{info.filename} declares {declared} bytes of data but holds "
+                                 f"{info.file_size}")
+    handle.seek(0)
 
 
 def _read_npz(path: Path) -> dict:
-    with np.load(path, allow_pickle=False) as data:
-        return {key: data[key] for key in data.files}
+    fd = open_no_follow(path, os.O_RDONLY, "a results folder", ResultsError)
+    with os.fdopen(fd, "rb") as handle:
+        _check_members(handle)
+        with np.load(handle, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+
+
+def _check_series(series: dict[str, np.ndarray], path: Path) -> None:
+    lengths = {key: len(value) if value.ndim else -1 for key, value in series.items()}
+    if len(set(lengths.values())) > 1:
+        raise ResultsError(f"{path}: series have different lengths {lengths}; the results "
+                           "folder is corrupt: rerun the experiment")
+    bad = [key for key, value in series.items() if value.ndim > 2 or (
+        key == "t" and value.ndim != 1) or value.dtype.kind not in "biuf"]
+    if bad:
+        raise ResultsError(f"{path}: the series {', '.join(bad)} have the wrong shape or type; "
+                           "the results folder is corrupt: rerun the experiment")
 
 
 def read_results(out_dir: str | os.PathLike) -> dict[str, SimResult]:
     """Read back the runs of a results folder, exactly as written (arrays, dtypes, meta).
+
+    Only files inside the folder are read (no ``..``, no absolute path, no symbolic link); a
+    tampered file (a header declaring more data than it holds, series of the wrong shape, meta
+    that is not a table) is refused in one line.
 
     Returns:
         Controller name → run, in the order they were written.
@@ -311,22 +296,24 @@ def read_results(out_dir: str | os.PathLike) -> dict[str, SimResult]:
     summary = read_summary(out)
     results: dict[str, SimResult] = {}
     for name, entry in summary["files"].items():
-        path = out / str(entry.get("npz", "")) if isinstance(entry, dict) else out / "?"
+        path = inside(out, entry.get("npz"), f"{out / 'summary.json'} ({short_repr(name)})",
+                      ResultsError)
         try:
             data = _read_npz(path)
             series = {key: data[key] for key in _SERIES}
-            meta = json.loads(str(data["meta"][()]))
+            meta = load_json(str(data["meta"][()]), f"the meta of {path}")
+            if not isinstance(meta, dict):
+                raise ValueError("meta is not a JSON object")
             res = SimResult(controller=str(data["controller"][()]),
                             wall_time=float(data["wall_time"][()]),
                             status=str(data["status"][()]), message=str(data["message"][()]),
                             meta=meta, **series)
-        except (OSError, ValueError, KeyError, IndexError, zipfile.BadZipFile) as exc:
-            raise ResultsError(f"cannot read the {name!r} run from {path} ({_one_line(exc)}); "
-                               "the results folder is corrupt: rerun the experiment") from exc
-        lengths = {key: len(value) for key, value in series.items()}
-        if len(set(lengths.values())) > 1:
-            raise ResultsError(f"{path}: series have different lengths {lengths}; the results "
-                               "folder is corrupt: rerun the experiment")
+        except (OSError, ValueError, KeyError, IndexError, TypeError, MemoryError,
+                zipfile.BadZipFile) as exc:
+            raise ResultsError(f"cannot read the {short_repr(name)} run from {path} "
+                               f"({_one_line(exc)[:200]}); the results folder is corrupt: rerun "
+                               "the experiment") from None
+        _check_series(series, path)
         results[name] = res
     return results
 

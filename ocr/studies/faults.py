@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ocr.exceptions import ResultsError
 
-__all__ = ["read_csv_text", "unexpected_message"]
+__all__ = ["decode_csv", "read_csv_text", "unexpected_message"]
 
 
 def unexpected_message(exc: BaseException) -> str:
@@ -26,7 +26,15 @@ def read_csv_text(path: Path) -> str:
         ResultsError: (one line) a complete line is not UTF-8 text or holds NUL bytes (a binary
             or corrupt file). OSError: the file cannot be read.
     """
-    data = path.read_bytes()
+    return decode_csv(path.read_bytes(), path)
+
+
+def decode_csv(data: bytes, path: Path) -> str:
+    """The text of a results CSV's bytes (see :func:`read_csv_text`).
+
+    Raises:
+        ResultsError: a complete line is not UTF-8 text or holds NUL bytes.
+    """
     try:  # not final: a multi-byte character cut by a crash at the very end is fine
         text = codecs.getincrementaldecoder("utf-8")().decode(data, final=False)
     except UnicodeDecodeError as exc:

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 from ocr.exceptions import ResultsError
+from ocr.safe_paths import open_no_follow
 
 __all__ = ["LOCK_FILE", "FolderLock"]
 
@@ -49,8 +50,8 @@ class FolderLock:
         if self._fd is not None:
             return self
         path = self.folder / LOCK_FILE
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:  # never through a symbolic link planted in the folder, never a FIFO
+            fd = open_no_follow(path, os.O_RDWR | os.O_CREAT, f"a {self.what}", ResultsError)
         except OSError as exc:
             raise ResultsError(f"cannot lock {self.folder} ({exc.strerror}); check its "
                                "permissions or choose another --out") from None

@@ -22,6 +22,7 @@ import os
 from pathlib import Path
 
 from ocr.exceptions import ResultsError
+from ocr.safe_paths import open_no_follow
 
 __all__ = ["IDENTITY_FILE", "StudyIdentity", "check_study_folder", "record_study",
            "refuse_run_folder"]
@@ -66,10 +67,12 @@ class StudyIdentity:
 
 def _read_record(folder: Path) -> dict | None:
     path = folder / IDENTITY_FILE
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         return None
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        fd = open_no_follow(path, os.O_RDONLY, "a study results folder", ResultsError)
+        with os.fdopen(fd, encoding="utf-8") as f:
+            data = json.loads(f.read())
         if not isinstance(data, dict) or not isinstance(data.get("name"), str):
             raise ValueError("not a study record")
     except (OSError, ValueError) as exc:
@@ -146,5 +149,8 @@ def record_study(folder: str | os.PathLike, identity: StudyIdentity) -> None:
     """Write (or update) the folder's study record, atomically."""
     folder = Path(folder)
     tmp = folder / f"{IDENTITY_FILE}.{os.getpid()}.tmp"
-    tmp.write_text(json.dumps(identity.record(), indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, folder / IDENTITY_FILE)
+    fd = open_no_follow(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, "a study results folder",
+                        ResultsError)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(json.dumps(identity.record(), indent=1) + "\n")
+    os.replace(tmp, folder / IDENTITY_FILE)  # replaces a link itself, never its target

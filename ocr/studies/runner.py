@@ -11,11 +11,10 @@ dropped. Errors are in metres, torques in N m, times in seconds.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
+import stat as _stat
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,11 +22,13 @@ from typing import Any
 
 from ocr.exceptions import DivergenceError, OcrError, ResultsError
 from ocr.experiments.summary import RunSummary
+from ocr.safe_paths import open_no_follow
 from ocr.studies.executors import Executor, make_executor
-from ocr.studies.faults import read_csv_text, unexpected_message
+from ocr.studies.faults import unexpected_message
 from ocr.studies.folder_lock import FolderLock
 from ocr.studies.identity import StudyIdentity, check_study_folder, record_study, refuse_run_folder
 from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
+from ocr.studies.results_csv import ResultsFile, read_results
 from ocr.studies.study import RunSpec, Study
 
 __all__ = ["METRIC_COLUMNS", "TIMING_COLUMNS", "StudyResult", "default_out", "execute_run",
@@ -131,69 +132,6 @@ def _crash_row(run: RunSpec, message: str) -> dict[str, str]:
     return {key: _cell(value) for key, value in row.items()}
 
 
-def _parse_lines(text: str, path: Path) -> tuple[list[str] | None, list[dict[str, str]], int]:
-    """Header, rows, and the length of the complete part (a half-written last line dropped)."""
-    complete = text.rfind("\n") + 1
-    lines = text[:complete].splitlines()
-    if not lines:
-        return None, [], 0
-    header = next(csv.reader([lines[0]]))
-    rows = []
-    for number, line in enumerate(lines[1:], start=2):
-        cells = next(csv.reader([line]), [])
-        if len(cells) != len(header):
-            raise ResultsError(f"{path}: line {number} has {len(cells)} fields, the header "
-                               f"{len(header)}; delete that line to resume")
-        rows.append(dict(zip(header, cells, strict=True)))
-    return header, rows, len(text[:complete].encode("utf-8"))
-
-
-def read_results(path: str | Path) -> list[dict[str, str]]:
-    """The rows of a study's ``results.csv`` (a folder or the file), as text by column.
-
-    Raises:
-        ResultsError: no such file, or a malformed line other than the last.
-    """
-    path = Path(path)
-    path = path / RESULTS_FILE if path.is_dir() else path
-    try:
-        text = read_csv_text(path)
-    except OSError:
-        raise ResultsError(f"{path}: no results file; run the study first (ocr sweep)") from None
-    return _parse_lines(text, path)[1]
-
-
-class _ResultsFile:
-    """``results.csv`` opened for appending, with its header checked and a partial line cut."""
-
-    def __init__(self, path: Path, columns: list[str]) -> None:
-        self.path, self.columns = path, columns
-        text = read_csv_text(path) if path.exists() else ""
-        header, self.rows, size = _parse_lines(text, path)
-        if header is not None and header != columns:
-            raise ResultsError(f"{path} has the columns of another study; pass another --out "
-                               "or delete the file")
-        with path.open("r+b" if path.exists() else "wb") as f:
-            f.truncate(size)
-        self._file = path.open("a", encoding="utf-8", newline="")
-        if header is None:
-            self._write(columns)
-
-    def _write(self, cells: list[str]) -> None:
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow(cells)
-        self._file.write(buf.getvalue())
-        self._file.flush()
-        os.fsync(self._file.fileno())
-
-    def append(self, row: dict[str, str]) -> None:
-        self._write([row.get(c, "") for c in self.columns])
-        self.rows.append({c: row.get(c, "") for c in self.columns})
-
-    def close(self) -> None:
-        self._file.close()
-
-
 @dataclass(frozen=True)
 class StudyResult:
     """The outcome of :func:`run_study`.
@@ -234,6 +172,30 @@ def _preflight(runs: list[RunSpec]) -> None:
             make_trajectory(config.trajectory, robot.m, TaskKinematics(robot).position(q0))
         except OcrError as exc:
             raise type(exc)(f"{run.source} ({_describe(run.params)}): {exc}") from None
+
+
+def _write_file(path: Path, text: str, *, replace: bool) -> None:
+    """Write a file of the study folder, never through a symbolic link planted there; an
+    existing file is kept unless ``replace``."""
+    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if replace else os.O_EXCL)
+    try:
+        fd = open_no_follow(path, flags, "a study results folder", ResultsError)
+    except FileExistsError:
+        return
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(text)
+
+
+def _runs_folder(path: Path) -> None:
+    """Make ``runs/``, refusing a symbolic link or a file of that name."""
+    try:
+        path.mkdir()
+    except FileExistsError:
+        pass
+    if not _stat.S_ISDIR(os.lstat(path).st_mode):
+        raise ResultsError(f"{path} is a symbolic link or a file, not a folder; ocr does not "
+                           "follow links inside a study results folder: remove it or choose "
+                           "another --out")
 
 
 def _describe(params: dict) -> str:
@@ -281,19 +243,17 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         # Check the folder and open (and check) the CSV first: a folder holding another
         # study's results is refused before anything in it is touched.
         write_copy = check_study_folder(out, identity, RESULTS_FILE, STUDY_FILE)
-        store = _ResultsFile(out / RESULTS_FILE, result_columns(study))
+        store = ResultsFile(out / RESULTS_FILE, result_columns(study))
     except BaseException:
         lock.release()
         raise
     try:
         record_study(out, identity)
         if write_copy:
-            (out / STUDY_FILE).write_text(study.text, encoding="utf-8")
-        (out / RUNS_DIR).mkdir(exist_ok=True)
+            _write_file(out / STUDY_FILE, study.text, replace=True)
+        _runs_folder(out / RUNS_DIR)
         for run in runs:
-            path = out / RUNS_DIR / f"{run.run_id}.toml"
-            if not path.exists():
-                path.write_text(run.config_text, encoding="utf-8")
+            _write_file(out / RUNS_DIR / f"{run.run_id}.toml", run.config_text, replace=False)
         done = {row["run_id"] for row in store.rows}
         todo = [run for run in runs if run.run_id not in done]
         if todo:
@@ -310,7 +270,7 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
     return StudyResult(study, out, out / RESULTS_FILE, rows, len(todo), len(runs) - len(todo))
 
 
-def _execute(todo: list[RunSpec], store: _ResultsFile, executor: Executor, *, close: bool,
+def _execute(todo: list[RunSpec], store: ResultsFile, executor: Executor, *, close: bool,
              progress: bool, name: str) -> None:
     from tqdm import tqdm
 

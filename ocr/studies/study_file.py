@@ -11,10 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from ocr.exceptions import ConfigError
-from ocr.experiments.config import parse_config, tomllib
+from ocr.experiments.config import loads_toml, parse_config, read_text
 from ocr.experiments.schema import TABLES
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.keys import suggest
+from ocr.safe_paths import check_name
 from ocr.studies.study import GridAxis, MonteCarlo, Study
 from ocr.studies.study_keys import (
     DISTRIBUTIONS,
@@ -40,15 +41,14 @@ def _load_base(value: Any, study_dir: Path | None, source: str) -> tuple[dict, P
         if not resource.is_file():
             raise ConfigError(f"{source}: no bundled experiment {value!r}; use 'paper' or a "
                               "path to an experiment .toml file")
-        return tomllib.loads(resource.read_text(encoding="utf-8")), None
+        return loads_toml(resource.read_text(encoding="utf-8"), f"{value}.toml"), None
     path = (study_dir or Path.cwd()) / value
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8")), path.parent
+        text = read_text(path, "base experiment")
     except OSError:
         raise ConfigError(f"{source}: base experiment {str(path)!r} cannot be read; check the "
                           "path (relative to the study file)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    return loads_toml(text, str(path)), path.parent
 
 
 def _grid_axis(key: str, values: Any, base: dict, source: str) -> GridAxis:
@@ -124,10 +124,7 @@ def parse_study(text: str, source: str = "<study>", base_dir: Path | None = None
         ConfigError: bad TOML, unknown keys (with the closest valid one), an invalid base or
             dimension; every run is checked by :meth:`Study.runs`.
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML ({exc}); fix the syntax") from None
+    data = loads_toml(text, source)
     for key in data:
         if key not in STUDY_KEYS:
             raise ConfigError(f"{source}: unknown study key {key!r}; {suggest(key, STUDY_KEYS)}")
@@ -157,8 +154,8 @@ def parse_study(text: str, source: str = "<study>", base_dir: Path | None = None
         raise ConfigError(f"{source}: [grid] must be a table of lists")
     axes = tuple(_grid_axis(k, v, base, source) for k, v in grid.items())
     mc = _monte_carlo(data["monte_carlo"], source) if "monte_carlo" in data else None
-    name = data.get("name", Path(source).stem)
-    return Study(str(name), str(data.get("description", "")), base, axes, mc, text, source,
+    name = check_name(str(data.get("name", Path(source).stem)), f"{source}: name", ConfigError)
+    return Study(name, str(data.get("description", "")), base, axes, mc, text, source,
                  base_dir)
 
 
@@ -170,11 +167,11 @@ def load_study(path: str | Path) -> Study:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, "study file")
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such study file; check the path or run "
                           "`ocr sweep --list` for the bundled ones") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except OSError as exc:
         raise ConfigError(f"{path}: cannot be read ({exc})") from None
     return parse_study(text, source=str(path), base_dir=path.parent.resolve())
 
@@ -186,7 +183,7 @@ def bundled_studies() -> dict[str, str]:
     for item in sorted(folder.iterdir(), key=lambda p: p.name):
         if item.name.endswith(".toml"):
             text = item.read_text(encoding="utf-8")
-            out[item.name[:-5]] = str(tomllib.loads(text).get("description", ""))
+            out[item.name[:-5]] = str(loads_toml(text, item.name).get("description", ""))
     return out
 
 
