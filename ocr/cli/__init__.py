@@ -46,6 +46,13 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"ocr: warning: {message}", file=sys.stderr if file is None else file)
 
 
+def _shorten(text: str, limit: int = 1000) -> str:
+    """A message of at most about ``limit`` characters: its start and its end (the way out)."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit * 2 // 3]} ... ({len(text)} characters) ... {text[-limit // 3:]}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 success, 1 a failed check, 2 bad input)."""
     parser = build_parser()
@@ -58,7 +65,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.showwarning = _show_warning
             return int(args.func(args) or 0)
     except OcrError as exc:
-        print(f"ocr: error: {exc}", file=sys.stderr)
+        print(f"ocr: error: {_shorten(' '.join(str(exc).split()))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ocr: interrupted", file=sys.stderr)

@@ -7,6 +7,7 @@ import math
 
 from ocr.exceptions import RobotError
 from ocr.robots import RobotModel, RobotRef
+from ocr.safe_paths import short_repr
 
 __all__ = ["add_robot_arguments", "parse_floats", "parse_lock", "positive_int", "robot_from_args",
            "robot_ref_from_args"]
@@ -55,7 +56,8 @@ def parse_floats(text: str, what: str, count: int) -> list[float]:
     except ValueError:
         values = []
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise RobotError(f"{what} {text!r} needs {count} numbers separated by commas (finite)")
+        raise RobotError(f"{what} {short_repr(text)} needs {count} numbers separated by commas "
+                         "(finite)")
     return values
 
 

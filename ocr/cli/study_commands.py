@@ -9,6 +9,8 @@ import sys
 from collections import Counter
 from typing import TYPE_CHECKING
 
+from ocr.cli.common import positive_int
+from ocr.studies.study import MAX_RUNS
 from ocr.tables import format_table
 
 if TYPE_CHECKING:
@@ -31,7 +33,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="Dask scheduler, e.g. tcp://127.0.0.1:8786 (needs ocr-control[dask])")
     p.add_argument("--duration", type=float,
                    help="override every run's simulated time [s], for a quick check")
-    p.add_argument("--limit", type=int, metavar="K", help="only the first K runs")
+    p.add_argument("--limit", type=int, metavar="K", help="only the first K runs (the others "
+                   "are not built)")
+    p.add_argument("--max-runs", type=positive_int, metavar="N", default=MAX_RUNS,
+                   help=f"refuse a study of more runs (default {MAX_RUNS}), checked before any "
+                   "run is built")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)
 
@@ -86,13 +92,18 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(format_table(["study", "description"], sorted(studies.items())))
         print("run one with `ocr sweep NAME` (or copy its file from the package and edit it)")
         return 0
+    if args.scheduler is not None:
+        from ocr.studies.executors import check_address
+
+        check_address(args.scheduler)  # before the study is expanded or a folder is made
     if not args.study:
         raise ConfigError("ocr sweep needs a study file or a bundled study name; "
                           "see `ocr sweep --list`")
     study = resolve_study(args.study)
     probe_folder(args.out or default_out(study))  # a read-only --out fails now, in one line
     result = run_study(study, args.out, workers=args.workers, scheduler=args.scheduler,
-                       duration=args.duration, limit=args.limit, progress=not args.quiet)
+                       duration=args.duration, limit=args.limit, progress=not args.quiet,
+                       max_runs=args.max_runs)
     print(f"study {study.name}: {len(result.rows)} runs ({result.skipped} already done, "
           f"{result.executed} executed)")
     print(summary_table(result))

@@ -24,6 +24,7 @@ from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, RobotRef
+from ocr.safe_paths import short_repr
 from ocr.sim.budget import check_budget
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
@@ -73,7 +74,8 @@ def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
         return robot.q_home.copy()
     angles = np.asarray(values, dtype=float).reshape(-1)
     if angles.shape != (robot.nv,) or not np.all(np.isfinite(angles)):
-        raise ConfigError(f"[robot] q0 needs {robot.nv} finite joint values, got {values!r}")
+        raise ConfigError(f"[robot] q0 needs {robot.nv} finite joint values, got "
+                          f"{short_repr(values)}")
     if "q0_deg" in table:
         angles = np.radians(angles)
     return pin.integrate(robot.model, pin.neutral(robot.model), angles)

@@ -38,6 +38,7 @@ import pinocchio as pin
 
 from ocr.exceptions import URDFError
 from ocr.robots.urdf_limits import check_size, decode_urdf, warn_impossible_inertia
+from ocr.safe_paths import read_regular
 
 __all__ = ["MAX_URDF_BYTES", "MOVABLE_TYPES", "UrdfJoint", "UrdfLink", "UrdfSummary",
            "check_urdf_file", "check_urdf_text"]
@@ -295,9 +296,8 @@ def check_urdf_file(path: str | os.PathLike[str]) -> UrdfSummary:
     """
     file = Path(path)
     _require(not file.is_dir(), str(file), "is a directory; pass the path of the .urdf inside it")
-    try:
-        with file.open("rb") as stream:
-            data = stream.read(MAX_URDF_BYTES + 1)
+    try:  # a FIFO or device is refused before it can block
+        data = read_regular(file, "URDF", URDFError, limit=MAX_URDF_BYTES)
     except OSError as exc:  # missing file, no permission, ...
         raise _err(str(file), f"cannot be read ({exc.strerror}); check the path and the file's "
                               "permissions") from None

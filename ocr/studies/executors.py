@@ -10,16 +10,18 @@ from __future__ import annotations
 
 import abc
 import os
+import re
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from ocr.exceptions import ExecutorError
+from ocr.safe_paths import short_repr
 from ocr.studies.pool_map import new_pool, resilient_map, terminate
 
 __all__ = ["DaskExecutor", "Executor", "ExecutorError", "InProcessExecutor", "ProcessExecutor",
-           "make_executor"]
+           "check_address", "make_executor"]
 
 DASK_HINT = 'pip install "ocr-control[dask]"'
 DEFAULT_NO_WORKER_TIMEOUT = 60.0
@@ -157,6 +159,7 @@ class DaskExecutor(Executor):
     """
 
     def __init__(self, address: str, timeout: float = 10.0) -> None:
+        check_address(address)  # a malformed one fails at once (Dask would hang on it for 20 s)
         try:
             from distributed import Client
         except ImportError:
@@ -219,6 +222,23 @@ class DaskExecutor(Executor):
         if self._client is not None:
             self._client.close()
             self._client = None
+
+
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)"
+                      r":[0-9]{1,5}")
+
+
+def check_address(address: str) -> str:
+    """A Dask scheduler address of the form ``[tcp://]HOST:PORT``, checked before connecting.
+
+    Raises:
+        ExecutorError: it is not of that form.
+    """
+    match = _ADDRESS.fullmatch(address)
+    if match is None or not 0 < int(address.rsplit(":", 1)[1]) < 65536:
+        raise ExecutorError(f"--scheduler {short_repr(address)} is not a scheduler address; give "
+                            "[tcp://]HOST:PORT, e.g. tcp://127.0.0.1:8786")
+    return address
 
 
 def make_executor(workers: int = 1, scheduler: str | None = None) -> Executor:

@@ -29,8 +29,10 @@ __all__ = ["new_pool", "resilient_map", "terminate", "tracked_call"]
 
 def new_pool(workers: int) -> ProcessPoolExecutor:
     """A spawned pool whose workers exit soon after this process dies (even by SIGKILL)."""
+    # The parent's PID is passed, not read in the worker: a worker still importing when the
+    # parent is killed would read its new parent (init) and never exit.
     return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=watch_parent)
+                               initializer=watch_parent, initargs=(os.getpid(),))
 
 
 def tracked_call(fn: Callable[[Any], Any], key: str, item: Any, token_dir: str) -> Any:

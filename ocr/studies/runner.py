@@ -29,7 +29,7 @@ from ocr.studies.folder_lock import FolderLock
 from ocr.studies.identity import StudyIdentity, check_study_folder, record_study, refuse_run_folder
 from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift, TorqueEffort
 from ocr.studies.results_csv import ResultsFile, read_results
-from ocr.studies.study import RunSpec, Study
+from ocr.studies.study import MAX_RUNS, RunSpec, Study
 
 __all__ = ["METRIC_COLUMNS", "TIMING_COLUMNS", "StudyResult", "default_out", "execute_run",
            "read_results",
@@ -210,7 +210,7 @@ def default_out(study: Study) -> Path:
 def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int = 1,
               scheduler: str | None = None, executor: Executor | None = None,
               duration: float | None = None, limit: int | None = None,
-              progress: bool = True) -> StudyResult:
+              progress: bool = True, max_runs: int = MAX_RUNS) -> StudyResult:
     """Execute the runs of a study not yet in its results, appending a row per run.
 
     Args:
@@ -221,8 +221,9 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         executor: An executor to use instead of ``workers`` / ``scheduler`` (left open).
         duration: Override of every run's simulated time [s] (a quick check; the runs get other
             ids than the full ones).
-        limit: Only the first ``limit`` runs.
+        limit: Only the first ``limit`` runs (the others are not even built).
         progress: Show a progress bar over the runs (tqdm).
+        max_runs: Refuse a study of more runs, before any is built.
 
     Raises:
         ConfigError: an invalid run. ResultsError: the folder is in use by another process
@@ -231,11 +232,32 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         ExecutorError: the executor cannot be set up. KeyboardInterrupt: Ctrl-C (the rows
         written so far are kept).
     """
-    runs = study.runs(duration=duration)
-    identity = StudyIdentity.of(study, None if duration is not None else runs)
-    if limit is not None:
-        runs = runs[:max(int(limit), 0)]
+    study.check_size(max_runs)  # from the sizes: a huge grid fails before a run is built
+    runs = study.runs(duration=duration, limit=limit, max_runs=max_runs)
+    # The identity holds the ids of the runs without --duration; with --limit, of those runs
+    # only (a later sweep of more of them still matches: they share ids).
+    plain = runs if duration is None else study.runs(limit=limit, max_runs=max_runs)
+    identity = StudyIdentity.of(study, plain)
     out = Path(out_dir if out_dir is not None else default_out(study))
+    try:
+        store, todo = _run_in_folder(study, out, runs, identity, executor or (workers, scheduler),
+                                     progress)
+    except OSError as exc:  # a full disk, a folder gone read-only: one line, the rows kept
+        where = f" ({exc.filename})" if exc.filename else ""
+        raise ResultsError(f"the study stopped on a system error: {exc.strerror or exc}{where}; "
+                           f"the rows already in {out / RESULTS_FILE} are kept: free disk space "
+                           "or fix the folder, then run the same command to resume") from None
+    by_id = {}
+    for row in store.rows:
+        by_id.setdefault(row["run_id"], row)
+    rows = [by_id[run.run_id] for run in runs if run.run_id in by_id]
+    return StudyResult(study, out, out / RESULTS_FILE, rows, len(todo), len(runs) - len(todo))
+
+
+def _run_in_folder(study: Study, out: Path, runs: list[RunSpec], identity: StudyIdentity,
+                   executor: Executor | tuple[int, str | None], progress: bool
+                   ) -> tuple[ResultsFile, list[RunSpec]]:
+    """Lock the folder, check it, write its files and execute the runs not yet done."""
     out.mkdir(parents=True, exist_ok=True)
     refuse_run_folder(out)  # before the lock file is made in it
     lock = FolderLock(out, "study results folder").acquire()  # one writer per folder
@@ -258,16 +280,13 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         todo = [run for run in runs if run.run_id not in done]
         if todo:
             _preflight(todo)
-            _execute(todo, store, executor or make_executor(workers, scheduler),
-                     close=executor is None, progress=progress, name=study.name)
+            owned = isinstance(executor, tuple)
+            _execute(todo, store, make_executor(*executor) if owned else executor,
+                     close=owned, progress=progress, name=study.name)
     finally:
         store.close()
         lock.release()
-    by_id = {}
-    for row in store.rows:
-        by_id.setdefault(row["run_id"], row)
-    rows = [by_id[run.run_id] for run in runs if run.run_id in by_id]
-    return StudyResult(study, out, out / RESULTS_FILE, rows, len(todo), len(runs) - len(todo))
+    return store, todo
 
 
 def _execute(todo: list[RunSpec], store: ResultsFile, executor: Executor, *, close: bool,

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import itertools
 import json
 from dataclasses import dataclass
 from functools import cache
@@ -45,7 +44,11 @@ from ocr.studies.study_keys import (
     canonical,
 )
 
-__all__ = ["GridAxis", "MonteCarlo", "RunSpec", "Study"]
+__all__ = ["MAX_RUNS", "GridAxis", "MonteCarlo", "RunSpec", "Study"]
+
+MAX_RUNS = 10_000
+"""Most runs of a study (``ocr sweep --max-runs`` raises it); checked before any is built."""
+
 
 class GridAxis(NamedTuple):
     """One dimension of the grid.
@@ -153,25 +156,65 @@ class Study:
             cols += ["sample"] + [k for k, _ in self.monte_carlo.distributions if k not in cols]
         return cols
 
-    def runs(self, duration: float | None = None) -> list[RunSpec]:
+    def _axes(self) -> list[GridAxis]:
+        axes = list(self.grid)
+        if not any(a.kind == "controller" for a in axes):
+            axes.append(GridAxis("controller", "controller", base_controllers(self.base)))
+        return axes
+
+    @property
+    def run_count(self) -> int:
+        """The number of runs, from the sizes of the grid and the samples (nothing expanded)."""
+        count = self.monte_carlo.samples if self.monte_carlo else 1
+        for axis in self._axes():
+            count *= len(axis.values)
+        return count
+
+    def check_size(self, max_runs: int = MAX_RUNS) -> int:
+        """The number of runs, checked against ``max_runs`` before any run is built.
+
+        Raises:
+            ConfigError: more runs than ``max_runs``.
+        """
+        count = self.run_count
+        if count > max_runs:
+            raise ConfigError(f"{self.source}: the study has {count:.3g} runs, more than the "
+                              f"{max_runs} allowed; shrink its [grid] or samples, or raise the "
+                              "cap with --max-runs")
+        return count
+
+    def runs(self, duration: float | None = None, limit: int | None = None,
+             max_runs: int = MAX_RUNS) -> list[RunSpec]:
         """Expand the study into runs (grid product, then samples), validating each.
 
         Args:
             duration: Override of the simulated time of every run [s].
+            limit: Build only the first ``limit`` runs (the others are never expanded).
+            max_runs: Refuse a study of more runs (checked from the sizes, before expanding).
 
         Raises:
-            ConfigError: a run is not a valid experiment, or two runs are the same.
+            ConfigError: too many runs, a run is not a valid experiment, or two runs are the
+                same.
         """
-        axes = list(self.grid)
-        if not any(a.kind == "controller" for a in axes):
-            axes.append(GridAxis("controller", "controller", base_controllers(self.base)))
+        self.check_size(max_runs)
+        axes = self._axes()
         mc = self.monte_carlo
-        samples = [mc.draw(i) for i in range(mc.samples)] if mc else [None]
+        draws: dict[int, dict[str, Any]] = {}
+
+        def sample(i: int) -> dict[str, Any] | None:
+            if mc is None:
+                return None
+            if i not in draws:
+                draws[i] = mc.draw(i)
+            return draws[i]
+
         out: list[RunSpec] = []
         seen: dict[str, int] = {}
-        combos = itertools.product(*(a.values for a in axes), range(len(samples)))
-        for index, combo in enumerate(combos):
-            run = self._run(index, axes, combo[:-1], samples[combo[-1]], combo[-1], duration)
+        sizes = [len(a.values) for a in axes] + [mc.samples if mc else 1]
+        total = self.run_count if limit is None else min(self.run_count, max(int(limit), 0))
+        for index in range(total):
+            combo = _unrank(index, sizes, axes)
+            run = self._run(index, axes, combo[:-1], sample(combo[-1]), combo[-1], duration)
             if run.run_id in seen:
                 raise ConfigError(f"{self.source}: runs {seen[run.run_id]} and {index} are the "
                                   "same; remove the duplicate value from [grid]")
@@ -224,6 +267,17 @@ class Study:
         spec = config.controllers[0]
         return RunSpec(run_id, index, params, config.robot_ref, str(spec["name"]),
                        str(spec["type"]), dumps_toml(data), source)
+
+
+def _unrank(index: int, sizes: list[int], axes: list[GridAxis]) -> tuple:
+    """The grid values and sample index of run ``index`` (the last dimension varying fastest,
+    as ``itertools.product``), without building the product."""
+    picks = []
+    for size in reversed(sizes):
+        index, k = divmod(index, size)
+        picks.append(k)
+    picks.reverse()
+    return (*(axis.values[k] for axis, k in zip(axes, picks[:-1], strict=True)), picks[-1])
 
 
 @cache

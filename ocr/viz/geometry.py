@@ -35,8 +35,16 @@ def material(mg: Any, rgba: Any) -> Any:
     return mg.MeshPhongMaterial(color=colour, opacity=alpha, transparent=alpha < 1.0)
 
 
-def meshcat_shape(mg: Any, obj: Any) -> tuple[object, np.ndarray] | None:
-    """A meshcat geometry and its intrinsic transform (4, 4) for a pinocchio GeometryObject."""
+def meshcat_shape(mg: Any, obj: Any, cache: dict | None = None
+                  ) -> tuple[object, np.ndarray] | None:
+    """A meshcat geometry and its intrinsic transform (4, 4) for a pinocchio GeometryObject.
+
+    Args:
+        mg: ``meshcat.geometry``.
+        obj: The geometry object.
+        cache: Mesh geometries already read, by file (a mesh shared by many visuals is read
+            once); None reads every time.
+    """
     shape = obj.geometry
     kind = type(shape).__name__
     if kind == "Box":
@@ -51,7 +59,12 @@ def meshcat_shape(mg: Any, obj: Any) -> tuple[object, np.ndarray] | None:
     path = Path(obj.meshPath) if obj.meshPath else None
     if path is None or path.suffix.lower() not in _MESH_TYPES or not path.is_file():
         return None
-    geometry = getattr(mg, _MESH_TYPES[path.suffix.lower()]).from_file(str(path))
+    key = str(path.resolve())
+    geometry = None if cache is None else cache.get(key)
+    if geometry is None:
+        geometry = getattr(mg, _MESH_TYPES[path.suffix.lower()]).from_file(str(path))
+        if cache is not None:
+            cache[key] = geometry
     return geometry, np.diag(np.append(np.asarray(obj.meshScale, dtype=float), 1.0))
 
 

@@ -9,12 +9,16 @@ shared; a URDF from elsewhere may name any local file (absolute, or escaping its
   (a folder ``NAME`` holding a ``package.xml``, as the built-in robots' packages do);
 
 the visuals of other meshes are dropped with one warning naming the file, unless the caller
-allows every mesh (``ocr ... --html FILE --html-any-mesh``).
+allows every mesh (``ocr ... --html FILE --html-any-mesh``). A recording embeds at most
+:data:`MAX_MESH_BYTES` per file and :data:`MAX_EMBEDDED_BYTES` in all (a mesh is embedded once
+per visual that draws it): past that it draws a stick figure, with one warning
+(:func:`mesh_budget`, from file sizes, before any mesh is read).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import stat
 import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -24,9 +28,14 @@ import defusedxml.ElementTree as SafeET
 
 from ocr.robots.model import RobotModel
 
-__all__ = ["ANY_MESH_OPTION", "confine_meshes", "mesh_is_shareable"]
+__all__ = ["ANY_MESH_OPTION", "MAX_EMBEDDED_BYTES", "MAX_MESH_BYTES", "confine_meshes",
+           "mesh_budget", "mesh_is_shareable"]
 
 ANY_MESH_OPTION = "--html-any-mesh"
+MAX_MESH_BYTES = 32 << 20
+"""Largest mesh file a recording embeds."""
+MAX_EMBEDDED_BYTES = 128 << 20
+"""Most mesh data a recording embeds, counting a file once per visual that draws it."""
 
 
 def _inside(path: Path, root: Path) -> bool:
@@ -96,3 +105,34 @@ def confine_meshes(robot: RobotModel, allow_any: bool = False) -> RobotModel:
                   "URDF's folder and its packages; not embedded in the recording (pass "
                   f"{ANY_MESH_OPTION} to embed it)", stacklevel=2)
     return dataclasses.replace(robot, urdf_text=ET.tostring(root, encoding="unicode"))
+
+
+def mesh_budget(robot: RobotModel) -> str | None:
+    """Why the meshes of a robot are too large to embed in a recording, or None if they fit.
+
+    Only file sizes are read (``stat``); a FIFO or other non-regular file counts as too large.
+    """
+    root = SafeET.fromstring(robot.urdf_text)
+    urdf_dir = robot.urdf_path.resolve().parent if robot.urdf_path is not None else None
+    sizes: dict[Path, int] = {}
+    total = 0
+    visuals = [v.find("geometry/mesh") for link in root.findall("link")
+               for v in link.findall("visual")]
+    for mesh in (m for m in visuals if m is not None):
+        path, _ = mesh_is_shareable(mesh.get("filename", ""), urdf_dir, robot.package_dirs)
+        if path is None:
+            continue
+        if path not in sizes:
+            try:
+                info = path.stat()
+                sizes[path] = info.st_size if stat.S_ISREG(info.st_mode) else MAX_MESH_BYTES + 1
+            except OSError:
+                sizes[path] = 0
+            if sizes[path] > MAX_MESH_BYTES:
+                return (f"{robot.name}: mesh {str(path)!r} is larger than "
+                        f"{MAX_MESH_BYTES >> 20} MB (or not a regular file)")
+        total += sizes[path]
+        if total > MAX_EMBEDDED_BYTES:
+            return (f"{robot.name}: its {len(sizes)} mesh file(s), once per visual, would embed "
+                    f"more than {MAX_EMBEDDED_BYTES >> 20} MB")
+    return None

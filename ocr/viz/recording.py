@@ -13,6 +13,7 @@ import base64
 import json
 import os
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -21,11 +22,12 @@ import numpy as np
 from ocr.exceptions import ResultsError, VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
-from ocr.viz.mesh_policy import confine_meshes
+from ocr.viz.mesh_policy import confine_meshes, mesh_budget
+from ocr.viz.playback import MAX_FRAMES, check_frames, check_playback
 from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
 
-__all__ = ["RecordingWindow", "build_html", "check_playback", "frame_run", "record_animation",
-           "write_html"]
+__all__ = ["MAX_FRAMES", "RecordingWindow", "build_html", "check_frames", "check_playback",
+           "frame_run", "record_animation", "write_html"]
 
 _MAX_TRAIL_CHUNKS = 120
 _PAGE = """<!DOCTYPE html>
@@ -149,25 +151,6 @@ def build_html(window: RecordingWindow, title: str = "ocr") -> str:
     return _PAGE.format(title=safe_title, bundle=bundle, commands=commands)
 
 
-def check_playback(robot: RobotModel, result: SimResult, fps: float, speed: float) -> None:
-    """Validate playback settings and that a :class:`~ocr.sim.SimResult` fits the robot.
-
-    Raises:
-        VisualizationError: speed or fps not positive, no samples, or shapes that do not fit.
-    """
-    if not (np.isfinite(speed) and speed > 0):
-        raise VisualizationError(f"playback speed {speed!r} must be a positive number; "
-                                 "give e.g. --speed 0.5")
-    if not (np.isfinite(fps) and fps > 0):
-        raise VisualizationError(f"frame rate {fps!r} must be a positive number, e.g. 30")
-    if len(result.t) < 1:
-        raise VisualizationError("the result has no samples to show; run a longer simulation")
-    if result.q.shape[1:] != (robot.nq,) or result.x_d.shape[1:] != (robot.m,):
-        raise VisualizationError(
-            f"the result has q of shape {result.q.shape} and x_d of {result.x_d.shape}, not "
-            f"(K, {robot.nq}) and (K, {robot.m}) for {robot.name}; pass the robot the run used")
-
-
 def frame_run(scene: ArmScene, result: SimResult) -> np.ndarray:
     """Draw a run's desired path and frame the camera on it and on the arm along the run.
 
@@ -209,6 +192,7 @@ def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, spee
     mc = require_meshcat()
     robot = scene.robot
     check_playback(robot, result, fps, speed)
+    check_frames(np.asarray(result.t, dtype=float), fps, speed)
     index = _frame_indices(np.asarray(result.t, dtype=float), fps, speed)
     targets = frame_run(scene, result)[index]
     trail = np.array([scene.end_effector(result.q[k]) for k in index])
@@ -269,15 +253,22 @@ def write_html(robot: RobotModel, result: SimResult, path: str | os.PathLike[str
     if out.exists() and out.is_dir():
         raise ResultsError(f"{out} is a folder; give a file name such as {out / 'run.html'}")
     check_playback(robot, result, fps, speed)
+    check_frames(np.asarray(result.t, dtype=float), fps, speed)
+    shown = confine_meshes(robot, any_mesh) if meshes else robot
+    too_large = mesh_budget(shown) if meshes else None
+    if too_large:  # checked from the file sizes, before any mesh is read
+        warnings.warn(f"{too_large}; the recording draws a stick figure instead", stacklevel=2)
+        meshes = False
     window = RecordingWindow()
     viewer = mc.Visualizer(window=window)
-    scene = ArmScene(confine_meshes(robot, any_mesh) if meshes else robot, viewer, meshes=meshes)
+    scene = ArmScene(shown, viewer, meshes=meshes)
     record_animation(scene, result, fps=fps, speed=speed)
     html = build_html(window, title=f"ocr: {robot.name}, {result.controller}")
     if not out.parent.is_dir():
         raise ResultsError(f"folder {out.parent} does not exist; create it or write elsewhere")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
+    tmp = None
+    try:  # the temporary file too: a read-only folder is one line
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(html)
         umask = os.umask(0)
@@ -285,7 +276,8 @@ def write_html(robot: RobotModel, result: SimResult, path: str | os.PathLike[str
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a recording is meant to be shared
         os.replace(tmp, out)
     except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise ResultsError(f"cannot write {out} ({exc.strerror}); check the folder's "
                            "permissions and free space") from None
     return out

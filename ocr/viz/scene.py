@@ -137,8 +137,9 @@ class ArmScene:
     def _add_geometry(self, geom: pin.GeometryModel) -> None:
         mg = self._mc.geometry
         skipped = []
+        cache: dict = {}  # a mesh file shared by many visuals is read once
         for i, obj in enumerate(geom.geometryObjects):
-            converted = meshcat_shape(mg, obj)
+            converted = meshcat_shape(mg, obj, cache)
             if converted is None:
                 skipped.append(obj.name)
                 continue
