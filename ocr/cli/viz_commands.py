@@ -47,11 +47,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if not folder.is_dir():
         raise ResultsError(f"results folder {folder} does not exist; give the --out folder of "
                            "`ocr run`")
-    if args.html:
+    result = _pick(read_results(folder), args.controller, folder)
+    if args.html:  # before the robot is loaded and the recording made
         from ocr.experiments.outputs import check_output_file
 
         check_output_file(args.html, overwrite=args.overwrite, results_dir=folder)
-    result = _pick(read_results(folder), args.controller, folder)
     robot = robot_ref_of(result.meta, folder).load()
     args.viz = not args.html
     visualize_from_args(args, robot, result)

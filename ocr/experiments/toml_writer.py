@@ -3,7 +3,6 @@ experiment and run configurations."""
 
 from __future__ import annotations
 
-import json
 import re
 from typing import Any
 
@@ -14,8 +13,30 @@ from ocr.exceptions import ConfigError
 __all__ = ["dumps_toml", "toml_value"]
 
 
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f",
+            "\r": "\\r"}
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string: raw UTF-8 (emoji and other astral characters included), with the
+    quote, the backslash and control characters escaped as TOML allows (``\\uXXXX``)."""
+    out = []
+    for ch in text:
+        code = ord(ch)
+        if ch in _ESCAPES:
+            out.append(_ESCAPES[ch])
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        elif 0xD800 <= code <= 0xDFFF:
+            raise ConfigError(f"cannot write the text {text[:40]!r} to TOML: it holds a lone "
+                              "surrogate (not a Unicode character)")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def _toml_key(key: str) -> str:
-    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else _toml_string(key)
 
 
 def toml_value(value: Any) -> str:
@@ -26,7 +47,7 @@ def toml_value(value: Any) -> str:
     if isinstance(value, (int, float)):
         return repr(value) if not isinstance(value, float) else repr(float(value))
     if isinstance(value, str):
-        return json.dumps(value)
+        return _toml_string(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
