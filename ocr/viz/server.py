@@ -6,7 +6,8 @@ built on meshcat's ``ZMQWebSocketBridge`` but listening on 127.0.0.1 only (the H
 port, next free one from the one asked for, and the ZeroMQ port, chosen by the system). The
 server runs in its own session (a Ctrl-C in the terminal is the parent's to handle) and exits
 within a second once its parent process is gone, however the parent ended; ``/`` redirects a
-browser to the viewer page ``/static/``.
+browser to the viewer page ``/static/``. Only requests whose ``Host`` is 127.0.0.1, localhost or
+[::1] are answered (others get 403), so a web page cannot reach the scene by DNS rebinding.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import Any
 
 from ocr.exceptions import VisualizationError
 
-__all__ = ["DEFAULT_PORT", "HOST", "LiveWindow", "start_server", "stop_process"]
+__all__ = ["DEFAULT_PORT", "HOST", "LiveWindow", "host_allowed", "start_server", "stop_process"]
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 7000
@@ -50,10 +51,20 @@ def _server_main(argv: list[str] | None = None) -> None:
     if args.parent is not None:  # in its own session: no SIGHUP, no Ctrl-C from the terminal
         watch_parent(args.parent)
 
+    def refuse_foreign_host(handler: tornado.web.RequestHandler) -> None:
+        if not host_allowed(handler.request.headers.get("Host", ""),
+                            handler.request.connection.stream.socket.getsockname()[1]):
+            raise tornado.web.HTTPError(403, "Host not allowed")  # DNS rebinding
+
+    class StaticHandler(zmqserver.StaticFileHandlerNoCache):
+        def prepare(self) -> None:
+            refuse_foreign_host(self)
+
     class RootHandler(zmqserver.WebSocketHandler):
         """``/``: the viewer's WebSocket, and a redirect to the viewer page for a browser."""
 
         async def get(self, *args, **kwargs) -> None:
+            refuse_foreign_host(self)
             if self.request.headers.get("Upgrade", "").lower() != "websocket":
                 self.redirect("/static/")
                 return
@@ -81,7 +92,7 @@ def _server_main(argv: list[str] | None = None) -> None:
 
         def make_app(self):
             return tornado.web.Application([
-                (r"/static/(.*)", zmqserver.StaticFileHandlerNoCache,
+                (r"/static/(.*)", StaticHandler,
                  {"path": zmqserver.VIEWER_ROOT, "default_filename": zmqserver.VIEWER_HTML}),
                 (r"/", RootHandler, {"bridge": self})])
 
@@ -102,6 +113,17 @@ def _server_main(argv: list[str] | None = None) -> None:
         bridge.run()
     except KeyboardInterrupt:
         pass
+
+
+_LOCAL_NAMES = ("127.0.0.1", "localhost", "[::1]")
+
+
+def host_allowed(host: str, port: int) -> bool:
+    """Whether a request's ``Host`` header names this machine's loopback server (``127.0.0.1``,
+    ``localhost`` or ``[::1]``, with this port or none): a page of another site that rebinds
+    its name to 127.0.0.1 sends its own name and is refused."""
+    host = host.strip().lower()
+    return any(host in (name, f"{name}:{port}") for name in _LOCAL_NAMES)
 
 
 def _read_urls(proc: subprocess.Popen, timeout: float) -> dict[str, str]:
