@@ -33,11 +33,17 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from ocr.exceptions import ResultsError
-from ocr.experiments.results_folder import FORMAT, check_writable, load_json, read_summary
+from ocr.experiments.results_folder import (
+    FORMAT,
+    check_writable,
+    load_json,
+    read_npz,
+    read_summary,
+    robot_ref_of,
+)
 from ocr.experiments.summary import UNITS, summarize
 from ocr.lifecycle import clean_stale_scratch, make_scratch, saving
-from ocr.robots import RobotRef, is_urdf_path
-from ocr.safe_paths import inside, open_no_follow, short_repr
+from ocr.safe_paths import inside, short_repr
 from ocr.sim.simulate import SimResult
 
 __all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "robot_ref_of",
@@ -240,33 +246,6 @@ def _write(out: Path, results: dict[str, SimResult], axes: str, joints: list[str
     return out
 
 
-def _check_members(handle) -> None:
-    """Refuse an archive whose array headers declare more data than it holds (a tampered header
-    would make the load allocate terabytes)."""
-    from numpy.lib import format as npformat
-
-    with zipfile.ZipFile(handle) as zf:
-        for info in zf.infolist():
-            with zf.open(info) as member:
-                version = npformat.read_magic(member)
-                read = (npformat.read_array_header_1_0 if version == (1, 0)
-                        else npformat.read_array_header_2_0)
-                shape, _, dtype = read(member)
-            declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
-            if declared > info.file_size:
-                raise ValueError(f"{info.filename} declares {declared} bytes of data but holds "
-                                 f"{info.file_size}")
-    handle.seek(0)
-
-
-def _read_npz(path: Path) -> dict:
-    fd = open_no_follow(path, os.O_RDONLY, "a results folder", ResultsError)
-    with os.fdopen(fd, "rb") as handle:
-        _check_members(handle)
-        with np.load(handle, allow_pickle=False) as data:
-            return {key: data[key] for key in data.files}
-
-
 def _check_series(series: dict[str, np.ndarray], path: Path) -> None:
     lengths = {key: len(value) if value.ndim else -1 for key, value in series.items()}
     if len(set(lengths.values())) > 1:
@@ -299,7 +278,7 @@ def read_results(out_dir: str | os.PathLike) -> dict[str, SimResult]:
         path = inside(out, entry.get("npz"), f"{out / 'summary.json'} ({short_repr(name)})",
                       ResultsError)
         try:
-            data = _read_npz(path)
+            data = read_npz(path)
             series = {key: data[key] for key in _SERIES}
             meta = load_json(str(data["meta"][()]), f"the meta of {path}")
             if not isinstance(meta, dict):
@@ -316,29 +295,3 @@ def read_results(out_dir: str | os.PathLike) -> dict[str, SimResult]:
         _check_series(series, path)
         results[name] = res
     return results
-
-
-def robot_ref_of(meta: dict, results_dir: Path | None = None) -> RobotRef:
-    """The robot a saved run used, from its ``meta``: the ``[robot]`` table the runner stores
-    (older folders: a name or path with ``frame``, ``axes``, ``lock`` and ``locked``). A relative
-    path that does not exist is also looked up in ``results_dir``.
-
-    Raises:
-        ResultsError: the metadata names no robot.
-    """
-    table = meta.get("robot")
-    if isinstance(table, str) and table:  # results written before the [robot] table was stored
-        lock = meta.get("lock")
-        if not lock:
-            lock = None if meta.get("locked", True) else {}
-        key = "path" if is_urdf_path(table) else "name"
-        table = {key: table, "frame": meta.get("frame"), "axes": meta.get("axes"), "lock": lock}
-    if not isinstance(table, dict) or not (table.get("name") or table.get("path")):
-        raise ResultsError("the run's metadata names no robot; replay needs results written by "
-                           "`ocr run` (meta key 'robot')")
-    table = {k: v for k, v in table.items() if v is not None}
-    path = table.get("path")
-    if path and results_dir is not None and not Path(path).is_absolute():
-        if not Path(path).exists() and (Path(results_dir) / path).exists():
-            table["path"] = str(Path(results_dir) / path)
-    return RobotRef.from_table(table)

@@ -1,5 +1,5 @@
-"""A results folder's ``summary.json`` (its manifest), read defensively, and the check that
-``--overwrite`` replaces only what ocr wrote there.
+"""A results folder's ``summary.json`` (its manifest), read defensively, the check that
+``--overwrite`` replaces only what ocr wrote there, and the robot a saved run names.
 
 ``summary.json`` lists every file ocr wrote in the folder: per run an ``.npz`` and a ``.csv``
 (``files``), the figures and other extras (``extra_files``), and itself and ``config.toml``.
@@ -11,13 +11,18 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from pathlib import Path, PurePosixPath
+
+import numpy as np
 
 from ocr.exceptions import ResultsError
 from ocr.experiments.outputs import probe_folder
-from ocr.safe_paths import inside, short_repr
+from ocr.robots import RobotRef, is_urdf_path
+from ocr.safe_paths import inside, open_no_follow, short_repr
 
-__all__ = ["FORMAT", "check_writable", "foreign_files", "load_json", "manifest", "read_summary"]
+__all__ = ["FORMAT", "check_writable", "foreign_files", "load_json", "manifest", "read_npz",
+           "read_summary", "robot_ref_of"]
 
 FORMAT = 1
 """Version of the results-folder layout, stored in ``summary.json``."""
@@ -107,6 +112,40 @@ def foreign_files(out: Path, summary: dict) -> list[str]:
     return sorted(foreign)
 
 
+def _check_members(handle) -> None:
+    """Refuse an archive whose array headers declare more data than it holds (a tampered header
+    would make the load allocate terabytes)."""
+    from numpy.lib import format as npformat
+
+    with zipfile.ZipFile(handle) as zf:
+        for info in zf.infolist():
+            with zf.open(info) as member:
+                version = npformat.read_magic(member)
+                read = (npformat.read_array_header_1_0 if version == (1, 0)
+                        else npformat.read_array_header_2_0)
+                shape, _, dtype = read(member)
+            declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if declared > info.file_size:
+                raise ValueError(f"{info.filename} declares {declared} bytes of data but holds "
+                                 f"{info.file_size}")
+    handle.seek(0)
+
+
+def read_npz(path: Path) -> dict:
+    """The arrays of an ``.npz`` inside a results folder: no pickles, no symbolic link, no
+    header declaring more data than the archive holds.
+
+    Raises:
+        ResultsError: a link or not a regular file. ValueError, OSError,
+            zipfile.BadZipFile: a corrupt archive.
+    """
+    fd = open_no_follow(path, os.O_RDONLY, "a results folder", ResultsError)
+    with os.fdopen(fd, "rb") as handle:
+        _check_members(handle)
+        with np.load(handle, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+
+
 def check_writable(out_dir: str | os.PathLike, *, overwrite: bool = False) -> Path:
     """The absolute results folder, if results may be written there; check before a long run.
 
@@ -136,3 +175,29 @@ def check_writable(out_dir: str | os.PathLike, *, overwrite: bool = False) -> Pa
                                "--out")
     probe_folder(out)
     return out
+
+
+def robot_ref_of(meta: dict, results_dir: Path | None = None) -> RobotRef:
+    """The robot a saved run used, from its ``meta``: the ``[robot]`` table the runner stores
+    (older folders: a name or path with ``frame``, ``axes``, ``lock`` and ``locked``). A relative
+    path that does not exist is also looked up in ``results_dir``.
+
+    Raises:
+        ResultsError: the metadata names no robot.
+    """
+    table = meta.get("robot")
+    if isinstance(table, str) and table:  # results written before the [robot] table was stored
+        lock = meta.get("lock")
+        if not lock:
+            lock = None if meta.get("locked", True) else {}
+        key = "path" if is_urdf_path(table) else "name"
+        table = {key: table, "frame": meta.get("frame"), "axes": meta.get("axes"), "lock": lock}
+    if not isinstance(table, dict) or not (table.get("name") or table.get("path")):
+        raise ResultsError("the run's metadata names no robot; replay needs results written by "
+                           "`ocr run` (meta key 'robot')")
+    table = {k: v for k, v in table.items() if v is not None}
+    path = table.get("path")
+    if path and results_dir is not None and not Path(path).is_absolute():
+        if not Path(path).exists() and (Path(results_dir) / path).exists():
+            table["path"] = str(Path(results_dir) / path)
+    return RobotRef.from_table(table)

@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import json
 from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -35,6 +33,7 @@ from ocr.control.registry import CONTROLLERS
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import ExperimentConfig, parse_config
 from ocr.experiments.toml_writer import dumps_toml
+from ocr.studies.scaling import scaled_gains, scaled_gamma
 from ocr.studies.study_keys import (
     GAIN_SCALE,
     GAMMA_SCALE,
@@ -252,9 +251,9 @@ class Study:
         data["controllers"] = [ctrl]
         source = f"{self.source} run {index}"
         if scale is not None and "gamma" in CONTROLLERS[ctrl.get("type", "pid+oc")].key_names:
-            ctrl["gamma"] = _scaled_gamma(data, ctrl, float(scale), source)
+            ctrl["gamma"] = scaled_gamma(data, ctrl, float(scale), source)
         if gain_scale is not None:
-            ctrl = _scaled_gains(data, ctrl, float(gain_scale), source)
+            ctrl = scaled_gains(data, ctrl, float(gain_scale), source)
             data["controllers"] = [ctrl]
         text = dumps_toml(data)
         config = parse_config(text, source=source)
@@ -278,39 +277,3 @@ def _unrank(index: int, sizes: list[int], axes: list[GridAxis]) -> tuple:
         picks.append(k)
     picks.reverse()
     return (*(axis.values[k] for axis, k in zip(axes, picks[:-1], strict=True)), picks[-1])
-
-
-@cache
-def _default_gamma(robot_table: str) -> tuple[float, ...]:
-    gamma = CONTROLLERS["pid+oc"].effective(_robot(robot_table), {"update": "gradient"})["gamma"]
-    return tuple(float(g) for g in gamma)
-
-
-def _scaled_gamma(data: dict, ctrl: dict, scale: float, source: str):
-    gamma = ctrl.get("gamma", data.get("optimal", {}).get("gamma"))
-    if gamma is None:
-        robot = parse_config(dumps_toml(data), source=source).robot
-        gamma = list(_default_gamma(json.dumps(robot, sort_keys=True)))
-    scaled = np.asarray(gamma, dtype=float) * scale
-    return scaled.tolist() if scaled.ndim else float(scaled)
-
-
-@cache
-def _robot(robot_table: str):
-    from ocr.experiments.runner import build_robot
-
-    return build_robot(parse_config(dumps_toml({"robot": json.loads(robot_table)}),
-                                    source="[robot]"))
-
-
-def _scaled_gains(data: dict, ctrl: dict, scale: float, source: str) -> dict:
-    """The run's controller with its main gains scaled (its complete table on the arm: shared
-    tables merged, defaults filled)."""
-    from ocr.experiments.runner import initial_configuration
-
-    config = parse_config(dumps_toml(data), source=source)
-    spec = config.controllers[0]
-    ctype = CONTROLLERS[spec["type"]]
-    robot = _robot(json.dumps(config.robot, sort_keys=True))
-    q0 = initial_configuration(robot, config.robot)
-    return {"name": spec["name"], "type": spec["type"], **ctype.scaled(robot, spec, scale, q0)}
