@@ -61,7 +61,8 @@ def test_links_planted_in_a_study_folder_are_not_followed(tmp_path):
     elsewhere.mkdir()
     out = tmp_path / "st"
     out.mkdir()
-    for name, target in ((".ocr.lock", victim), ("results.csv", victim), ("runs", elsewhere)):
+    for name, target in ((".ocr.lock", victim), ("results.csv", victim),
+                         (".ocr.study.json", victim), ("runs", elsewhere)):
         (out / name).symlink_to(target)
         proc = ocr("sweep", str(study), "--out", str(out), "--quiet")
         one_error_line(proc, "symbolic link", name)
