@@ -95,6 +95,20 @@ def test_a_fifo_urdf_config_or_study_is_refused_without_blocking(tmp_path):
         one_error_line(proc, str(fifo), "not a regular file")
 
 
+def test_fifos_planted_in_a_study_folder_do_not_block_a_sweep(tmp_path):
+    study = study_file(tmp_path, "st", "", '"experiment.duration" = 0.05')
+    out = tmp_path / "st"
+    out.mkdir()
+    for name in ("study.toml", "results.csv", ".ocr.study.json", ".ocr.lock"):
+        (out / name).unlink(missing_ok=True)  # an earlier sweep made the lock file
+        os.mkfifo(out / name)
+        proc = ocr("sweep", str(study), "--out", str(out), "--quiet", timeout=30)
+        one_error_line(proc, name, "not a regular file")
+        (out / name).unlink()
+    os.mkfifo(out / "summary.json")  # not read as an `ocr run` folder's summary: no hang
+    assert ocr("sweep", str(study), "--out", str(out), "--quiet", timeout=30).returncode == 0
+
+
 def test_a_replay_whose_metadata_names_a_fifo_is_refused(tmp_path):
     import json
 

@@ -82,6 +82,13 @@ def _read_record(folder: Path) -> dict | None:
     return data
 
 
+def _read_bytes(path: Path) -> bytes:
+    """A file of the folder, never through a link, never blocking on a FIFO."""
+    with os.fdopen(open_no_follow(path, os.O_RDONLY, "a study results folder", ResultsError),
+                   "rb") as f:
+        return f.read()
+
+
 def refuse_run_folder(folder: str | os.PathLike) -> None:
     """Refuse an ``ocr run`` results folder (one with its ``summary.json``) as a study's.
 
@@ -90,8 +97,8 @@ def refuse_run_folder(folder: str | os.PathLike) -> None:
     """
     path = Path(folder) / "summary.json"
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        data = json.loads(_read_bytes(path))
+    except (OSError, ValueError, RecursionError, ResultsError):
         return
     if isinstance(data, dict) and "controllers" in data and "files" in data:
         raise ResultsError(f"{path.parent} holds the results of `ocr run` (summary.json); a "
@@ -129,9 +136,9 @@ def check_study_folder(folder: str | os.PathLike, identity: StudyIdentity,
             raise ResultsError(f"{folder} holds another study named {identity.name!r} (none of "
                                "its runs is one of this one's); choose another --out or rename "
                                "the study")
-    if copy.exists():
+    if copy.exists() or copy.is_symlink():
         try:
-            text = copy.read_bytes()
+            text = _read_bytes(copy)
         except OSError as exc:
             raise ResultsError(f"{copy} cannot be read ({exc.strerror}); choose another --out"
                                ) from None
