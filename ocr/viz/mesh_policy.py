@@ -10,9 +10,10 @@ shared; a URDF from elsewhere may name any local file (absolute, or escaping its
 
 the visuals of other meshes are dropped with one warning naming the file, unless the caller
 allows every mesh (``ocr ... --html FILE --html-any-mesh``). A recording embeds at most
-:data:`MAX_MESH_BYTES` per file and :data:`MAX_EMBEDDED_BYTES` in all (a mesh is embedded once
-per visual that draws it): past that it draws a stick figure, with one warning
-(:func:`mesh_budget`, from file sizes, before any mesh is read).
+:data:`MAX_MESH_BYTES` per file and :data:`MAX_EMBEDDED_BYTES` in all, counting a mesh once per
+visual that draws it (the page holds it once, the browser builds a geometry per visual): past
+that it draws a stick figure, with one warning (:func:`mesh_budget`, from file sizes, before any
+mesh is read).
 """
 
 from __future__ import annotations

@@ -9,8 +9,6 @@ order with meshcat's own viewer bundle (``meshcat/viewer/dist/main.min.js``) inl
 
 from __future__ import annotations
 
-import base64
-import json
 import os
 import tempfile
 import warnings
@@ -22,6 +20,7 @@ import numpy as np
 from ocr.exceptions import ResultsError, VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
+from ocr.viz.html_page import build_html
 from ocr.viz.mesh_policy import confine_meshes, mesh_budget
 from ocr.viz.playback import MAX_FRAMES, check_frames, check_playback
 from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
@@ -30,36 +29,6 @@ __all__ = ["MAX_FRAMES", "RecordingWindow", "build_html", "check_frames", "check
            "frame_run", "record_animation", "write_html"]
 
 _MAX_TRAIL_CHUNKS = 120
-_PAGE = """<!DOCTYPE html>
-<html>
-<head>
-<meta charset="utf-8">
-<title>{title}</title>
-<style>body {{ margin: 0; }} #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<script>
-{bundle}
-</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-(function () {{
-  var commands = {commands};
-  for (var i = 0; i < commands.length; i++) {{
-    var text = atob(commands[i]);
-    var bytes = new Uint8Array(text.length);
-    for (var j = 0; j < text.length; j++) {{ bytes[j] = text.charCodeAt(j); }}
-    viewer.handle_command_bytearray(bytes);
-  }}
-}})();
-</script>
-</body>
-</html>
-"""
-
-
 class _Node:
     __slots__ = ("children", "object", "properties", "transform")
 
@@ -135,20 +104,6 @@ class RecordingWindow:
         if self.animation is not None:
             out.append(self.animation)
         return out
-
-
-def build_html(window: RecordingWindow, title: str = "ocr") -> str:
-    """A self-contained HTML page replaying a recorded scene with meshcat's viewer bundle."""
-    mc = require_meshcat()
-    bundle_path = Path(mc.__file__).parent / "viewer" / "dist" / "main.min.js"
-    try:
-        bundle = bundle_path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise VisualizationError(f"meshcat's viewer bundle {bundle_path} cannot be read "
-                                 f"({exc.strerror}); reinstall meshcat") from None
-    commands = json.dumps([base64.b64encode(c).decode("ascii") for c in window.commands()])
-    safe_title = title.replace("&", "&amp;").replace("<", "&lt;")
-    return _PAGE.format(title=safe_title, bundle=bundle, commands=commands)
 
 
 def frame_run(scene: ArmScene, result: SimResult) -> np.ndarray:
