@@ -36,6 +36,7 @@ POLL_INTERVAL = 0.5
 """Seconds between two checks of the parent PID."""
 SCRATCH_PREFIX = ".ocr-"
 """Prefix of the hidden temporary folders in which results are staged."""
+_INIT_PREFIX = ".ocr~"  # a staging folder before its marker is written
 SCRATCH_MARKER = ".ocr-scratch.json"
 """File inside a staging folder that proves ocr made it: ``{"ocr_scratch": 1, "pid": PID}``."""
 _saving_depth = 0
@@ -154,8 +155,9 @@ def make_scratch(parent: str | os.PathLike) -> Path:
     import tempfile
 
     # Made under another name and renamed once marked, so that a folder named .ocr-<pid>-*
-    # always holds its marker (a kill in between leaves a .ocr~ folder, never deleted).
-    init = Path(tempfile.mkdtemp(dir=parent, prefix=f".ocr~{os.getpid()}-"))
+    # always holds its marker (a kill in between leaves a .ocr~<pid>- folder: a marked one is
+    # removed like the others, an empty one is left: it is not provably ocr's).
+    init = Path(tempfile.mkdtemp(dir=parent, prefix=f"{_INIT_PREFIX}{os.getpid()}-"))
     scratch = Path(parent, scratch_prefix() + init.name.split("-", 1)[1])
     try:
         fd = os.open(init / SCRATCH_MARKER,
@@ -167,6 +169,11 @@ def make_scratch(parent: str | os.PathLike) -> Path:
         shutil.rmtree(init, ignore_errors=True)
         raise
     return scratch
+
+
+def _owner_in_name(name: str) -> str:
+    prefix = _INIT_PREFIX if name.startswith(_INIT_PREFIX) else SCRATCH_PREFIX
+    return name[len(prefix):].split("-", 1)[0]
 
 
 def _marker_pid(entry: Path) -> int | None:
@@ -192,8 +199,7 @@ def _marker_pid(entry: Path) -> int | None:
     if not isinstance(data, dict) or data.get("ocr_scratch") != 1:
         return None
     pid = data.get("pid")
-    owner = entry.name[len(SCRATCH_PREFIX):].split("-", 1)[0]
-    if isinstance(pid, bool) or not isinstance(pid, int) or owner != str(pid):
+    if isinstance(pid, bool) or not isinstance(pid, int) or _owner_in_name(entry.name) != str(pid):
         return None
     return pid
 
@@ -209,9 +215,11 @@ def _pid_alive(pid: int) -> bool:
 
 
 def clean_stale_scratch(parent: str | os.PathLike) -> list[Path]:
-    """Remove the leftover staging folders in ``parent``: hidden ``.ocr-<pid>-*`` folders that
-    hold ocr's marker (:data:`SCRATCH_MARKER`, naming the same PID) and whose owner is not
-    running. Anything else named ``.ocr-*`` is left alone.
+    """Remove the leftover staging folders in ``parent``: hidden ``.ocr-<pid>-*`` (or, killed
+    before the rename, ``.ocr~<pid>-*``) folders that hold ocr's marker (:data:`SCRATCH_MARKER`,
+    naming the same PID) and whose owner is not running. Anything else is left alone (an empty
+    ``.ocr~`` folder of a process killed before it wrote the marker included: not provably
+    ocr's).
 
     A leftover holding ``old`` (results set aside by an interrupted ``--overwrite``, possibly
     the only copy) is kept, with one warning saying where they are.
@@ -222,9 +230,10 @@ def clean_stale_scratch(parent: str | os.PathLike) -> list[Path]:
     removed: list[Path] = []
     try:
         entries = list(Path(parent).glob(f"{SCRATCH_PREFIX}*"))
+        unnamed = list(Path(parent).glob(f"{_INIT_PREFIX}*"))
     except OSError:
         return removed
-    for entry in entries:
+    for entry in entries + unnamed:
         owner = _marker_pid(entry)
         if owner is None or (owner != os.getpid() and _pid_alive(owner)):
             continue

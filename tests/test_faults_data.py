@@ -51,6 +51,17 @@ def test_a_forged_marker_naming_another_pid_is_not_enough(tmp_path):
     assert (forged / "data").read_text() == "kept"
 
 
+def test_a_marked_leftover_killed_before_its_rename_is_removed_an_empty_one_kept(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    marked, empty = tmp_path / f".ocr~{dead}-abc", tmp_path / f".ocr~{dead}-def"
+    for folder in (marked, empty):
+        folder.mkdir()
+    (marked / ".ocr-scratch.json").write_text(json.dumps({"ocr_scratch": 1, "pid": int(dead)}))
+    assert ocr("run", "paper-arm", *QUICK, "--out", str(tmp_path / "res")).returncode == 0
+    assert not marked.exists() and empty.is_dir()
+
+
 # -- 2. links planted in a study folder are not followed ----------------------------------------
 
 def test_links_planted_in_a_study_folder_are_not_followed(tmp_path):
