@@ -61,6 +61,11 @@ def _edit_summary(folder: Path, npz: str) -> None:
     (folder / "summary.json").write_text(json.dumps(summary))
 
 
+def _summary_link(folder: Path) -> None:
+    (folder / "summary.json").rename(folder.parent / "elsewhere.json")
+    (folder / "summary.json").symlink_to(folder.parent / "elsewhere.json")
+
+
 _DEEP = "[" * 100_000 + "]" * 100_000
 _TAMPER = {
     "nan-t": lambda f: _edit_series(f, t=np.full(len(_arrays(f / "pid.npz")["t"]), np.nan)),
@@ -73,6 +78,7 @@ _TAMPER = {
     "huge-header": _huge_header,
     "npz-dotdot": lambda f: _edit_summary(f, "../x.npz"),
     "npz-absolute": lambda f: _edit_summary(f, str(f / "pid.npz")),
+    "summary-link": _summary_link,
 }
 
 

@@ -57,11 +57,13 @@ def read_summary(out_dir: str | os.PathLike) -> dict:
         raise ResultsError(f"results folder {out} does not exist; check --out or run the "
                            "experiment first")
     path = out / "summary.json"
-    try:
-        if not path.is_file() or path.stat().st_size > _MAX_SUMMARY:
-            raise OSError("missing, not a regular file, or larger than 64 MB")
-        text = path.read_text(encoding="utf-8")
-    except (OSError, ValueError) as exc:
+    try:  # never through a link, never a FIFO: the folder's own file only
+        with os.fdopen(open_no_follow(path, os.O_RDONLY, "a results folder", ResultsError),
+                       "rb") as f:
+            if os.fstat(f.fileno()).st_size > _MAX_SUMMARY:
+                raise OSError("larger than 64 MB")
+            text = f.read().decode("utf-8")
+    except (OSError, ValueError, ResultsError) as exc:
         raise ResultsError(f"{out} has no readable summary.json ({_one_line(exc)}); is it an "
                            "ocr results folder?") from None
     summary = load_json(text, str(path))
