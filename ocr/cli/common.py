@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 from ocr.exceptions import RobotError
 from ocr.robots import RobotModel, RobotRef
+from ocr.safe_paths import short_repr
 
 __all__ = ["LIST_OPTIONS", "add_robot_arguments", "join_number_values", "parse_floats",
            "parse_lock", "positive_int", "robot_from_args", "robot_ref_from_args"]
@@ -100,7 +101,7 @@ def parse_floats(text: str, what: str, count: int) -> list[float]:
     except ValueError:
         values = []
     if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise RobotError(f"{what} {text!r} needs {count} numbers (finite), comma- or "
+        raise RobotError(f"{what} {short_repr(text)} needs {count} numbers (finite), comma- or "
                          f"space-separated (e.g. {what} {','.join(['0'] * count)})")
     return values
 

@@ -48,6 +48,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         raise ResultsError(f"results folder {folder} does not exist; give the --out folder of "
                            "`ocr run`")
     result = _pick(read_results(folder), args.controller, folder)
+    if args.html:  # before the robot is loaded and the recording made
+        from ocr.experiments.outputs import check_output_file
+
+        check_output_file(args.html, overwrite=args.overwrite, results_dir=folder)
     robot = robot_ref_of(result.meta, folder).load()
     args.viz = not args.html
     visualize_from_args(args, robot, result)

@@ -25,6 +25,7 @@ from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, RobotRef
 from ocr.robots.joints import JointInfo
+from ocr.safe_paths import short_repr
 from ocr.sim.budget import check_budget, check_duration
 from ocr.sim.feasibility import ensure_feasible
 from ocr.sim.posture import warn_singular_start
@@ -76,7 +77,8 @@ def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
         return robot.q_home.copy()
     angles = np.asarray(values, dtype=float).reshape(-1)
     if angles.shape != (robot.nv,) or not np.all(np.isfinite(angles)):
-        raise ConfigError(f"[robot] q0 needs {robot.nv} finite joint values, got {values!r}")
+        raise ConfigError(f"[robot] q0 needs {robot.nv} finite joint values, got "
+                          f"{short_repr(values)}")
     if "q0_deg" in table:
         angles = np.radians(angles)
     return pin.integrate(robot.model, pin.neutral(robot.model), angles)
