@@ -28,6 +28,7 @@ from contest import PLANTS, REPO, _rows, worst
 
 from ocr.experiments.presets import default_config
 from ocr.experiments.toml_writer import dumps_toml
+from ocr.robots import ROBOTS
 from ocr.robots.random_arm import random_arm, random_family
 from ocr.studies import parse_study, run_study
 
@@ -37,11 +38,11 @@ LIMIT_TOLERANCE = 1e-3
 """[rad or m] past a joint limit (the run reports' threshold)."""
 
 
-def arms(count: int) -> list[str]:
-    """The family's arms: bent homes, and q = 0 of the straight ones."""
+def arms(count: int, bundled: bool = False) -> list[str]:
+    """The family's arms: bent homes, and q = 0 of the straight ones (and the bundled arms)."""
     names = random_family(count)
     zero = [f"{n}-zero" for s, n in enumerate(names) if random_arm(s).singular_at_zero]
-    return names + zero
+    return names + zero + (list(ROBOTS) if bundled else [])
 
 
 def cases(names: list[str], duration: float) -> list[dict]:
@@ -157,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=8.0)
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--plants", default=",".join(FAMILY_PLANTS))
+    parser.add_argument("--bundled", action="store_true", help="the bundled arms as well")
     parser.add_argument("--report", action="store_true", help="only rewrite the docs block")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -165,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         study = out / "study.toml"
         if not study.exists():
-            study.write_text(study_text(arms(args.count), args.duration,
+            study.write_text(study_text(arms(args.count, args.bundled), args.duration,
                                         args.controllers.split(","), args.plants.split(",")),
                              encoding="utf-8")
         run_study(parse_study(study.read_text(encoding="utf-8"), source=str(study)),

@@ -247,12 +247,18 @@ def ensure_feasible(robot: RobotModel, trajectory: Callable[[float], Target], du
     limits, or raise if strict; a feasible path that needs a joint within :data:`AT_LIMIT` of
     its range from a limit also warns (never raises).
 
+    The path is first followed with :data:`LIMIT_MARGIN` (the route a fitted default path
+    has), then, if that fails, with the limits themselves.
+
     Returns:
-        The :class:`PathFeasibility` of :func:`check_feasible` (limits without margin).
+        The :class:`PathFeasibility` of the last :func:`check_feasible`.
 
     Raises:
         TrajectoryError: strict and the path is not feasible.
     """
+    found = check_feasible(robot, trajectory, duration, q0, margin=LIMIT_MARGIN)
+    if found.feasible:  # a route with the defaults' margin: nothing to say
+        return found
     found = check_feasible(robot, trajectory, duration, q0)
     if found.feasible:
         if found.margin < AT_LIMIT:
