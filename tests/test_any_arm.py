@@ -1,0 +1,114 @@
+"""Any arm a user brings (issue 18): on a seeded sample of the random-arm family and on
+example-robot-data arms that are not bundled, `ocr run ARM`'s defaults (the fitted path and
+start, every controller's arm-scaled gains) give `pid+g+oc` the issue's targets: completed, at
+least 10x below the PID's worst-axis second-half RMS, below pid+g's, no joint past its limits.
+
+The whole family is measured by scripts/family_contest.py (docs/comparison.md); these runs are
+short (3 s) so the suite stays fast, and each sample arm stands for a failure the defaults had:
+a weak, light wrist whose null-space damping diverged at 1 kHz (random-1), a long redundant
+chain (random-5), a non-redundant arm (random-11), a prismatic-heavy arm (random-38), and arms
+stretched and singular at q = 0 whose default start is moved (random-17-zero, random-22-zero).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from ocr.control.defaults import NULL_EFFORT_SHARE, NULL_MAX_RATE, default_nullspace_gains
+from ocr.control.nullspace import bounded_joints
+from ocr.experiments.presets import default_config
+from ocr.experiments.runner import run_experiment
+from ocr.robots import load_robot
+
+LIMIT_TOLERANCE = 1e-3  # [rad or m]
+
+
+def _run(arm: str, duration: float = 3.0):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(arm, controllers=("pid", "pid+g", "pid+g+oc"),
+                                duration=duration)
+        return run_experiment(config)
+
+
+def _excess(run, name: str) -> float:
+    iq, _, lo, hi = bounded_joints(run.robot.model)
+    q = run.results[name].q[:, iq]
+    return float(np.max(np.maximum(lo - q, q - hi), initial=0.0))
+
+
+@pytest.mark.parametrize("arm", ["random-1", "random-5", "random-11", "random-38",
+                                 "random-17-zero", "random-22-zero"])
+def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
+    run = _run(arm)
+    s = run.summaries
+    assert all(x.completed for x in s.values()), {k: x.status for k, x in s.items()}
+    ours, pid, gravity = (s[c].worst_rms_second_half for c in ("pid+g+oc", "pid", "pid+g"))
+    assert ours * 10 <= pid, f"{arm}: pid+g+oc {ours:.3g} m against pid {pid:.3g} m"
+    assert ours <= gravity, f"{arm}: pid+g+oc {ours:.3g} m against pid+g {gravity:.3g} m"
+    assert _excess(run, "pid+g+oc") <= LIMIT_TOLERANCE
+
+
+def test_a_singular_default_start_is_moved_and_said():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config("random-17-zero")
+    assert "q0" in config.robot
+    assert "moved from q = 0" in config.experiment["start"]
+
+
+def test_the_null_space_defaults_respect_the_sample_rate_and_the_effort_of_a_weak_wrist():
+    """random-1's wrist is 3e4 times lighter than its base and has a 0.046 N m limit: without
+    the caps its damping rate was 3600/s (past the 2000/s a 1 kHz damper holds) and its
+    posture spring 1.7 N m/rad."""
+    from ocr.control.defaults import joint_inertia
+
+    robot = load_robot("random-1")
+    gains = default_nullspace_gains(robot)
+    own = joint_inertia(robot)
+    assert np.all(gains.damping / own <= 2 * NULL_MAX_RATE * (1 + 1e-12))
+    assert np.all(gains.stiffness / own <= NULL_MAX_RATE**2 * (1 + 1e-12))
+    assert np.all(gains.stiffness <= NULL_EFFORT_SHARE * robot.effort_limit * (1 + 1e-12))
+    assert gains.damping[-1] / own[-1] * 1e-3 < 2.0  # the sampled damper is stable
+
+
+def _erd_urdf(relative: str) -> str:
+    from ocr.robots.registry import _erd_paths
+
+    root = _erd_paths("panda")[1][0]
+    return f"{root}/example-robot-data/robots/{relative}"
+
+
+def test_an_arm_whose_zero_posture_is_at_its_limits_starts_inside_and_tracks():
+    """bravo7_no_ee (example-robot-data, not bundled) has three joints at their lower limit 0
+    at q = 0: the default start moves inside, and pid+g+oc beats pid by 10x from there."""
+    urdf = _erd_urdf("bravo7_description/urdf/bravo7_no_ee.urdf")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(urdf, controllers=("pid", "pid+g+oc"), duration=3.0)
+    assert "within 5% of a limit" in config.experiment["start"]
+    run = run_experiment(config)
+    ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
+    assert run.summaries["pid+g+oc"].completed and ours * 10 <= pid
+    assert _excess(run, "pid+g+oc") <= LIMIT_TOLERANCE
+
+
+@pytest.mark.parametrize("arm", ["random-0", "random-3", "random-19", "random-20", "random-22"])
+def test_the_default_path_fits_where_it_was_refused(arm):
+    """These arms' default circle was refused: the bounded IK stopped at the miss its own
+    centring step had just made (random-0's first sample), or the sampled workspace estimate
+    put the home outside it. The fitted path is followed inside the limits with the margin."""
+    from ocr.kinematics import TaskKinematics
+    from ocr.sim.feasibility import LIMIT_MARGIN, check_feasible
+    from ocr.sim.trajectory_spec import make_trajectory
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(arm, duration=8.0)
+    robot = load_robot(arm)
+    x0 = TaskKinematics(robot).position(robot.q_home)
+    path = make_trajectory(config.trajectory, robot.m, x0)
+    assert check_feasible(robot, path, 8.0, robot.q_home, margin=LIMIT_MARGIN).feasible
