@@ -58,6 +58,7 @@ def test_verify_fails_when_a_derivative_is_wrong(monkeypatch, capsys):
     assert main(["verify", "paper-arm", "--samples", "2", "--no-closed-loop"]) == 1
     out = capsys.readouterr().out
     assert "FAIL" in out and "FAILED: N = d(J qdot)/dq" in out
+    assert "try: an analytical derivative disagrees" in out
 
 
 def _write(tmp_path: Path, text: str, name: str = "arm.urdf") -> str:

@@ -137,8 +137,31 @@ def cmd_verify(args: argparse.Namespace) -> int:
     failed = [c.quantity for c in checks if not c.ok]
     if failed:
         print(f"FAILED: {', '.join(failed)}")
+        for hint in _verify_hints(failed):
+            print(f"try: {hint}")
         return 1
     print("all checks passed")
     return 0
 
 
+def _verify_hints(failed: list[str]) -> list[str]:
+    """What to try next for each kind of failed ``ocr verify`` row, once each."""
+    hints = []
+    if any("diverged" in q for q in failed):
+        hints.append("the short check run diverged even with softened PID gains: check the "
+                     "URDF's masses and effort limits (`ocr inspect`), start elsewhere "
+                     "(--q0), or verify an experiment file with your gains")
+    if any(q.startswith("closed-loop") and "diverged" not in q for q in failed):
+        hints.append("the sensitivities disagree with the simulated loop: a joint saturating "
+                     "or at its limit during the check makes it non-smooth; try another "
+                     "posture (--q0) or a file with lower gains, and report it if it persists")
+    if any("yourdfpy" in q for q in failed):
+        hints.append("two URDF parsers place the frame differently: look for joints they "
+                     "read differently (mimic, floating or planar joints, duplicate names)")
+    if any(q.startswith(("J ", "N ", "d(", "dg/dq")) for q in failed):
+        hints.append("an analytical derivative disagrees with finite differences: check the "
+                     "URDF with `ocr inspect` and report the arm (this should not happen)")
+    if any(q.startswith("MuJoCo") for q in failed):
+        hints.append("MuJoCo builds a different model from the URDF: see docs/plants.md for "
+                     "what it converts (armature, joint limits, inertias)")
+    return hints

@@ -173,11 +173,12 @@ def torque_bounds(limit: float | np.ndarray | None, effort: np.ndarray) -> np.nd
     return bound
 
 
-def check_finite(t: float, **values: np.ndarray | float) -> None:
-    """Raise :class:`DivergenceError` naming the time and the first non-finite quantity."""
+def check_finite(t: float, advice: str = "lower the gains or shorten the sample time",
+                 **values: np.ndarray | float) -> None:
+    """Raise :class:`DivergenceError` naming the time, the first non-finite quantity and what
+    to try (``advice``: the controller's own knobs)."""
     for name, value in values.items():
         if not np.all(np.isfinite(value)):
             raise DivergenceError(
-                f"{name} became non-finite at t = {t:.4f} s; the closed loop diverged: "
-                "lower the gains (gamma first) or shorten the sample time"
+                f"{name} became non-finite at t = {t:.4f} s; the closed loop diverged: {advice}"
             )

@@ -174,7 +174,8 @@ class OnlineOptimalController(CartesianPID):
         tau_o, s_q, s_v, s_z = self._tau_o, self.s_q, self.s_v, self.s_z
         tau, saturated = self._saturate(tau_pid + tau_o)
         if not all_finite(tau, tau_o, s_q, s_v):
-            check_finite(t, tau=tau, tau_o=tau_o, S_q=s_q, S_v=s_v)
+            check_finite(t, "lower gamma (or check its units), or the PID gains",
+                         tau=tau, tau_o=tau_o, S_q=s_q, S_v=s_v)
         self.sample_sensitivities = (s_q, s_v, s_z)
 
         g, gains = self.optimal, self.gains
@@ -255,7 +256,7 @@ class OnlineOptimalController(CartesianPID):
         s_q, s_v = self.s_q[:, :cols], self.s_v[:, :cols]
         s_z = self.s_z
         if not all_finite(tau, tau_o, self.s_q, self.s_v):
-            check_finite(t, tau=tau, tau_o=tau_o, S_q=self.s_q, S_v=self.s_v)
+            check_finite(t, self._advice(), tau=tau, tau_o=tau_o, S_q=self.s_q, S_v=self.s_v)
         self.sample_sensitivities = (s_q, s_v, s_z)
 
         alpha = g.alpha
@@ -280,6 +281,15 @@ class OnlineOptimalController(CartesianPID):
         self.s_q, self.s_v = self.propagator.step(q, v, tau, self.s_q, self.s_v, d, ts)
         self._samples += 1
         return tau
+
+    def _advice(self) -> str:
+        """What to try when the extended loop diverges, in this controller's own knobs."""
+        if not self._gn:
+            return "lower gamma (or check its units), or the PID gains"
+        text = "raise time_constant (the optimiser's T_c, e.g. x4)"
+        if self._null is not None:
+            text += ", lower null_damping and null_stiffness on the light joints"
+        return text + ", or lower the PID gains; `ocr verify` checks the sensitivities"
 
     def _advance_integral_states(self, e: np.ndarray, J: np.ndarray, s_z: np.ndarray,
                                  s_q: np.ndarray) -> None:
@@ -311,5 +321,5 @@ class OnlineOptimalController(CartesianPID):
         if np.abs(tau_o).max() > self.max_tau_o:
             raise DivergenceError(
                 f"tau_o exceeded {self.max_tau_o:g} N m at t = {t:.4f} s: the optimiser ran "
-                "away; lower gamma or raise the time constant"
+                f"away; {self._advice()}"
             )
