@@ -112,3 +112,26 @@ def test_the_default_path_fits_where_it_was_refused(arm):
     x0 = TaskKinematics(robot).position(robot.q_home)
     path = make_trajectory(config.trajectory, robot.m, x0)
     assert check_feasible(robot, path, 8.0, robot.q_home, margin=LIMIT_MARGIN).feasible
+
+
+def test_baxters_arm_starts_where_it_can_carry_itself_and_tracks():
+    """baxter's right arm (example-robot-data, the rest locked) at q = 0 is stretched sideways:
+    gravity needs 113 % of right_s1's effort there, and pid+g+oc saturated 63 % of the time. The
+    default start moves to a bent posture that needs at most 80 % of each effort."""
+    from ocr.sim.posture import GRAVITY_LOAD, gravity_load
+
+    lock = ["head_pan", *(f"left_{j}" for j in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")),
+            *(f"{s}_gripper_{f}_finger_joint" for s in "lr" for f in "lr")]
+    from ocr.robots import RobotRef
+
+    ref = RobotRef.create(_erd_urdf("baxter_description/urdf/baxter.urdf"),
+                          frame="right_gripper", lock={j: 0.0 for j in lock})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(ref, controllers=("pid", "pid+g+oc"), duration=4.0)
+        assert "gravity needs 113%" in config.experiment["start"]
+        run = run_experiment(config)
+    assert gravity_load(run.robot, run.q0) <= GRAVITY_LOAD
+    ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
+    assert run.summaries["pid+g+oc"].completed and ours * 10 <= pid
+    assert _excess(run, "pid+g+oc") <= LIMIT_TOLERANCE

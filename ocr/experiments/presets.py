@@ -118,31 +118,44 @@ START_INSIDE = 0.25
 
 def _fit_start(arm: RobotModel, robot_table: dict) -> tuple[np.ndarray, str | None]:
     """The home posture, or a well-conditioned one near it inside the joint limits with their
-    margin when home is singular or at a limit (written into ``robot_table["q0"]``); and the
+    margin, carrying itself with at most half of each joint's effort if it can, when home is
+    singular, at a limit, or needs more than ``GRAVITY_LOAD`` of an effort against gravity
+    (written into ``robot_table["q0"]``); and the
     one-line note of the move, or None."""
     import pinocchio as pin
 
     from ocr.control.nullspace import bounded_joints
     from ocr.experiments.runner import initial_configuration
     from ocr.sim.feasibility import LIMIT_MARGIN
-    from ocr.sim.posture import describe_posture, start_conditioning, well_conditioned_start
+    from ocr.sim.posture import (
+        GRAVITY_LOAD,
+        describe_posture,
+        gravity_load,
+        start_conditioning,
+        well_conditioned_start,
+    )
 
     found = start_conditioning(arm, arm.q_home)
     iq, iv, lo, hi = bounded_joints(arm.model)
     q = arm.q_home[iq]
     close = (q < lo + LIMIT_MARGIN * (hi - lo)) | (q > hi - LIMIT_MARGIN * (hi - lo))
-    if not found.singular and not close.any():
+    load = gravity_load(arm, arm.q_home)
+    if not found.singular and not close.any() and load <= GRAVITY_LOAD:
         return arm.q_home, None
     seed = arm.q_home.copy()  # joints at a limit start a quarter of their range inside it
     seed[iq] = np.where(close, np.clip(q, lo + START_INSIDE * (hi - lo),
                                        hi - START_INSIDE * (hi - lo)), q)
     moved = well_conditioned_start(arm, seed)
+    if gravity_load(arm, moved) > GRAVITY_LOAD:  # none carries itself lightly: the best-conditioned
+        moved = well_conditioned_start(arm, seed, max_load=np.inf)
     robot_table["q0"] = [round(float(v), 6) for v in
                          pin.difference(arm.model, pin.neutral(arm.model), moved)]
     q_start = initial_configuration(arm, robot_table)
     reasons = []
     if found.singular:
         reasons.append("singular" if found.kind == "singular" else f"singular: {found.kind}")
+    if load > GRAVITY_LOAD:
+        reasons.append(f"gravity needs {load:.0%} of a joint's effort")
     if close.any():
         names = [arm.model.names[int(j) + 1] for j in iv[close]]
         reasons.append(f"{', '.join(names[:3])}{' ...' if len(names) > 3 else ''} within "

@@ -29,8 +29,15 @@ from ocr.control.nullspace import bounded_joints
 from ocr.robots.model import RobotModel
 from ocr.sim.feasibility import LIMIT_MARGIN, SINGULAR_RATIO
 
-__all__ = ["SingularStartWarning", "StartConditioning", "describe_posture", "start_conditioning",
-           "warn_singular_start", "well_conditioned_start"]
+GRAVITY_LOAD = 0.8
+"""A default start at which gravity alone needs more than this share of a joint's effort limit
+moves (its PID has no torque left to track with: baxter's arm stretched sideways at q = 0)."""
+GRAVITY_TARGET = 0.5
+"""The share a moved start aims at (and accepts at most, when it can)."""
+
+__all__ = ["GRAVITY_LOAD", "GRAVITY_TARGET", "SingularStartWarning", "StartConditioning",
+           "describe_posture", "gravity_load", "start_conditioning", "warn_singular_start",
+           "well_conditioned_start"]
 
 
 class SingularStartWarning(UserWarning):
@@ -71,9 +78,19 @@ def start_conditioning(robot: RobotModel, q: np.ndarray) -> StartConditioning:
     return StartConditioning(ratio, True, kind)
 
 
-def well_conditioned_start(robot: RobotModel, q0: np.ndarray, seed: int = 0) -> np.ndarray:
-    """A posture near q0 (nq,) with ``ratio >= 3 SINGULAR_RATIO``, inside the limits with
-    their margin; the best candidate found when none is that good. Deterministic per seed."""
+def gravity_load(robot: RobotModel, q: np.ndarray) -> float:
+    """Largest share of a joint's effort limit that gravity alone needs at q, max_i |g_i|/τ_max,i
+    (0 for joints without a finite limit)."""
+    g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), q)
+    return float(np.max(np.abs(g) / robot.effort_limit, initial=0.0))
+
+
+def well_conditioned_start(robot: RobotModel, q0: np.ndarray, seed: int = 0,
+                           max_load: float = GRAVITY_TARGET) -> np.ndarray:
+    """A posture near q0 (nq,) with ``ratio >= 3 SINGULAR_RATIO`` and gravity needing at most
+    ``max_load`` of any joint's effort (:func:`gravity_load`), inside the limits with their
+    margin; the best-conditioned candidate found when none is that good. Deterministic per
+    seed."""
     from ocr.sim.reach import estimate_workspace
 
     reach = estimate_workspace(robot).r_max
@@ -93,11 +110,12 @@ def well_conditioned_start(robot: RobotModel, q0: np.ndarray, seed: int = 0) -> 
         for u in us[np.argsort(np.linalg.norm(us, axis=1))]:
             q = inside(u)
             ratio = _ratio(robot, data, q, reach)
-            if ratio >= 3 * SINGULAR_RATIO:
-                for j in np.argsort(np.abs(u)):  # undo the offsets the conditioning needs not
+            if ratio >= 3 * SINGULAR_RATIO and gravity_load(robot, q) <= max_load:
+                for j in np.argsort(np.abs(u)):  # undo the offsets the start needs not
                     trial = u.copy()
                     trial[j] = 0.0
-                    if _ratio(robot, data, inside(trial), reach) >= 3 * SINGULAR_RATIO:
+                    if (_ratio(robot, data, inside(trial), reach) >= 3 * SINGULAR_RATIO
+                            and gravity_load(robot, inside(trial)) <= max_load):
                         u = trial
                 return inside(u)
             if ratio > best_ratio:
