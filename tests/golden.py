@@ -26,6 +26,10 @@ RTOL = 1e-9
 CPUs and BLAS kernels, not a change of results)."""
 ATOL = 1e-14
 """Absolute floor of the comparison, for values that are zero up to rounding [SI units]."""
+CASE_RTOL = {"plant-options": 1e-7}
+"""Cases whose plant amplifies rounding more (Coulomb friction's sign, end stops, the encoder's
+counts): with OpenBLAS's Prescott and SandyBridge kernels instead of this machine's, the
+plant-options record moved by up to 2.6e-10 relative, the others by at most 2e-12."""
 
 CASES: dict[str, list[str]] = {
     # The paper's experiment, shortened: the bundled paper configuration as `ocr reproduce` runs it.
@@ -84,6 +88,11 @@ def differences(got, expected, where: str = "", rtol: float = RTOL,
             math.isnan(got) and math.isnan(expected)):
         return []
     return [f"{where}: got {got!r}, expected {expected!r}"]
+
+
+def rtol(case: str) -> float:
+    """The relative tolerance of a case's record."""
+    return CASE_RTOL.get(case, RTOL)
 
 
 def path(case: str) -> Path:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from golden import ATOL, CASES, RTOL, differences, path, record
+from golden import ATOL, CASES, differences, path, record, rtol
 
 from ocr.experiments.presets import PAPER_CONFIG
 
@@ -15,10 +15,10 @@ from ocr.experiments.presets import PAPER_CONFIG
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_summary_matches_its_golden_record(case):
     expected = json.loads(path(case).read_text(encoding="utf-8"))
-    diff = differences(record(case), expected)
-    assert not diff, (f"{case}: results changed beyond rtol {RTOL:g} (atol {ATOL:g}); if that "
-                      "is intended, run `python tests/golden.py --write` and say why in the "
-                      "commit:\n" + "\n".join(diff[:20]))
+    diff = differences(record(case), expected, rtol=rtol(case))
+    assert not diff, (f"{case}: results changed beyond rtol {rtol(case):g} (atol {ATOL:g}); "
+                      "if that is intended, run `python tests/golden.py --write` and say why in "
+                      "the commit:\n" + "\n".join(diff[:20]))
 
 
 def test_the_tolerance_passes_rounding_and_fails_a_real_change():
