@@ -40,8 +40,13 @@ def _excess(run, name: str) -> float:
     return float(np.max(np.maximum(lo - q, q - hi), initial=0.0))
 
 
-@pytest.mark.parametrize("arm", ["random-1", "random-5", "random-11", "random-38",
-                                 "random-17-zero", "random-22-zero"])
+SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("arm", [pytest.param("random-1", marks=SLOW),
+                                 pytest.param("random-5", marks=SLOW), "random-11",
+                                 pytest.param("random-38", marks=SLOW),
+                                 pytest.param("random-17-zero", marks=SLOW), "random-22-zero"])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm)
     s = run.summaries
@@ -82,6 +87,7 @@ def _erd_urdf(relative: str) -> str:
     return f"{root}/example-robot-data/robots/{relative}"
 
 
+@pytest.mark.slow
 def test_an_arm_whose_zero_posture_is_at_its_limits_starts_inside_and_tracks():
     """bravo7_no_ee (example-robot-data, not bundled) has three joints at their lower limit 0
     at q = 0: the default start moves inside, and pid+g+oc beats pid by 10x from there."""
@@ -114,6 +120,7 @@ def test_the_default_path_fits_where_it_was_refused(arm):
     assert check_feasible(robot, path, 8.0, robot.q_home, margin=LIMIT_MARGIN).feasible
 
 
+@pytest.mark.slow
 def test_baxters_arm_starts_where_it_can_carry_itself_and_tracks():
     """baxter's right arm (example-robot-data, the rest locked) at q = 0 is stretched sideways:
     gravity needs 113 % of right_s1's effort there, and pid+g+oc saturated 63 % of the time. The

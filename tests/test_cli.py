@@ -37,7 +37,9 @@ def test_inspect_shows_joints_frames_and_masses(capsys):
     assert "frames (" in out and "j2s6s200_end_effector" in out
 
 
-@pytest.mark.parametrize("robot", ["paper-arm", "kinova", str(DATA / "mixed_joints.urdf")])
+@pytest.mark.parametrize("robot", ["paper-arm", pytest.param("kinova", marks=pytest.mark.slow),
+                                   pytest.param(str(DATA / "mixed_joints.urdf"),
+                                                marks=pytest.mark.slow)])
 def test_verify_passes_on_sound_arms(robot, capsys):
     assert main(["verify", robot, "--samples", "2"]) == 0
     out = capsys.readouterr().out

@@ -71,8 +71,9 @@ def _loop_fd(arm, *, update="gauss-newton", gravity=True, null=True, limit=None,
 LOOP_CASES = [
     ("planar-3dof", "gauss-newton", None), ("planar-3dof", "gauss-newton", 0.8),
     ("planar-3dof", "gradient", None),
-    ("kinova", "gauss-newton", None), ("kinova", "gauss-newton", 4.0),
-    ("kinova", "gradient", None),
+    ("kinova", "gauss-newton", None),
+    pytest.param("kinova", "gauss-newton", 4.0, marks=pytest.mark.slow),
+    pytest.param("kinova", "gradient", None, marks=pytest.mark.slow),
 ]
 
 
@@ -124,7 +125,7 @@ def _circle_run(arm, model, pid, *, update, torque_limit, gravity=False, duratio
                     task_position=TaskKinematics(arm, model).position)
 
 
-@pytest.mark.parametrize("name", ["planar-3dof", "kinova"])
+@pytest.mark.parametrize("name", ["planar-3dof", pytest.param("kinova", marks=pytest.mark.slow)])
 def test_gauss_newton_is_scale_free_and_the_gradient_is_not(name):
     """Masses ×10 with every gain and bound ×10: the Gauss-Newton error trajectory is the
     same; the gradient rule's (same γ) is not."""
