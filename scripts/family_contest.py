@@ -34,6 +34,12 @@ from ocr.studies import parse_study, run_study
 
 CONTROLLERS = ["pid", "pid+g", "pid+g+oc", "osc"]
 FAMILY_PLANTS = ["nominal", "realistic-1", "mujoco"]
+GROUPS = {
+    "random, bent home": lambda a: a.startswith("random-") and not a.endswith("-zero"),
+    "random, from q = 0 (straight)": lambda a: a.startswith("random-") and a.endswith("-zero"),
+    "bundled": lambda a: not a.startswith("random-"),
+}
+"""The rows of the pass-rate table."""
 LIMIT_TOLERANCE = 1e-3
 """[rad or m] past a joint limit (the run reports' threshold)."""
 
@@ -109,15 +115,19 @@ def best_other(rows: list[dict], arm: str, plant: str) -> tuple[str, float] | No
 def summary(rows: list[dict]) -> str:
     """Markdown: pass rates per plant, failure classes, and the arms where ours loses."""
     found = verdicts(rows)
-    lines = ["| plant | arms | pass | did not complete | worse than pid | past a limit | "
-             "under 10x pid | above pid+g |", "|---|---|---|---|---|---|---|---|"]
-    for plant in sorted({p for _, p in found}, key=FAMILY_PLANTS.index):
-        counts = Counter(v for (_, p), v in found.items() if p == plant)
-        total = sum(counts.values())
-        lines.append(f"| {plant} | {total} | {counts['pass']} ({counts['pass'] / total:.0%}) | "
-                     + " | ".join(str(counts[k]) for k in (
-                         "did not complete", "worse than pid", "past a joint limit",
-                         "under 10x pid", "above pid+g")) + " |")
+    lines = ["| arms | plant | runs | pass | did not complete | worse than pid | past a limit | "
+             "under 10x pid | above pid+g |", "|---|---|---|---|---|---|---|---|---|"]
+    for group, member in GROUPS.items():
+        for plant in sorted({p for _, p in found}, key=FAMILY_PLANTS.index):
+            counts = Counter(v for (a, p), v in found.items() if p == plant and member(a))
+            total = sum(counts.values())
+            if not total:
+                continue
+            lines.append(f"| {group} | {plant} | {total} | {counts['pass']} "
+                         f"({counts['pass'] / total:.0%}) | "
+                         + " | ".join(str(counts[k]) for k in (
+                             "did not complete", "worse than pid", "past a joint limit",
+                             "under 10x pid", "above pid+g")) + " |")
     lines += ["", "| arm | plant | pid+g+oc | pid | pid+g | best [mm] | class |",
               "|---|---|---|---|---|---|---|"]
     by = {(r["case"], r["plant_kind"], r["controller"]): r for r in rows}
@@ -170,8 +180,13 @@ def main(argv: list[str] | None = None) -> int:
             study.write_text(study_text(arms(args.count, args.bundled), args.duration,
                                         args.controllers.split(","), args.plants.split(",")),
                              encoding="utf-8")
-        run_study(parse_study(study.read_text(encoding="utf-8"), source=str(study)),
-                  out / "study", workers=args.workers, progress=not args.quiet)
+        try:
+            run_study(parse_study(study.read_text(encoding="utf-8"), source=str(study)),
+                      out / "study", workers=args.workers, progress=not args.quiet)
+        except KeyboardInterrupt:
+            print("interrupted: the rows so far are kept; rerun the same command to resume",
+                  file=sys.stderr)
+            return 130
         print(summary(_rows(out / "study" / "results.csv")))
         return 0
     report(out / "study")
