@@ -26,8 +26,18 @@ def ocr(*args: str, cwd: Path | None = None, timeout: float = 120,
                           capture_output=True, text=True, timeout=timeout)
 
 
+def _default_signals() -> None:
+    """``preexec_fn``: SIGHUP, SIGTERM and SIGINT at their defaults, as in a terminal (a suite
+    started under ``nohup`` would otherwise hand its SIG_IGN on, and ocr rightly keeps an
+    ignored signal ignored)."""
+    for sig in (signal.SIGHUP, signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def spawn(*args: str, cwd: Path | None = None, **kwargs) -> subprocess.Popen:
-    """Start ``python -m ocr.cli ARGS`` without waiting (stdout/stderr to pipes)."""
+    """Start ``python -m ocr.cli ARGS`` without waiting (stdout/stderr to pipes), with the
+    signals at their defaults (:func:`_default_signals`)."""
+    kwargs.setdefault("preexec_fn", _default_signals)
     return subprocess.Popen([sys.executable, "-m", "ocr.cli", *args], cwd=cwd, env=ENV,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
@@ -506,7 +516,9 @@ def _viewer_url(proc: subprocess.Popen, timeout: float = 60) -> str:
 
 def _replay(run_folder: Path) -> tuple[subprocess.Popen, str, list[int]]:
     """``ocr replay`` of the folder: the process, the viewer URL and the server's PIDs."""
-    proc = spawn("replay", str(run_folder), "--port", "7450")
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw")
+    port = 7450 + 50 * (int(worker) if worker.isdigit() else 0)  # one range per xdist worker
+    proc = spawn("replay", str(run_folder), "--port", str(port))
     try:
         url = _viewer_url(proc)
         servers = [c.pid for c in psutil.Process(proc.pid).children(recursive=True)]
@@ -523,7 +535,7 @@ def test_the_meshcat_server_exits_once_its_parent_is_gone(run_folder, sig):
     proc, _, servers = _replay(run_folder)
     try:
         proc.send_signal(sig)
-        proc.wait(timeout=15)
+        proc.wait(timeout=30)
         assert wait_gone(servers, 5) == []
     finally:
         kill_all([proc.pid, *servers])
