@@ -159,6 +159,7 @@ def check_recording(page, html: Path) -> None:
         page.screenshot(path=str(SCREENSHOT))
 
 
+@pytest.mark.slow
 def test_live_server_page_shows_the_moving_arm(browser):
     arm, res = paper_circle_run(2.0)
     with new_page(browser) as page:

@@ -196,6 +196,7 @@ def test_runaway_gradient_flow_stops_with_time_and_quantity():
     assert "tau_o" in str(info.value) or "velocity" in str(info.value)
 
 
+@pytest.mark.slow
 def test_optimal_part_improves_the_paper_task():
     """On the paper's task, the optimal part lowers the steady-state x error of the PID."""
     arm = robot("paper-arm")

@@ -432,6 +432,7 @@ def _scheduler(tmp_path: Path, env: dict | None = None) -> tuple[subprocess.Pope
     return scheduler, json.loads(address_file.read_text())["address"]
 
 
+@pytest.mark.slow
 def test_a_run_that_kills_its_dask_worker_is_an_error_row(tmp_path):
     pytest.importorskip("distributed")
     scheduler, address = _scheduler(
@@ -459,6 +460,7 @@ def test_a_run_that_kills_its_dask_worker_is_an_error_row(tmp_path):
         kill_all([p.pid for p in (scheduler, nanny, sweep) if p is not None])
 
 
+@pytest.mark.slow
 def test_a_dask_study_whose_workers_all_died_fails_in_one_line_keeping_its_rows(tmp_path):
     pytest.importorskip("distributed")
     scheduler, address = _scheduler(tmp_path)

@@ -250,6 +250,7 @@ def test_local_processes_give_the_same_rows(reference, tiny, tmp_path):
     assert deterministic(result.rows) == deterministic(reference.rows)
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_same_rows(reference, tiny, tmp_path):
     from distributed import LocalCluster
 
