@@ -127,7 +127,7 @@ def unprivileged():
     it can reach this interpreter and checkout (``.ci/run`` opens their folders), else root
     without the capabilities that override permissions (a venv under a 0700 home). The choice is
     checked by a real write into a read-only folder; if neither works the test is skipped with
-    the one-line reason (a container without CAP_SETPCAP, say).
+    the one-line reason (a container without CAP_SETPCAP, say), except under CI, where it fails.
     """
     if os.geteuid() != 0:
         why = _honours_permissions(None)
@@ -141,7 +141,10 @@ def unprivileged():
         if not why:
             return preexec
         reasons.append(f"as {label}, {why}")
-    pytest.skip("no subprocess that honours permission bits: " + "; ".join(reasons))
+    why = "no subprocess that honours permission bits: " + "; ".join(reasons)
+    if os.environ.get("CI"):  # CI can always arrange one (.ci/run opens the folders): a failure
+        pytest.fail(why)
+    pytest.skip(why)
 
 
 @pytest.fixture

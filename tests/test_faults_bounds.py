@@ -8,7 +8,9 @@ import time
 from pathlib import Path
 
 import pytest
-from test_faults import PAPER_URDF, ocr, one_error_line, spawn, study_file
+from test_faults import PAPER_URDF, ocr, one_error_line, run_folder, spawn, study_file
+
+assert run_folder  # the module-scoped results folder of test_faults (a fixture)
 
 QUICK = ("--controller", "pid", "--duration", "0.05", "--no-plots", "--quiet")
 
@@ -45,13 +47,6 @@ def test_a_recording_with_too_much_mesh_data_draws_a_stick_figure_fast(tmp_path,
 
 
 # -- 8. --speed is bounded by the frame count, before anything is allocated ---------------------
-
-@pytest.fixture(scope="module")
-def run_folder(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "res"
-    proc = ocr("run", "paper-arm", *QUICK, "--out", str(out))
-    assert proc.returncode == 0, proc.stderr
-    return out
 
 
 @pytest.mark.parametrize("speed", ["1e-9", "1e-5"])

@@ -12,17 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_faults import ENV, csv_rows, ocr, one_error_line, study_file
+from test_faults import ENV, csv_rows, ocr, one_error_line, run_folder, study_file
+
+assert run_folder  # the module-scoped results folder of test_faults (a fixture)
 
 QUICK = ("--controller", "pid", "--duration", "0.05", "--no-plots", "--quiet")
 
-
-@pytest.fixture(scope="module")
-def run_folder(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "res"
-    proc = ocr("run", "paper-arm", *QUICK, "--out", str(out))
-    assert proc.returncode == 0, proc.stderr
-    return out
 
 
 def _arrays(npz: Path) -> dict[str, np.ndarray]:
