@@ -234,3 +234,21 @@ def test_every_config_error_names_the_file_and_the_table(tables, where, tmp_path
     with pytest.raises(OcrError) as info:
         run_experiment(load_config(path), duration=0.01)
     assert str(info.value).startswith(str(path)) and where in str(info.value)
+
+
+def test_no_tracked_file_holds_merge_conflict_markers():
+    """A merge left ``<<<<<<<``/``>>>>>>>`` lines in CHANGELOG.md once; nothing checked for it."""
+    paths = [p for p in REPO.iterdir() if p.is_file()]
+    for folder in ("ocr", "tests", "docs", "scripts", "robots", ".ci"):
+        paths += [p for p in (REPO / folder).rglob("*") if p.is_file()]
+    marked = []
+    for path in paths:
+        if path.suffix not in {".py", ".md", ".toml", ".txt", ".urdf", ".sh", ""}:
+            continue
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except (UnicodeDecodeError, OSError):
+            continue
+        if any(line.startswith(("<<<<<<< ", ">>>>>>> ")) for line in lines):
+            marked.append(str(path.relative_to(REPO)))
+    assert not marked, f"merge conflict markers in {marked}"
