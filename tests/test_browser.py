@@ -133,6 +133,7 @@ def region(*arm_masks: np.ndarray) -> np.ndarray:
     return out
 
 
+@pytest.mark.slow
 def test_recording_plays_in_the_browser(browser, tmp_path):
     arm, res = paper_circle_run(2.0)
     html = write_html(arm, res, tmp_path / "paper_arm.html")

@@ -35,8 +35,8 @@ def _rel(value, reference):
 SENSITIVITY_CASES = [
     ("paper-arm", None), ("paper-arm", 1.0),
     ("planar-3dof", None), ("planar-3dof", 0.8),
-    ("panda", None), ("panda", 5.0),
-    ("kinova", None), ("kinova", 4.0),
+    ("panda", None), pytest.param("panda", 5.0, marks=pytest.mark.slow),
+    ("kinova", None), pytest.param("kinova", 4.0, marks=pytest.mark.slow),
 ]
 
 

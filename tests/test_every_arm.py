@@ -153,6 +153,7 @@ def test_rest_posture_defaults_to_the_start_posture():
     assert np.max(np.abs(arm.difference(q0, res.q[-1]))) < 1e-2
 
 
+@pytest.mark.slow
 def test_verify_passes_on_an_arm_upright_at_zero(capsys):
     """`ocr verify` on a raw URDF that is straight up (singular) at q = 0: every derivative,
     the closed-loop ones of both update rules included, matches its finite difference."""

@@ -209,6 +209,7 @@ def test_the_lock_of_a_killed_sweep_is_released_by_the_kernel(tmp_path):
 
 # -- 3. a folder holds one study ------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_another_study_with_the_same_columns_is_refused(tmp_path):
     one = study_file(tmp_path, "one", '"experiment.duration" = [0.2]')
     two = study_file(tmp_path, "two", '"experiment.duration" = [0.3]')
@@ -646,6 +647,7 @@ def _start_and_wait_for_save(parent: Path, duration: str, first_sigint_at: int |
     return proc
 
 
+@pytest.mark.slow
 def test_a_second_ctrl_c_while_saving_waits_for_the_save(tmp_path):
     proc = _start_and_wait_for_save(tmp_path, "200", first_sigint_at=20)
     proc.send_signal(signal.SIGINT)  # the second Ctrl-C, during the save

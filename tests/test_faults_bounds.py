@@ -59,6 +59,7 @@ def test_a_tiny_replay_speed_is_one_line_naming_the_slowest_allowed(run_folder, 
 
 # -- 9. a study's size is checked before its runs are built --------------------------------------
 
+@pytest.mark.slow
 def test_a_huge_grid_or_sample_count_is_refused_before_any_run_is_built(tmp_path):
     values = ", ".join(f"{0.1 + i * 1e-4:.4f}" for i in range(1000))
     steps = ", ".join(f"{1e-3 + i * 1e-7:.7f}" for i in range(1000))
@@ -82,6 +83,7 @@ def test_a_huge_grid_or_sample_count_is_refused_before_any_run_is_built(tmp_path
 
 # -- 10. a FIFO is refused before it is opened ---------------------------------------------------
 
+@pytest.mark.slow
 def test_a_fifo_urdf_config_or_study_is_refused_without_blocking(tmp_path):
     for name, argv in (("arm.urdf", ("run",)), ("exp.toml", ("run",)), ("st.toml", ("sweep",))):
         fifo = tmp_path / name
@@ -90,6 +92,7 @@ def test_a_fifo_urdf_config_or_study_is_refused_without_blocking(tmp_path):
         one_error_line(proc, str(fifo), "not a regular file")
 
 
+@pytest.mark.slow
 def test_fifos_planted_in_a_study_folder_do_not_block_a_sweep(tmp_path):
     study = study_file(tmp_path, "st", "", '"experiment.duration" = 0.05')
     out = tmp_path / "st"

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from test_faults import ENV, csv_rows, ocr, one_error_line, study_file
 
 QUICK = ("--controller", "pid", "--duration", "0.05", "--no-plots", "--quiet")
@@ -64,6 +65,7 @@ def test_a_marked_leftover_killed_before_its_rename_is_removed_an_empty_one_kept
 
 # -- 2. links planted in a study folder are not followed ----------------------------------------
 
+@pytest.mark.slow
 def test_links_planted_in_a_study_folder_are_not_followed(tmp_path):
     study = study_file(tmp_path, "st", "", '"experiment.duration" = 0.05')
     victim = tmp_path / "victim.txt"

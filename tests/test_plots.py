@@ -43,6 +43,7 @@ def _is_png(path) -> bool:
     return path.read_bytes()[:8] == PNG and path.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_plot_all_writes_the_figures(tmp_path):
     results = runs()
     assert set(results) == {"pid", "pid+oc"}

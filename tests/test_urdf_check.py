@@ -60,7 +60,8 @@ ARM = f"""<?xml version="1.0"?>
 </robot>
 """
 
-ROBOTS = ["panda", "ur3", "ur5", "ur10", "kinova", "z1", "so100", "xarm7", "talos_arm",
+ROBOTS = ["panda", "ur3", "ur5", "ur10", "kinova", pytest.param("z1", marks=pytest.mark.slow),
+          "so100", "xarm7", "talos_arm",
           "double_pendulum"]
 
 

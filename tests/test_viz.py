@@ -82,6 +82,7 @@ def test_paper_arm_scene_poses_every_geometry_like_pinocchio():
     assert colour == (191 << 16) | (196 << 8) | 204  # the URDF's rgba 0.75 0.77 0.80
 
 
+@pytest.mark.slow
 def test_panda_scene_sends_its_meshes():
     arm = robot("panda")
     window, scene = recorded(arm)
