@@ -117,7 +117,7 @@ def test_saturation_mask_zeroes_saturated_channels_of_D(monkeypatch):
     original = ctrl.propagator.step
 
     def spy(q, v, tau, s_q, s_v, d, dt):
-        seen.append((d.copy(), ctrl.signals.saturated.copy()))
+        seen.append((d.copy(), np.abs(tau) >= ctrl.tau_max))  # the mask of this sample
         return original(q, v, tau, s_q, s_v, d, dt)
 
     monkeypatch.setattr(ctrl.propagator, "step", spy)

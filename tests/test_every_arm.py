@@ -149,7 +149,7 @@ def test_rest_posture_defaults_to_the_start_posture():
     res = simulate(Plant(arm.model, substeps=2), ctrl,
                    Constant(TaskKinematics(arm).position(q0)), 1.0, q0,
                    task_position=TaskKinematics(arm).position)
-    np.testing.assert_array_equal(ctrl._null.q_rest, q0)
+    np.testing.assert_array_equal(ctrl.workspace.null.q_rest, q0)
     assert np.max(np.abs(arm.difference(q0, res.q[-1]))) < 1e-2
 
 

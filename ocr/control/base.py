@@ -15,13 +15,14 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from ocr.control.constants import SAMPLE_TIME
 from ocr.exceptions import DivergenceError, GainError
 
 if TYPE_CHECKING:
     from ocr.robots.model import RobotModel
 
 __all__ = ["ControlSignals", "Controller", "Target", "check_finite", "check_gain_sizes",
-           "check_posture", "torque_bounds"]
+           "check_posture", "saturate", "torque_bounds"]
 
 
 class Target(NamedTuple):
@@ -74,7 +75,7 @@ class Controller(abc.ABC):
     """Default name of the controller's type; an instance may be given another."""
     _signals: ControlSignals | None = None
 
-    def __init__(self, robot: RobotModel, sample_time: float = 1e-3,
+    def __init__(self, robot: RobotModel, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  name: str | None = None) -> None:
         """Validate the period, keep the task kinematics on the controller's own model
@@ -107,10 +108,7 @@ class Controller(abc.ABC):
 
     def _saturate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Torque clipped to ±tau_max [N m] and the mask of saturated joints."""
-        bound = self.tau_max
-        saturated = np.abs(tau) >= bound
-        # np.clip(tau, -bound, bound), without its dispatch overhead (NaN propagates alike).
-        return np.minimum(np.maximum(tau, -bound), bound), saturated
+        return saturate(tau, self.tau_max)
 
     @abc.abstractmethod
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
@@ -153,6 +151,13 @@ def check_posture(q_home: np.ndarray | None, robot: RobotModel, model: pin.Model
     if home.shape != (model.nq,) or not np.all(np.isfinite(home)):
         raise GainError(f"q_home needs {model.nq} finite numbers, got shape {home.shape}")
     return home.copy()
+
+
+def saturate(tau: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Torque clipped to ±bound [N m] and the mask of saturated joints, both of shape (n,)."""
+    saturated = np.abs(tau) >= bound
+    # np.clip(tau, -bound, bound), without its dispatch overhead (NaN propagates alike).
+    return np.minimum(np.maximum(tau, -bound), bound), saturated
 
 
 def torque_bounds(limit: float | np.ndarray | None, effort: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller
+from ocr.control.constants import SAMPLE_TIME
 from ocr.exceptions import ConfigError
 from ocr.keys import STR, Key, suggest
 from ocr.robots.model import RobotModel
@@ -41,7 +42,7 @@ class BuildContext:
             None for the robot's home.
     """
 
-    sample_time: float = 1e-3
+    sample_time: float = SAMPLE_TIME
     torque_limit: float | list[float] | None = None
     model: pin.Model | None = None
     q0: np.ndarray | None = None

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ocr.control.constants import LIMIT_BAND, LM_DAMPING, TIME_CONSTANT
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NullSpaceGains
 from ocr.control.updates import GaussNewtonGains
@@ -114,12 +115,12 @@ def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray |
 
 def default_gauss_newton_gains() -> GaussNewtonGains:
     """T_c = 20 ms, λ_rel = 1e-2, ramp on: the same on every arm (docs/method.md)."""
-    return GaussNewtonGains.create(0.02, 1e-2, True)
+    return GaussNewtonGains.create(TIME_CONSTANT, LM_DAMPING, True)
 
 
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
                             bandwidth: float = 10.0, damping: float = 1.0,
-                            limit_ratio: float = 16.0, limit_band: float = 0.1
+                            limit_ratio: float = 16.0, limit_band: float = LIMIT_BAND
                             ) -> NullSpaceGains | None:
     """Null-space gains scaled by the joints' inertia at q, or None when n == m.
 

@@ -32,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from ocr.control.constants import LIMIT_BAND, NULL_REGULARISATION
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
@@ -55,13 +56,13 @@ class NullSpaceGains:
     stiffness: np.ndarray
     damping: np.ndarray
     limit_stiffness: np.ndarray
-    limit_band: float = 0.1
-    regularisation: float = 1e-3
+    limit_band: float = LIMIT_BAND
+    regularisation: float = NULL_REGULARISATION
 
     @classmethod
     def create(cls, n: int, stiffness: ArrayLike, damping: ArrayLike,
-               limit_stiffness: ArrayLike = 0.0, limit_band: float = 0.1,
-               regularisation: float = 1e-3) -> NullSpaceGains:
+               limit_stiffness: ArrayLike = 0.0, limit_band: float = LIMIT_BAND,
+               regularisation: float = NULL_REGULARISATION) -> NullSpaceGains:
         """Validated gains for an n-joint arm (scalars broadcast to every joint).
 
         Raises:

@@ -1,26 +1,11 @@
 """The paper's controller: Cartesian PID plus an on-line optimal part τ_o, (5) and (9)-(13).
 
-At each sample k, from the measured (q, v) and the target:
-
-1. task kinematics x, J, N = ∂(J q̇)/∂q and the Hessian (one kinematics pass);
-2. errors e, ė, the PID force F and τ = sat(Jᵀ F + τ_o);
-3. w = α e + ė, G = (α J + N) S_q + J S_v (so ∂w/∂τ_o = -G), the cost I = ½ wᵀ K_o w and its
-   gradient ∂I/∂τ_o = -wᵀ K_o G;
-4. the period's update: τ_o ← τ_o + s ⊙ (Gᵀ K_o w) with s = γ T_s (flow reading) or γ
-   (per-sample reading); z ← z + T_s e; S_z ← S_z - T_s J S_q; and (S_q, S_v) advanced by the
-   variational equation with D = Σ (I + T_q S_q + T_v S_v + Jᵀ K_i S_z), held over the period,
-   T_q = ∂(Jᵀ F)/∂q - Jᵀ (K_p J + K_d N), T_v = -Jᵀ K_d J - B (B the optional joint damping),
-   Σ the unsaturated-joint mask.
-
-No desired joint values are formed and no Jacobian is inverted. Options beyond the paper
-(gravity feed-forward, null-space posture and limit terms, the Gauss-Newton rule on a task force
-F_o with τ_o = Jᵀ F_o) run :meth:`OnlineOptimalController._step_extended`, which adds each term's
-derivative to D (docs/method.md); without them the step below is the paper's, unchanged.
-
-The step is the hot path of every experiment (docs/performance.md): products use
-``ndarray.dot`` (the same BLAS calls as ``@``, half its dispatch cost), and the finiteness and
-saturation tests run on Python floats; the arithmetic and its order are those of the formulas
-above, so the results are bit for bit those of the direct implementation.
+:class:`OnlineOptimalController` validates its gains and options, builds the period's fixed
+parameters (:class:`ocr.control.period.OptimiserParams`) and evaluators once, and holds the
+optimiser's state (:class:`ocr.control.period.OptimiserState`) between samples; each
+:meth:`~OnlineOptimalController.step` is one call of :func:`ocr.control.period.optimal_period`,
+the same function for both update rules and every option (gravity feed-forward, null-space
+posture and limit terms). No desired joint values are formed and no Jacobian is inverted.
 """
 
 from __future__ import annotations
@@ -28,14 +13,14 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import ControlSignals, Target, check_finite, check_posture
-from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.base import Controller, Target, check_posture
+from ocr.control.constants import MAX_TAU_O, SAMPLE_TIME
+from ocr.control.gains import OptimalGains, PIDGains, as_vector
 from ocr.control.nullspace import GravityTerm, NullSpaceGains, NullSpaceTerm
-from ocr.control.pid import CartesianPID
+from ocr.control.period import OptimiserParams, OptimiserState, Workspace, optimal_period
 from ocr.control.sensitivity import SensitivityPropagator
-from ocr.control.updates import UPDATE_RULES, GaussNewtonGains, gauss_newton_step
-from ocr.exceptions import DivergenceError, GainError
-from ocr.numerics import all_finite
+from ocr.control.updates import UPDATE_RULES, GaussNewtonGains
+from ocr.exceptions import GainError
 from ocr.robots.model import RobotModel
 
 __all__ = ["SENSITIVITY_MODELS", "OnlineOptimalController"]
@@ -43,19 +28,19 @@ __all__ = ["SENSITIVITY_MODELS", "OnlineOptimalController"]
 SENSITIVITY_MODELS = ("closed-loop", "reduced")
 
 
-class OnlineOptimalController(CartesianPID):
+class OnlineOptimalController(Controller):
     """PID + on-line optimal control with closed-loop sensitivities.
 
     With the defaults (``update="gradient"``, no gravity feed-forward, no null-space term) this
-    is the paper's controller, arithmetically unchanged. The options of :mod:`ocr.control.updates`
-    and :mod:`ocr.control.nullspace` run the extended step (:meth:`_step_extended`), whose D
-    includes every added term (docs/method.md).
+    is the paper's controller. The options of :mod:`ocr.control.updates` and
+    :mod:`ocr.control.nullspace` add their terms to the same period, D included (docs/method.md).
 
     Args:
         robot: The arm and its task.
         pid: Cartesian PID gains.
         optimal: Gains K_o, α, γ of the optimal part.
-        joint_damping: Joint damping B [N m s/rad] of the stabilising part (see CartesianPID).
+        joint_damping: Joint damping B [N m s/rad] of the stabilising part (see CartesianPID),
+            scalar or (n,).
         sample_time: Control period T_s [s].
         torque_limit: Per-joint bound [N m]; default the model's effort limits.
         model: The controller's own Pinocchio model (default ``robot.model``).
@@ -87,11 +72,11 @@ class OnlineOptimalController(CartesianPID):
     name = "pid+oc"
 
     def __init__(self, robot: RobotModel, pid: PIDGains, optimal: OptimalGains,
-                 sample_time: float = 1e-3, torque_limit: float | np.ndarray | None = None,
+                 sample_time: float = SAMPLE_TIME, torque_limit: float | np.ndarray | None = None,
                  model: pin.Model | None = None,
                  sensitivity: str = "closed-loop", scheme: str = "rk4", substeps: int = 1,
                  freeze: bool = False, tau_o0: np.ndarray | None = None,
-                 max_tau_o: float = 1e4, clamp_tau_o: bool = True,
+                 max_tau_o: float = MAX_TAU_O, clamp_tau_o: bool = True,
                  joint_damping: float | np.ndarray = 0.0, update: str = "gradient",
                  gauss_newton: GaussNewtonGains | None = None,
                  gravity_feedforward: bool = False, nullspace: NullSpaceGains | None = None,
@@ -101,225 +86,115 @@ class OnlineOptimalController(CartesianPID):
             raise GainError(f"optimal gains are sized for m = {optimal.k_o.size}, "
                             f"n = {optimal.gamma.size}; the arm has m = {robot.m}, "
                             f"n = {robot.nv}")
+        if pid.m != robot.m:
+            raise GainError(f"PID gains are for {pid.m} axes but the task has {robot.m} "
+                            f"({robot.axes})")
         if sensitivity not in SENSITIVITY_MODELS:
             raise GainError(f"sensitivity {sensitivity!r} is not one of "
                             f"{', '.join(SENSITIVITY_MODELS)}")
         if update not in UPDATE_RULES:
             raise GainError(f"update {update!r} is not one of {', '.join(UPDATE_RULES)}")
+        super().__init__(robot, sample_time, torque_limit, model, name)
+        self.gains = pid
         self.optimal = optimal
         self.update = update
         self.gauss_newton = gauss_newton or GaussNewtonGains()
+        self.gauss_newton.rate(0.0, self.sample_time)  # refuses T_c < T_s
         self.sensitivity = sensitivity
         self.freeze = freeze
-        self.max_tau_o = float(max_tau_o)
         self.clamp_tau_o = clamp_tau_o
-        self._tau_o0 = None if tau_o0 is None else np.asarray(tau_o0, dtype=float).copy()
-        super().__init__(robot, pid, sample_time, torque_limit, model,
-                         joint_damping=joint_damping, name=name)
-        self.propagator = SensitivityPropagator(self.model, scheme, substeps)
-        self._step = optimal.step_scale(self.sample_time)  # per-sample multiplier, (n,)
-        self._eye = np.eye(self.n)
-        self._gn = update == "gauss-newton"
-        self.gauss_newton.rate(0.0, self.sample_time)  # refuses T_c < T_s
-        self._gravity = GravityTerm(self.model) if gravity_feedforward else None
-        self._null = None
+        self.joint_damping = as_vector(joint_damping, robot.nv, "joint_damping",
+                                       sign="nonnegative")
+        self.params = OptimiserParams(
+            pid, optimal, update, self.gauss_newton, self.sample_time, self.tau_max,
+            self.joint_damping, sensitivity, clamp_tau_o, freeze, float(max_tau_o))
+        """The period's fixed parameters."""
+        cols = self.params.columns
+        start = tau_o0 if update == "gradient" else force_o0
+        label = "tau_o0" if update == "gradient" else "force_o0"
+        if start is not None and np.shape(start) != (cols,):
+            raise GainError(f"{label} needs {cols} values, got shape {np.shape(start)}")
+        self._start = None if start is None else np.asarray(start, dtype=float).copy()
+        null = None
         if nullspace is not None:
             rest = check_posture(q_rest, robot, self.model)
-            self._null = NullSpaceTerm(self.model, nullspace, rest, self.kin.jacobian(rest))
+            null = NullSpaceTerm(self.model, nullspace, rest, self.kin.jacobian(rest))
+        self.workspace = Workspace(
+            self.kin, SensitivityPropagator(self.model, scheme, substeps, columns=cols),
+            GravityTerm(self.model) if gravity_feedforward else None, null)
+        """The evaluators of the period (task kinematics, sensitivities, gravity, null space)."""
         self._rest_from_start = q_rest is None
-        self._extended = self._gn or self._gravity is not None or self._null is not None
-        if force_o0 is not None and np.shape(force_o0) != (self.m,):
-            raise GainError(f"force_o0 needs {self.m} values, got shape {np.shape(force_o0)}")
-        self._force_o0 = None if force_o0 is None else np.asarray(force_o0, float).copy()
-        self.reset()
+        self.state = OptimiserState.initial(self.params, self._start)
+        """The optimiser's state at the next sample."""
+        self._gradient = np.zeros(cols)
+        self._sample_state = self.state
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
-        super().reset(q, v)
-        n, m = self.n, self.m
-        self._tau_o = np.zeros(n) if self._tau_o0 is None else self._tau_o0.copy()
-        self.s_q = np.zeros((n, n))
-        self.s_v = np.zeros((n, n))
-        self.s_z = np.zeros((m, n))
-        self.gradient = np.zeros(n)
-        self.sample_sensitivities = (self.s_q, self.s_v, self.s_z)
-        """(S_q, S_v, S_z) at the last sample, before the period's update; with the
-        Gauss-Newton rule they are ∂/∂F_o, of shapes (n, m), (n, m), (m, m)."""
-        self._samples = 0
-        if getattr(self, "_null", None) is not None and self._rest_from_start and q is not None:
+        """Start a run: the optimiser's initial state, and the rest posture moved to ``q`` when
+        it defaults to the start."""
+        self.state = OptimiserState.initial(self.params, self._start)
+        self._sample_state = self.state
+        self._gradient = np.zeros(self.params.columns)
+        self._signals = None
+        null = self.workspace.null
+        if null is not None and self._rest_from_start and q is not None:
             rest = check_posture(q, self.robot, self.model)
-            self._null.set_rest(rest, self.kin.jacobian(rest))
-        if getattr(self, "_gn", False):
-            self._force_o = np.zeros(m) if self._force_o0 is None else self._force_o0.copy()
-            self.s_z = np.zeros((m, m))  # S_q, S_v are kept (n, n), their last n - m columns 0
-            self.gradient = np.zeros(m)
+            null.set_rest(rest, self.kin.jacobian(rest))
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+        self._sample_state = state = self.state
+        period = optimal_period(self.params, self.workspace, state, t, q, v, target)
+        self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
+        return period.tau
+
+    @property
+    def propagator(self) -> SensitivityPropagator:
+        """The sensitivity integrator of the period."""
+        return self.workspace.propagator
+
+    @property
+    def z(self) -> np.ndarray:
+        """Integral of the task error [m s], of shape (m,)."""
+        return self.state.z
 
     @property
     def force_o(self) -> np.ndarray:
         """Task force F_o [N] of the Gauss-Newton rule, of shape (m,)."""
-        return self._force_o
+        if not self.params.task_force:
+            raise AttributeError("force_o exists only with update = 'gauss-newton'")
+        return self.state.decision
 
     @property
     def tau_o(self) -> np.ndarray:
         """Current optimal torque τ_o [N m], of shape (n,) (with the Gauss-Newton rule, Jᵀ F_o
         at the last sample)."""
-        if self._gn:
+        if self.params.task_force:
             return self._signals.tau_o if self._signals is not None else np.zeros(self.n)
-        return self._tau_o
+        return self.state.decision
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
-        if self._extended:
-            return self._step_extended(t, q, v, target)
-        state = self.kin.compute(q, v)
-        e, edot, force, tau_pid = self._law(q, v, target, state.x, state.xdot, state.J)
-        tau_o, s_q, s_v, s_z = self._tau_o, self.s_q, self.s_v, self.s_z
-        tau, saturated = self._saturate(tau_pid + tau_o)
-        if not all_finite(tau, tau_o, s_q, s_v):
-            check_finite(t, "lower gamma (or check its units), or the PID gains",
-                         tau=tau, tau_o=tau_o, S_q=s_q, S_v=s_v)
-        self.sample_sensitivities = (s_q, s_v, s_z)
+    @property
+    def gradient(self) -> np.ndarray:
+        """∂I/∂u at the last sample, of shape (n,) (τ_o) or (m,) (F_o)."""
+        return self._gradient
 
-        g, gains = self.optimal, self.gains
-        J, N = state.J, state.N
-        JT = J.T
-        alpha = g.alpha
-        w = alpha * e + edot
-        kw = g.k_o * w
-        dw = (alpha[:, None] * J + N).dot(s_q) + J.dot(s_v)  # = -∂w/∂τ_o, (m, n)
-        gradient = self.gradient = -(dw.T.dot(kw))  # ∂I/∂τ_o
-        cost = 0.5 * float(w.dot(kw))
-        self._signals = ControlSignals(state.x, e, edot, force, tau_pid, tau_o.copy(), tau,
-                                       saturated, cost)
+    @property
+    def s_q(self) -> np.ndarray:
+        """S_q = ∂q/∂u for the next sample, of shape (n, n) or (n, m)."""
+        return self.state.s_q
 
-        # D = ∂τ/∂τ_o at this sample, held over the period.
-        if self.sensitivity == "closed-loop":
-            kd = gains.kd[:, None]
-            t_q = state.H @ force - JT.dot(gains.kp[:, None] * J + kd * N)
-            t_v = (-JT).dot(kd * J)
-            if self._damped:
-                t_v.reshape(-1)[::self.n + 1] -= self.joint_damping  # t_v - diag(B)
-            d = self._eye + t_q.dot(s_q) + t_v.dot(s_v) + JT.dot(gains.ki[:, None] * s_z)
-        else:
-            d = self._eye.copy()
-        if True in saturated.tolist():  # (a Python scan: cheaper than the masked assignment)
-            d[saturated] = 0.0
+    @property
+    def s_v(self) -> np.ndarray:
+        """S_v = ∂q̇/∂u for the next sample, of shape (n, n) or (n, m)."""
+        return self.state.s_v
 
-        # Advance the period: integral, its sensitivity, τ_o, then S_q and S_v.
-        self._advance_integral_states(e, J, s_z, s_q)
-        ts = self.sample_time
-        if not self.freeze:
-            tau_o = tau_o - self._step * gradient
-            if self.clamp_tau_o:
-                bound = self.tau_max
-                tau_o = np.minimum(np.maximum(tau_o, -bound), bound)  # np.clip
-            self._tau_o = tau_o
-            if np.abs(tau_o).max() > self.max_tau_o:
-                raise DivergenceError(
-                    f"tau_o exceeded {self.max_tau_o:g} N m at t = {t:.4f} s: the gradient "
-                    "flow ran away; lower gamma (or check its units)"
-                )
-        self.s_q, self.s_v = self.propagator.step(q, v, tau, s_q, s_v, d, ts)
-        return tau
+    @property
+    def s_z(self) -> np.ndarray:
+        """S_z = ∂z/∂u for the next sample, of shape (m, n) or (m, m)."""
+        return self.state.s_z
 
-    def _step_extended(self, t: float, q: np.ndarray, v: np.ndarray, target: Target
-                       ) -> np.ndarray:
-        """The step with gravity feed-forward, null-space terms and/or the Gauss-Newton rule.
-
-        τ = sat(τ_c + τ_o), τ_c = Jᵀ F_PID − B q̇ [+ g(q)] [+ τ_n]; τ_o the joint-torque state
-        (gradient rule) or Jᵀ F_o (Gauss-Newton rule). D = ∂τ/∂(state) at fixed state:
-        Σ (E + T_q S_q + T_v S_v + Jᵀ K_i S_z) with E = I or Jᵀ, T_q = H·(F_PID [+ F_o])
-        − Jᵀ (K_p J + K_d N) [+ ∂g/∂q] [+ ∂τ_n/∂q], T_v = −Jᵀ K_d J − B [+ ∂τ_n/∂q̇].
-        """
-        state = self.kin.compute(q, v)
-        J, N = state.J, state.N
-        JT = J.T
-        e, edot, force, tau_c = self._law(q, v, target, state.x, state.xdot, J)
-        gains, g = self.gains, self.optimal
-        kd = gains.kd[:, None]
-        t_q = -JT.dot(gains.kp[:, None] * J + kd * N)
-        t_v = (-JT).dot(kd * J)
-        if self._damped:
-            t_v.reshape(-1)[::self.n + 1] -= self.joint_damping
-        if self._gravity is not None:
-            grav, dgrav = self._gravity.evaluate(q)
-            tau_c, t_q = tau_c + grav, t_q + dgrav
-        if self._null is not None:
-            tau_n, tq_n, tv_n = self._null.evaluate(q, v, J, state.H)
-            tau_c, t_q, t_v = tau_c + tau_n, t_q + tq_n, t_v + tv_n
-        if self._gn:
-            cols, f_o = self.m, self._force_o
-            tau_o, direct = JT.dot(f_o), JT
-            t_q += state.H @ (force + f_o)
-        else:
-            cols, tau_o, direct = self.n, self._tau_o, self._eye
-            t_q += state.H @ force
-        tau, saturated = self._saturate(tau_c + tau_o)
-        s_q, s_v = self.s_q[:, :cols], self.s_v[:, :cols]
-        s_z = self.s_z
-        if not all_finite(tau, tau_o, self.s_q, self.s_v):
-            check_finite(t, self._advice(), tau=tau, tau_o=tau_o, S_q=self.s_q, S_v=self.s_v)
-        self.sample_sensitivities = (s_q, s_v, s_z)
-
-        alpha = g.alpha
-        w = alpha * e + edot
-        kw = g.k_o * w
-        dw = (alpha[:, None] * J + N).dot(s_q) + J.dot(s_v)  # = -∂w/∂(state), (m, cols)
-        gradient = self.gradient = -(dw.T.dot(kw))
-        self._signals = ControlSignals(state.x, e, edot, force, tau_c, tau_o.copy(), tau,
-                                       saturated, 0.5 * float(w.dot(kw)))
-        if self.sensitivity == "closed-loop":
-            d = direct + t_q.dot(s_q) + t_v.dot(s_v) + JT.dot(gains.ki[:, None] * s_z)
-        else:
-            d = direct.copy()
-        d[saturated] = 0.0
-
-        self._advance_integral_states(e, J, s_z, s_q)
-        ts = self.sample_time
-        if not self.freeze:
-            self._update(t, J, dw, w, gradient)
-        if cols < self.n:
-            d = np.hstack([d, np.zeros((self.n, self.n - cols))])
-        self.s_q, self.s_v = self.propagator.step(q, v, tau, self.s_q, self.s_v, d, ts)
-        self._samples += 1
-        return tau
-
-    def _advice(self) -> str:
-        """What to try when the extended loop diverges, in this controller's own knobs."""
-        if not self._gn:
-            return "lower gamma (or check its units), or the PID gains"
-        text = "raise time_constant (the optimiser's T_c, e.g. x4)"
-        if self._null is not None:
-            text += ", lower null_damping and null_stiffness on the light joints"
-        return text + ", or lower the PID gains; `ocr verify` checks the sensitivities"
-
-    def _advance_integral_states(self, e: np.ndarray, J: np.ndarray, s_z: np.ndarray,
-                                 s_q: np.ndarray) -> None:
-        """z ← z + T_s e and its sensitivity S_z ← S_z − T_s J S_q (zero on clamped axes)."""
-        free = self._advance_integral(e)
-        s_z = self.s_z = s_z - self.sample_time * J.dot(s_q)
-        if free is not None:
-            s_z[~free] = 0.0
-
-    def _update(self, t: float, J: np.ndarray, dw: np.ndarray, w: np.ndarray,
-                gradient: np.ndarray) -> None:
-        """Advance the optimiser's state by one period (either rule), clamp, check runaway."""
-        bound = self.tau_max
-        if self._gn:
-            eta = self.gauss_newton.rate(self._samples * self.sample_time, self.sample_time)
-            f_o = self._force_o + gauss_newton_step(dw, w, self.optimal.k_o, eta,
-                                                    self.gauss_newton.damping)
-            tau_o = J.T.dot(f_o)
-            if self.clamp_tau_o:
-                ratio = float(np.max(np.abs(tau_o) / bound))
-                if ratio > 1.0:
-                    f_o, tau_o = f_o / ratio, tau_o / ratio
-            self._force_o = f_o
-        else:
-            tau_o = self._tau_o - self._step * gradient
-            if self.clamp_tau_o:
-                tau_o = np.minimum(np.maximum(tau_o, -bound), bound)
-            self._tau_o = tau_o
-        if np.abs(tau_o).max() > self.max_tau_o:
-            raise DivergenceError(
-                f"tau_o exceeded {self.max_tau_o:g} N m at t = {t:.4f} s: the optimiser ran "
-                f"away; {self._advice()}"
-            )
+    @property
+    def sample_sensitivities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(S_q, S_v, S_z) at the last sample, before the period's update; with the
+        Gauss-Newton rule they are ∂/∂F_o, of shapes (n, m), (n, m), (m, m)."""
+        s = self._sample_state
+        return s.s_q, s.s_v, s.s_z

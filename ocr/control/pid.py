@@ -6,13 +6,13 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller, ControlSignals, Target, check_finite
+from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import PIDGains, as_vector
 from ocr.exceptions import GainError
-from ocr.kinematics import TaskState
 from ocr.numerics import all_finite
 from ocr.robots.model import RobotModel
 
-__all__ = ["CartesianPID"]
+__all__ = ["CartesianPID", "advance_integral", "pid_force"]
 
 
 class CartesianPID(Controller):
@@ -37,7 +37,7 @@ class CartesianPID(Controller):
 
     name = "pid"
 
-    def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = 1e-3,
+    def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  gravity_compensation: bool = False, joint_damping: float | np.ndarray = 0.0,
                  name: str | None = None) -> None:
@@ -52,49 +52,47 @@ class CartesianPID(Controller):
         self.joint_damping = as_vector(joint_damping, robot.nv, "joint_damping",
                                        sign="nonnegative")
         self._damped = bool(np.any(self.joint_damping))
-        self.reset()
+        self._zero = np.zeros(self.n)
+        self.z = np.zeros(self.m)
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         self.z = np.zeros(self.m)
-        self._tau_o = np.zeros(self.n)
         self._signals = None
 
-    def _feedback(self, q: np.ndarray, v: np.ndarray, target: Target):
-        """Task state, errors, PID force and the unsaturated torque at one sample."""
-        state: TaskState = self.kin.compute(q, v)
-        return (state, *self._law(q, v, target, state.x, state.xdot, state.J))
-
-    def _law(self, q, v, target, x, xdot, J):
-        """Errors, PID force and the unsaturated torque from the task position, velocity and J."""
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+        x, xdot, J = self.kin.first_order(q, v)  # the PID needs no Hessian
         e = target.x - x
         edot = target.xd - xdot
-        g = self.gains
-        force = g.kp * e + g.kd * edot + g.ki * self.z
+        force = pid_force(self.gains, e, edot, self.z)
         tau_task = J.T.dot(force)
         if self._damped:
             tau_task = tau_task - self.joint_damping * v
         if self.gravity_compensation:
             tau_task = tau_task + pin.computeGeneralizedGravity(self.model, self.kin.data, q)
-        return e, edot, force, tau_task
-
-    def _advance_integral(self, e: np.ndarray) -> np.ndarray | None:
-        """z ← z + T_s e, clamped when anti-windup is on; returns the mask of free axes, or
-        None when every axis is free (no anti-windup)."""
-        self.z = self.z + self.sample_time * e
-        limit = self.gains.integral_limit
-        if limit is None:
-            return None
-        free = np.abs(self.z) < limit
-        self.z = np.clip(self.z, -limit, limit)
-        return free
-
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
-        x, xdot, J = self.kin.first_order(q, v)  # the PID needs no Hessian
-        e, edot, force, tau_task = self._law(q, v, target, x, xdot, J)
         tau, saturated = self._saturate(tau_task)
         if not all_finite(tau):
             check_finite(t, tau=tau)
-        self._signals = ControlSignals(x, e, edot, force, tau_task, self._tau_o, tau,
+        self._signals = ControlSignals(x, e, edot, force, tau_task, self._zero, tau,
                                        saturated, 0.0)
-        self._advance_integral(e)
+        self.z = advance_integral(self.z, e, self.sample_time, self.gains.integral_limit)[0]
         return tau
+
+
+def pid_force(gains: PIDGains, e: np.ndarray, edot: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """F_PID = K_p e + K_d ė + K_i z [N], of shape (m,)."""
+    return gains.kp * e + gains.kd * edot + gains.ki * z
+
+
+def advance_integral(z: np.ndarray, e: np.ndarray, sample_time: float,
+                     limit: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """z ← z + T_s e (forward Euler), clamped to ±limit when anti-windup is on.
+
+    Returns:
+        The new z [m s] (m,), and the mask of axes left free by the clamp, or None when there
+        is no clamp (every axis free).
+    """
+    z = z + sample_time * e
+    if limit is None:
+        return z, None
+    free = np.abs(z) < limit
+    return np.clip(z, -limit, limit), free

@@ -37,16 +37,19 @@ class SensitivityPropagator:
         scheme: ``"rk4"`` (analytic, the default) or ``"finite-difference"`` (reference mode,
             for tests and benchmarks only: 6n RK4 state steps per period).
         substeps: RK4 steps per period.
+        columns: Columns of S (the size of the decision variable), default n.
     """
 
-    def __init__(self, model: pin.Model, scheme: str = "rk4", substeps: int = 1) -> None:
+    def __init__(self, model: pin.Model, scheme: str = "rk4", substeps: int = 1,
+                 columns: int | None = None) -> None:
         if scheme not in SCHEMES:
             raise ValueError(f"sensitivity scheme {scheme!r} is not one of {SCHEMES}")
         self.model = model
         self.data = model.createData()
         self.scheme = scheme
         self.substeps = int(substeps)
-        self._rk4 = RK4(model, extra=model.nv * model.nv)
+        self.columns = model.nv if columns is None else int(columns)
+        self._rk4 = RK4(model, extra=model.nv * self.columns)
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, s_q: np.ndarray,
              s_v: np.ndarray, d: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -55,27 +58,27 @@ class SensitivityPropagator:
         Args:
             q, v: Measured state at the sample, of shapes (nq,), (n,).
             tau: Torque held over the period [N m], of shape (n,).
-            s_q, s_v: Sensitivities at the sample, of shape (n, n).
-            d: ``∂τ/∂τ_o`` at the sample (saturation mask applied), of shape (n, n).
+            s_q, s_v: Sensitivities at the sample, of shape (n, columns).
+            d: ``∂τ/∂u`` at the sample (saturation mask applied), of shape (n, columns).
             dt: Period [s].
         """
         if self.scheme == "finite-difference":
             return self._step_fd(q, v, tau, s_q, s_v, d, dt)
-        model, data, n = self.model, self.data, self.model.nv
+        model, data, n, c = self.model, self.data, self.model.nv, self.columns
         derivatives = pin.computeABADerivatives
 
         def rates(q_i, v_i, sq_i, sv_i, a_i, r_i):
             dq, dv, minv = derivatives(model, data, q_i, v_i, tau)
             a_i[:] = data.ddq
-            r_i = r_i.reshape(n, n)
-            dq.dot(sq_i.reshape(n, n), out=r_i)
-            r_i += dv.dot(sv_i.reshape(n, n))
+            r_i = r_i.reshape(n, c)
+            dq.dot(sq_i.reshape(n, c), out=r_i)
+            r_i += dv.dot(sv_i.reshape(n, c))
             r_i += minv.dot(d)
 
         rk4 = self._rk4
         rk4.load(q, v, s_q, s_v)
         rk4.step(rates, dt, self.substeps)
-        return rk4.x_extra.reshape(n, n), rk4.v_extra.reshape(n, n)
+        return rk4.x_extra.reshape(n, c), rk4.v_extra.reshape(n, c)
 
     def _step_fd(self, q, v, tau, s_q, s_v, d, dt, h: float = 1e-6):
         """Reference: central differences of the RK4 step map in q (tangent), v and τ."""
@@ -86,7 +89,7 @@ class SensitivityPropagator:
             return q1, v1
 
         q_ref, _ = flow(q, v, tau)
-        phi = np.zeros((2 * n, 3 * n))  # columns: δq, δv, δτ
+        phi = np.zeros((2 * n, 3 * n))  # columns: δq, δv, δτ (any width of S and D after)
         for k in range(3 * n):
             delta = np.zeros(n)
             delta[k % n] = h

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller
+from ocr.control.constants import LIMIT_BAND, NULL_REGULARISATION
 from ocr.control.controller_type import BuildContext, ControllerType, times
 from ocr.control.defaults import (
     default_gauss_newton_gains,
@@ -65,8 +66,8 @@ OPTIMAL_KEYS = (
         "2·10 Ĩ_i"),
     Key("limit_stiffness", NUMBERS, "N m/rad", None, "joint-limit barrier stiffness per joint",
         "16 K_n"),
-    Key("limit_band", NUMBER, "", 0.1, "band of each joint's range where the barrier acts"),
-    Key("null_regularisation", NUMBER, "", 1e-3, "ε of the projector, relative to "
+    Key("limit_band", NUMBER, "", LIMIT_BAND, "band of each joint's range where the barrier acts"),
+    Key("null_regularisation", NUMBER, "", NULL_REGULARISATION, "ε of the projector, relative to "
         "trace(J Jᵀ)/m at the rest posture"),
     Key("rest_posture", NUMBERS, "rad", None, "rest posture of the null-space term, one value "
         "per joint", "the start posture"),
@@ -131,8 +132,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
             raise GainError(f"nullspace needs a redundant arm (n > m); {robot.name} has "
                             f"n = {robot.nv}, m = {robot.m}: set nullspace = false")
         null = NullSpaceGains.create(robot.nv, t["null_stiffness"], t["null_damping"],
-                                     t.get("limit_stiffness", 0.0), t.get("limit_band", 0.1),
-                                     t.get("null_regularisation", 1e-3))
+                                     t.get("limit_stiffness", 0.0), t.get("limit_band", LIMIT_BAND),
+                                     t.get("null_regularisation", NULL_REGULARISATION))
     return OnlineOptimalController(
         robot, pid_gains(robot, t), optimal, ctx.sample_time, ctx.torque_limit, ctx.model,
         sensitivity=t["sensitivity"], scheme=t["scheme"], substeps=int(t["substeps"]),

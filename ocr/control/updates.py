@@ -24,10 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ocr.control.constants import LM_DAMPING, TIME_CONSTANT
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
-__all__ = ["UPDATE_RULES", "GaussNewtonGains", "gauss_newton_step"]
+__all__ = ["UPDATE_RULES", "GaussNewtonGains", "clamp_task_force", "gauss_newton_step"]
 
 UPDATE_RULES = ("gradient", "gauss-newton")
 
@@ -42,13 +43,13 @@ class GaussNewtonGains:
         ramp: Ramp the rate η linearly from 0 to T_s / T_c over the first T_c.
     """
 
-    time_constant: float = 0.02
-    damping: float = 1e-2
+    time_constant: float = TIME_CONSTANT
+    damping: float = LM_DAMPING
     ramp: bool = True
 
     @classmethod
-    def create(cls, time_constant: float = 0.02, damping: float = 1e-2, ramp: bool = True
-               ) -> GaussNewtonGains:
+    def create(cls, time_constant: float = TIME_CONSTANT, damping: float = LM_DAMPING,
+               ramp: bool = True) -> GaussNewtonGains:
         """Validated settings.
 
         Raises:
@@ -92,3 +93,18 @@ def gauss_newton_step(g: np.ndarray, w: np.ndarray, k_o: np.ndarray, eta: float,
         return np.zeros(g.shape[1])
     normal.reshape(-1)[::normal.shape[0] + 1] += damping * scale
     return eta * np.linalg.solve(normal, kg.T.dot(w))
+
+
+def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """F_o scaled down so that every |Jᵀ F_o| stays within the torque bound.
+
+    Args:
+        force: F_o [N], of shape (m,).
+        J: Task Jacobian at the sample, of shape (m, n).
+        bound: Per-joint torque bound [N m], of shape (n,).
+
+    Returns:
+        F_o / max(1, max_i |(Jᵀ F_o)_i| / bound_i), of shape (m,).
+    """
+    ratio = float(np.max(np.abs(J.T.dot(force)) / bound))
+    return force / ratio if ratio > 1.0 else force

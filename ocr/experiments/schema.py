@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ocr.control.constants import SAMPLE_TIME
 from ocr.control.registry import COMMON_KEYS, CONTROLLERS
 from ocr.exceptions import ConfigError
 from ocr.keys import BOOL, INT, LOCK, NUMBER, NUMBERS, STR, TABLE, Key, suggest
@@ -53,8 +54,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
             "[0, 0, -9.81]"),
     ),
     "control": (
-        Key("sample_time", NUMBER, "s", 1e-3, "control period T_s; the torque is held between "
-            "samples"),
+        Key("sample_time", NUMBER, "s", SAMPLE_TIME, "control period T_s; the torque is held "
+            "between samples"),
         Key("torque_limit", NUMBERS, "N m", None, "per-joint bound, one value or one per joint",
             "the URDF's effort limits"),
     ),

@@ -30,6 +30,7 @@ from ocr.control.base import (
     check_gain_sizes,
     check_posture,
 )
+from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import as_vector
 from ocr.kinematics import TaskKinematics
 from ocr.robots.model import RobotModel
@@ -139,7 +140,7 @@ class DifferentialIKPD(Controller):
 
     name = "ik+pd"
 
-    def __init__(self, robot: RobotModel, gains: IKPDGains, sample_time: float = 1e-3,
+    def __init__(self, robot: RobotModel, gains: IKPDGains, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  q_home: np.ndarray | None = None, name: str | None = None) -> None:
         check_gain_sizes("IK+PD", gains, robot)

@@ -30,6 +30,7 @@ from ocr.control.base import (
     check_gain_sizes,
     check_posture,
 )
+from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import as_vector
 from ocr.exceptions import RobotError
 from ocr.robots.model import RobotModel
@@ -121,7 +122,7 @@ class OperationalSpaceController(Controller):
 
     name = "osc"
 
-    def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = 1e-3,
+    def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  q_home: np.ndarray | None = None, name: str | None = None) -> None:
         check_gain_sizes("OSC", gains, robot)

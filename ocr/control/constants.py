@@ -1,0 +1,23 @@
+"""Default values shared by the controllers, their gain records and the configuration schema.
+
+One home for each number: signatures, the registry's keys and the arm-scaled defaults of
+:mod:`ocr.control.defaults` read them from here.
+"""
+
+from __future__ import annotations
+
+__all__ = ["LIMIT_BAND", "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME",
+           "TIME_CONSTANT"]
+
+SAMPLE_TIME = 1e-3
+"""Control period T_s [s] (the paper's 1 kHz)."""
+TIME_CONSTANT = 0.02
+"""Gauss-Newton time constant T_c [s]: the predicted w shrinks by T_s / T_c per period."""
+LM_DAMPING = 1e-2
+"""Gauss-Newton (Levenberg-Marquardt) damping λ relative to trace(Gᵀ K_o G) / m."""
+LIMIT_BAND = 0.1
+"""Band of each joint's range, as a fraction of it, where the limit barrier acts."""
+NULL_REGULARISATION = 1e-3
+"""ε of the null-space projector's J Jᵀ + ε I, relative to trace(J Jᵀ) / m."""
+MAX_TAU_O = 1e4
+"""Runaway bound on |τ_o| [N m]: exceeding it stops the run with an error."""

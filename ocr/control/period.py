@@ -1,0 +1,270 @@
+"""One control period of the on-line optimal controller, as a function of values.
+
+:func:`optimal_period` maps (parameters, optimiser state, measurement, target) to the torque to
+hold, the period's signals and the next optimiser state. It is the whole method: the paper's
+(5), (9)-(13) and every option beyond it, in one place for both update rules:
+
+1. task kinematics x, J, N = ∂(J q̇)/∂q and the Hessian H (one kinematics pass);
+2. errors e = x_d − x, ė = ẋ_d − J q̇, the PID force F = K_p e + K_d ė + K_i z and
+   τ_c = Jᵀ F − B q̇ [+ g(q)] [+ τ_n(q, q̇)]; τ = sat(τ_c + τ_o) with τ_o = E u, where the
+   decision u is τ_o itself (gradient rule, E = I) or a task force F_o (Gauss-Newton rule,
+   E = Jᵀ);
+3. w = α e + ė, G = (α J + N) S_q + J S_v (so ∂w/∂u = −G), the cost I = ½ wᵀ K_o w and its
+   gradient ∂I/∂u = −Gᵀ K_o w;
+4. D = ∂τ/∂u at the sample, held over the period: Σ (E + T_q S_q + T_v S_v + Jᵀ K_i S_z),
+   T_q = H·(F [+ F_o]) − Jᵀ (K_p J + K_d N) [+ ∂g/∂q] [+ ∂τ_n/∂q],
+   T_v = −Jᵀ K_d J − B [+ ∂τ_n/∂q̇], Σ the unsaturated-joint mask (D = Σ E for the reduced
+   ablation);
+5. the period's update: z ← z + T_s e, S_z ← S_z − T_s J S_q, u by the rule
+   (:mod:`ocr.control.updates`), and (S_q, S_v) advanced by the variational equation
+   (:class:`ocr.control.sensitivity.SensitivityPropagator`).
+
+With the gradient rule and no extra terms this is the paper's controller. The products use
+``ndarray.dot`` (the hot path: half the dispatch cost of ``@``, the same BLAS calls).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from ocr.control.base import ControlSignals, Target, check_finite, saturate
+from ocr.control.constants import MAX_TAU_O
+from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.nullspace import GravityTerm, NullSpaceTerm
+from ocr.control.pid import advance_integral
+from ocr.control.sensitivity import SensitivityPropagator
+from ocr.control.updates import GaussNewtonGains, clamp_task_force, gauss_newton_step
+from ocr.exceptions import DivergenceError
+from ocr.kinematics import TaskKinematics
+from ocr.numerics import all_finite
+
+__all__ = ["OptimiserParams", "OptimiserState", "Period", "Workspace", "optimal_period"]
+
+
+@dataclass(frozen=True)
+class OptimiserParams:
+    """Everything a period depends on that stays fixed over a run.
+
+    Attributes:
+        pid: Cartesian PID gains of the stabilising part.
+        optimal: K_o, α and γ of the optimal part.
+        rule: ``"gradient"`` (decision τ_o) or ``"gauss-newton"`` (decision F_o).
+        gauss_newton: Settings of the Gauss-Newton rule (unused by the gradient rule).
+        sample_time: Control period T_s [s].
+        tau_max: Per-joint torque bound [N m], of shape (n,).
+        joint_damping: Joint damping B [N m s/rad] of the stabilising part, of shape (n,).
+        sensitivity: ``"closed-loop"`` (D includes the feedback, as (13) requires) or
+            ``"reduced"`` (D = Σ E, the bare robot's sensitivity; an ablation).
+        clamp: Keep τ_o within the torque bound (Gauss-Newton: F_o scaled so that Jᵀ F_o is).
+        freeze: Keep the decision constant while still integrating the sensitivities.
+        max_tau_o: Runaway bound on |τ_o| [N m].
+    """
+
+    pid: PIDGains
+    optimal: OptimalGains
+    rule: str
+    gauss_newton: GaussNewtonGains
+    sample_time: float
+    tau_max: np.ndarray
+    joint_damping: np.ndarray
+    sensitivity: str = "closed-loop"
+    clamp: bool = True
+    freeze: bool = False
+    max_tau_o: float = MAX_TAU_O
+    step_scale: np.ndarray = field(init=False, repr=False)
+    """Per-sample multiplier of the gradient rule's descent direction, of shape (n,)."""
+    damped: bool = field(init=False, repr=False)
+    """Whether B has a non-zero entry."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "step_scale", self.optimal.step_scale(self.sample_time))
+        object.__setattr__(self, "damped", bool(np.any(self.joint_damping)))
+
+    @property
+    def n(self) -> int:
+        """Number of joints (velocity coordinates)."""
+        return self.tau_max.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Number of task axes."""
+        return self.pid.m
+
+    @property
+    def task_force(self) -> bool:
+        """Whether the decision is a task force F_o (the Gauss-Newton rule)."""
+        return self.rule == "gauss-newton"
+
+    @property
+    def columns(self) -> int:
+        """Size of the decision u: n (τ_o) or m (F_o)."""
+        return self.m if self.task_force else self.n
+
+
+class OptimiserState(NamedTuple):
+    """The optimiser's state between two samples: a value, replaced by each period."""
+
+    decision: np.ndarray
+    """τ_o [N m] of shape (n,) (gradient rule) or F_o [N] of shape (m,) (Gauss-Newton)."""
+    s_q: np.ndarray
+    """S_q = ∂q/∂u, of shape (n, columns)."""
+    s_v: np.ndarray
+    """S_v = ∂q̇/∂u, of shape (n, columns)."""
+    s_z: np.ndarray
+    """S_z = ∂z/∂u of the PID's integral, of shape (m, columns)."""
+    z: np.ndarray
+    """Integral of the task error z [m s], of shape (m,)."""
+    samples: int
+    """Periods run since the start."""
+
+    @classmethod
+    def initial(cls, params: OptimiserParams, decision: np.ndarray | None = None
+                ) -> OptimiserState:
+        """The state at the start of a run: zero sensitivities and integral, u = ``decision``
+        (default zero)."""
+        n, m, c = params.n, params.m, params.columns
+        u = np.zeros(c) if decision is None else np.array(decision, dtype=float)
+        return cls(u, np.zeros((n, c)), np.zeros((n, c)), np.zeros((m, c)), np.zeros(m), 0)
+
+
+@dataclass
+class Workspace:
+    """The evaluators a period calls, each with its own preallocated Pinocchio data.
+
+    Attributes:
+        kin: Task kinematics on the controller's model.
+        propagator: Integrates (S_q, S_v) over a period.
+        gravity: Gravity feed-forward g(q) with ∂g/∂q, or None.
+        null: Null-space posture and limit terms with their derivatives, or None.
+    """
+
+    kin: TaskKinematics
+    propagator: SensitivityPropagator
+    gravity: GravityTerm | None = None
+    null: NullSpaceTerm | None = None
+    eye: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.eye = np.eye(self.kin.model.nv)
+
+
+class Period(NamedTuple):
+    """What one period produced."""
+
+    tau: np.ndarray
+    """Torque to hold over the period [N m], of shape (n,)."""
+    signals: ControlSignals
+    """The sample's signals, for logging."""
+    state: OptimiserState
+    """The optimiser's state at the next sample."""
+    gradient: np.ndarray
+    """∂I/∂u at the sample, of shape (columns,)."""
+
+
+def advice(params: OptimiserParams, work: Workspace) -> str:
+    """What to try when the loop diverges, in the controller's own knobs."""
+    if not params.task_force:
+        return "lower gamma (or check its units), or the PID gains"
+    text = "raise time_constant (the optimiser's T_c, e.g. x4)"
+    if work.null is not None:
+        text += ", lower null_damping and null_stiffness on the light joints"
+    return text + ", or lower the PID gains; `ocr verify` checks the sensitivities"
+
+
+def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t: float,
+                   q: np.ndarray, v: np.ndarray, target: Target) -> Period:
+    """One period: the torque to hold over [t, t + T_s) and the optimiser's next state.
+
+    Args:
+        p: The fixed parameters.
+        work: The evaluators (their Pinocchio data are scratch, not state).
+        state: The optimiser's state at the sample.
+        t: Sample time [s] (for messages and the Gauss-Newton ramp's start).
+        q: Measured configuration, of shape (nq,).
+        v: Measured joint velocity, of shape (n,).
+        target: Desired task motion at t.
+
+    Raises:
+        DivergenceError: a non-finite torque or sensitivity, or |τ_o| past ``max_tau_o``.
+    """
+    ks = work.kin.compute(q, v)
+    J, N = ks.J, ks.N
+    JT = J.T
+    e = target.x - ks.x
+    edot = target.xd - ks.xdot
+    g = p.pid
+    force = g.kp * e + g.kd * edot + g.ki * state.z
+    tau_c = JT.dot(force)
+    kd = g.kd[:, None]
+    t_q = -JT.dot(g.kp[:, None] * J + kd * N)
+    t_v = (-JT).dot(kd * J)
+    if p.damped:
+        tau_c = tau_c - p.joint_damping * v
+        t_v.reshape(-1)[::p.n + 1] -= p.joint_damping  # t_v - diag(B)
+    if work.gravity is not None:
+        grav, dgrav = work.gravity.evaluate(q)
+        tau_c, t_q = tau_c + grav, t_q + dgrav
+    if work.null is not None:
+        tau_n, tq_n, tv_n = work.null.evaluate(q, v, J, ks.H)
+        tau_c, t_q, t_v = tau_c + tau_n, t_q + tq_n, t_v + tv_n
+    if p.task_force:
+        f_o = state.decision
+        tau_o, direct = JT.dot(f_o), JT
+        t_q += ks.H @ (force + f_o)
+    else:
+        tau_o, direct = state.decision, work.eye
+        t_q += ks.H @ force
+    tau, saturated = saturate(tau_c + tau_o, p.tau_max)
+    s_q, s_v, s_z = state.s_q, state.s_v, state.s_z
+    if not all_finite(tau, tau_o, s_q, s_v):
+        check_finite(t, advice(p, work), tau=tau, tau_o=tau_o, S_q=s_q, S_v=s_v)
+
+    o = p.optimal
+    w = o.alpha * e + edot
+    kw = o.k_o * w
+    dw = (o.alpha[:, None] * J + N).dot(s_q) + J.dot(s_v)  # G = -∂w/∂u, (m, columns)
+    gradient = -(dw.T.dot(kw))
+    signals = ControlSignals(ks.x, e, edot, force, tau_c, tau_o.copy(), tau, saturated,
+                             0.5 * float(w.dot(kw)))
+    if p.sensitivity == "closed-loop":
+        d = direct + t_q.dot(s_q) + t_v.dot(s_v) + JT.dot(g.ki[:, None] * s_z)
+    else:
+        d = direct.copy()
+    if True in saturated.tolist():  # (a Python scan: cheaper than the masked assignment)
+        d[saturated] = 0.0
+
+    ts = p.sample_time
+    z, free = advance_integral(state.z, e, ts, g.integral_limit)
+    s_z1 = s_z - ts * J.dot(s_q)
+    if free is not None:
+        s_z1[~free] = 0.0
+    decision = state.decision if p.freeze else _update(p, state, t, J, dw, w, gradient, work)
+    s_q1, s_v1 = work.propagator.step(q, v, tau, s_q, s_v, d, ts)
+    return Period(tau, signals, OptimiserState(decision, s_q1, s_v1, s_z1, z, state.samples + 1),
+                  gradient)
+
+
+def _update(p: OptimiserParams, state: OptimiserState, t: float, J: np.ndarray,
+            dw: np.ndarray, w: np.ndarray, gradient: np.ndarray, work: Workspace) -> np.ndarray:
+    """The decision at the next sample (either rule), clamped, checked for runaway."""
+    bound = p.tau_max
+    if p.task_force:
+        ts = p.sample_time
+        eta = p.gauss_newton.rate(state.samples * ts, ts)
+        decision = state.decision + gauss_newton_step(dw, w, p.optimal.k_o, eta,
+                                                      p.gauss_newton.damping)
+        if p.clamp:
+            decision = clamp_task_force(decision, J, bound)
+        tau_o = J.T.dot(decision)
+    else:
+        decision = tau_o = state.decision - p.step_scale * gradient
+        if p.clamp:
+            decision = tau_o = np.minimum(np.maximum(tau_o, -bound), bound)  # np.clip
+    if np.abs(tau_o).max() > p.max_tau_o:
+        raise DivergenceError(
+            f"tau_o exceeded {p.max_tau_o:g} N m at t = {t:.4f} s: the optimiser ran away; "
+            f"{advice(p, work)}")
+    return decision
