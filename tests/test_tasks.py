@@ -1,7 +1,8 @@
 """The task seam (ocr.kinematics.tasks): every derivative against central finite differences.
 
-Configurations move with ``pinocchio.integrate`` (kinova and random-10 have continuous joints,
-nq ≠ nv; random-10 and mixed_joints also prismatic ones); time derivatives follow a motion
+The references are ocr.checks.task_derivatives' (as ``ocr verify`` will use them): configurations
+move with ``pinocchio.integrate`` (kinova and random-10 have continuous joints, nq ≠ nv;
+random-10 and mixed_joints also prismatic ones); time derivatives follow a motion
 ``q(t) = q ⊕ (t v + ½ t² a)`` against a moving target whose rotation turns about a changing axis.
 Each check is also shown to fail when its derivative is scaled by 1.01.
 """
@@ -13,6 +14,7 @@ import pinocchio as pin
 import pytest
 from conftest import DATA, robot
 
+from ocr.checks import moving_target, task_derivative_pairs, verify_task
 from ocr.checks.finite_diff import fd_derivative
 from ocr.control.base import Target
 from ocr.exceptions import AxesError
@@ -21,7 +23,6 @@ from ocr.kinematics.tasks import (
     TASKS,
     OrientationTarget,
     OrientationTask,
-    PoseTarget,
     PoseTask,
     PositionTask,
     angular_hessian,
@@ -50,71 +51,12 @@ IDS = [f"{r.split('/')[-1]}-{k}-{a or 'default'}".replace(" ", "") for r, k, a i
 H = 1e-6
 
 
-def _moving_target(task, q0, rng):
-    """A target function t -> target, exact rates at every t, near the frame's value at q0.
-
-    Position ``x₀ + t u + ½ t² a``; rotation ``exp(φ(t)) R₀`` with ``φ = t w + ½ t² α`` (the
-    axis changes), whose world angular velocity is ``J_l(φ) φ̇`` = ``Jexp3(φ)ᵀ φ̇``; the
-    angular acceleration is needed at t = 0 only, where it is α (J_l(0) = I, [w]× w = 0).
-    """
-    held = task.hold(q0)
-    u, a = rng.standard_normal(3) * 0.1, rng.standard_normal(3) * 0.2
-    w, alpha = rng.standard_normal(3) * 0.5, rng.standard_normal(3)
-    tilt = pin.exp3(rng.standard_normal(3) * 0.3)
-
-    def rotation(t):
-        phi = t * w + 0.5 * t * t * alpha
-        return pin.exp3(phi) @ tilt @ held_rotation, pin.Jexp3(phi).T @ (w + t * alpha)
-
-    if isinstance(task, PositionTask):
-        m = task.m
-        x0 = held.x + 0.02 * rng.standard_normal(m)
-        return lambda t: Target(x0 + t * u[:m] + 0.5 * t * t * a[:m], u[:m] + t * a[:m], a[:m])
-    held_rotation = held.rotation
-    if isinstance(task, OrientationTask):
-        return lambda t: OrientationTarget(*rotation(t), alpha)
-    x0 = held.x + 0.02 * rng.standard_normal(3)
-
-    def pose(t):
-        rot, omega = rotation(t)
-        return PoseTarget(x0 + t * u + 0.5 * t * t * a, u + t * a, a, rot, omega, alpha)
-
-    return pose
-
-
 def _close(analytic, reference, rtol=1e-6):
-    """The FD check: max |analytic − reference| within rtol of the reference's size."""
-    scale = max(np.abs(reference).max(), 1e-3)
+    """The FD check: max |analytic − reference| within rtol of the reference's size (at least
+    1e-2: a derivative that is zero, as on a planar arm's rotation, leaves only the rounding
+    noise of the differences, about 1e-9)."""
+    scale = max(np.abs(reference).max(), 1e-2)
     return float(np.abs(np.asarray(analytic) - reference).max()) <= rtol * scale
-
-
-def _derivatives(task, q, v, qdd, target_at, force):
-    """Analytic quantities and their central-difference references at t = 0."""
-    model = task.model
-    target = target_at(0.0)
-    state = task.evaluate(q, v, target)
-
-    def motion(t):
-        return pin.integrate(model, q, t * v + 0.5 * t * t * qdd), v + t * qdd
-
-    def along(t):
-        qt, vt = motion(t)
-        return task.evaluate(qt, vt, target_at(t))
-
-    fd_v = np.stack([(task.evaluate(q, v + H * d, target).edot
-                      - task.evaluate(q, v - H * d, target).edot) / (2 * H)
-                     for d in np.eye(task.n)], axis=-1)
-    pairs = {
-        "J": (state.J, -fd_derivative(model, q, lambda qq: task.evaluate(qq, v, target).e, H)),
-        "N": (state.N, -fd_derivative(model, q, lambda qq: task.evaluate(qq, v, target).edot, H)),
-        "dJtF_dq": (state.dJtF_dq(force),
-                    fd_derivative(model, q, lambda qq: task.evaluate(qq, v, target).J.T @ force,
-                                  H)),
-        "dedot_dv": (-state.J, fd_v),
-        "edot": (state.edot, (along(H).e - along(-H).e) / (2 * H)),
-        "bias": (state.bias, (along(H).edot - along(-H).edot) / (2 * H) + state.J @ qdd),
-    }
-    return state, pairs
 
 
 @pytest.mark.parametrize(("name", "kind", "axes"), CASES, ids=IDS)
@@ -124,15 +66,17 @@ def test_task_derivatives_match_central_differences(name, kind, axes, rng):
     for _ in range(2):
         q = arm.random_configuration(rng)
         v, qdd = rng.standard_normal(arm.nv), rng.standard_normal(arm.nv)
-        state, pairs = _derivatives(task, q, v, qdd, _moving_target(task, q, rng),
-                                    rng.standard_normal(task.m) * 10)
+        target_at = moving_target(task, q, rng)
+        pairs = task_derivative_pairs(task, q, v, qdd, target_at, rng.standard_normal(task.m) * 10)
+        state = task.evaluate(q, v, target_at(0.0))
         assert state.e.shape == state.edot.shape == state.bias.shape == (task.m,)
         assert state.J.shape == state.N.shape == (task.m, arm.nv)
         assert state.H.shape == (arm.nv, arm.nv, task.m)
         for key, (analytic, reference) in pairs.items():
             assert _close(analytic, reference), (key, np.abs(analytic - reference).max())
-        e, edot, J = task.first_order(q, v, _moving_target(task, q, rng)(0.0))
-        assert e.shape == (task.m,) and J.shape == (task.m, arm.nv)
+        for mine, full in zip(task.first_order(q, v, target_at(0.0)),
+                              (state.e, state.edot, state.J), strict=True):
+            np.testing.assert_allclose(mine, full, rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize(("name", "kind", "axes"), [CASES[2], CASES[6], CASES[8]],
@@ -142,8 +86,8 @@ def test_each_check_fails_on_a_derivative_scaled_by_1_01(name, kind, axes, rng):
     task = make_task(kind, arm, axes)
     q = arm.random_configuration(rng)
     v, qdd = rng.standard_normal(arm.nv), rng.standard_normal(arm.nv)
-    _, pairs = _derivatives(task, q, v, qdd, _moving_target(task, q, rng),
-                            rng.standard_normal(task.m) * 10)
+    pairs = task_derivative_pairs(task, q, v, qdd, moving_target(task, q, rng),
+                                  rng.standard_normal(task.m) * 10)
     for key, (analytic, reference) in pairs.items():
         assert _close(analytic, reference), key
         assert not _close(1.01 * analytic, reference), key
@@ -154,7 +98,7 @@ def test_first_order_agrees_with_evaluate(rng):
     task = PoseTask(arm)
     q = arm.random_configuration(rng)
     v = rng.standard_normal(arm.nv)
-    target = _moving_target(task, q, rng)(0.0)
+    target = moving_target(task, q, rng)(0.0)
     state = task.evaluate(q, v, target)
     for mine, full in zip(task.first_order(q, v, target), (state.e, state.edot, state.J),
                           strict=True):
@@ -314,3 +258,9 @@ def test_axes_labels_units_and_weights():
         PoseTask(robot("planar-3dof"))
     with pytest.raises(AxesError, match="did you mean 'pose'"):
         make_task("poses", arm)
+
+
+def test_verify_task_rows_pass_on_kinova_pose():
+    arm = robot("kinova")
+    rows = verify_task(PoseTask(arm), arm, samples=2)
+    assert len(rows) == 6 and all(row.ok for row in rows), rows

@@ -8,8 +8,10 @@ from ocr.checks.crosscheck import crosscheck_forward_kinematics
 from ocr.checks.engines import EngineComparison, compare_engines, mujoco_available, verify_engines
 from ocr.checks.finite_diff import fd_derivative, fd_task_derivatives
 from ocr.checks.kinematics import Check, relative_error, verify_kinematics
+from ocr.checks.task_derivatives import moving_target, task_derivative_pairs, verify_task
 
 __all__ = ["Check", "EngineComparison", "SensitivityComparison", "compare_engines",
            "compare_sensitivities", "crosscheck_forward_kinematics", "fd_derivative",
-           "fd_task_derivatives", "mujoco_available", "relative_error", "verify_closed_loop",
-           "verify_engines", "verify_kinematics"]
+           "fd_task_derivatives", "moving_target", "mujoco_available", "relative_error",
+           "task_derivative_pairs", "verify_closed_loop", "verify_engines", "verify_kinematics",
+           "verify_task"]

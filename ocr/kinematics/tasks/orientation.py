@@ -37,21 +37,47 @@ from ocr.robots.model import RobotModel
 __all__ = ["AngularPart", "OrientationTask", "angular_hessian"]
 
 
-def angular_hessian(jac_w: np.ndarray) -> np.ndarray:
+def _cross_gather(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices into a (3, n) array for ``(ω_k × ω_c)_i`` at [i, c, k], of shape
+    (4, 3, n, n) (rows ``ω_k,p``, ``ω_c,r``, ``ω_k,r``, ``ω_c,p``, p, r = i + 1, i + 2 mod 3),
+    and the mask k < c of shape (n, n, 1)."""
+    c, k = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    i = np.arange(3)[:, None, None]
+    p, r = (i + 1) % 3, (i + 2) % 3
+    gather = np.stack([p * n + k, r * n + c, r * n + k, p * n + c])
+    return gather, (k < c)[:, :, None]
+
+
+def angular_hessian(jac_w: np.ndarray, gather: tuple[np.ndarray, np.ndarray] | None = None
+                    ) -> np.ndarray:
     """``∂ω_c/∂q_k`` (n, n, 3) from the (3, n) world angular Jacobian of a serial chain:
-    ``ω_k × ω_c`` for k < c, zero for k ≥ c."""
-    W = jac_w.T
-    out = np.cross(W[None, :, :], W[:, None, :])
-    out *= np.tri(W.shape[0], k=-1, dtype=bool)[:, :, None]
+    ``ω_k × ω_c`` for k < c (k an ancestor), zero for k ≥ c.
+
+    Args:
+        jac_w: The angular rows of the frame's world-aligned Jacobian.
+        gather: :func:`_cross_gather` of n, precomputed (the hot path).
+    """
+    index, lower = _cross_gather(jac_w.shape[1]) if gather is None else gather
+    g = jac_w.take(index)
+    out = g[0] * g[1]
+    out -= g[2] * g[3]
+    out = out.transpose(1, 2, 0)
+    out *= lower
     return out
 
 
 class AngularPart:
-    """The rotational error terms on given world axes (indices 0, 1, 2 for rx, ry, rz)."""
+    """The rotational error terms on given world axes (indices 0, 1, 2 for rx, ry, rz).
 
-    def __init__(self, axes: np.ndarray) -> None:
+    Args:
+        n: Number of joints.
+        axes: Sorted indices of the rotation axes, of shape (m,).
+    """
+
+    def __init__(self, n: int, axes: np.ndarray) -> None:
         self.axes = np.asarray(axes, dtype=int)
         self.rows = self.axes
+        self._gather = _cross_gather(n)
 
     def first_order(self, jac6: np.ndarray, rotation: np.ndarray, v: np.ndarray,
                     target: OrientationTarget
@@ -73,17 +99,19 @@ class AngularPart:
         phi = pin.log3(target.rotation @ rotation.T)
         A, D = inv_right_jacobian_derivative(phi)
         jac_w = jac6[3:]
+        n = jac_w.shape[1]
         J = A.dot(jac_w)
         omega = jac_w.dot(v)
         edot = A.T.dot(w_d) - A.dot(omega)
         # H[c, k, i] = (A ∂ω_c/∂q_k)_i − Σ_j J[j, k] (D[j] ω_c)_i
-        H = angular_hessian(jac_w).dot(A.T)
-        H -= np.tensordot(J, D @ jac_w, axes=([0], [0])).transpose(2, 0, 1)
-        N = np.tensordot(v, H, axes=([0], [0])).T
-        N += np.tensordot(w_d, D, axes=([0], [1])).T.dot(J)
-        e_t = A.T.dot(w_d)
-        D_t = np.tensordot(e_t, D, axes=1)
-        bias = D_t.T.dot(w_d) - D_t.dot(omega) - N.dot(v)
+        H = angular_hessian(jac_w, self._gather).dot(A.T)
+        H -= J.T.dot((D @ jac_w).reshape(3, 3 * n)).reshape(n, 3, n).transpose(2, 0, 1)
+        N = v.dot(H.reshape(n, 3 * n)).reshape(n, 3).T
+        bias = -N.dot(v)
+        if w_d.any():  # the target's rates: −∂(Aᵀ ω_d)/∂q and ∂ė/∂t
+            N += w_d.dot(D).T.dot(J)
+            D_t = A.T.dot(w_d).dot(D.reshape(3, 9)).reshape(3, 3)
+            bias = D_t.T.dot(w_d) - D_t.dot(omega) - N.dot(v)
         if a_d is not None:
             bias += A.T.dot(a_d)
         r = self.rows
@@ -112,7 +140,7 @@ class OrientationTask(Task):
         self.data = self.model.createData()
         self.frame_id = robot.frame_id if frame_id is None else int(frame_id)
         _, rot = split_axes("xyz" if axes is None else axes, self.model.nv, rotation_only=True)
-        self.angular = AngularPart(rot)
+        self.angular = AngularPart(self.model.nv, rot)
         self.labels = tuple(ROTATION_LABELS[i] for i in rot)
         self.units = ("rad",) * len(self.labels)
         self.scale = float(scale)
@@ -137,5 +165,6 @@ class OrientationTask(Task):
 
     def interpolate(self, start: OrientationTarget, end: OrientationTarget, s: float,
                     sd: float = 0.0, sdd: float = 0.0) -> OrientationTarget:
-        """Geodesic ``R₀ exp(s log(R₀ᵀ R₁))`` with ``ω = R₀ φ ṡ``, ``ω̇ = R₀ φ s̈`` (:func:`slerp`)."""
+        """Geodesic ``R₀ exp(s φ)``, ``φ = log(R₀ᵀ R₁)``, ``ω = R₀ φ ṡ``, ``ω̇ = R₀ φ s̈``
+        (:func:`~ocr.kinematics.tasks.so3.slerp`)."""
         return OrientationTarget(*slerp(start.rotation, end.rotation, s, sd, sdd))

@@ -46,7 +46,7 @@ class PoseTask(Task):
         self.frame_id = robot.frame_id if frame_id is None else int(frame_id)
         lin, rot = split_axes("xyz rxryrz" if axes is None else axes, self.model.nv)
         self.linear = LinearPart(self.model.nv, lin) if lin.size else None
-        self.angular = AngularPart(rot) if rot.size else None
+        self.angular = AngularPart(self.model.nv, rot) if rot.size else None
         self.labels = tuple(LINEAR_LABELS[i] for i in lin) + tuple(ROTATION_LABELS[i] for i in rot)
         self.units = ("m",) * lin.size + ("rad",) * rot.size
         self.scale = float(scale)

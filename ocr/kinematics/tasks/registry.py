@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from ocr.exceptions import AxesError
+from ocr.keys import suggest
 from ocr.kinematics.tasks.base import Task
 from ocr.kinematics.tasks.orientation import OrientationTask
 from ocr.kinematics.tasks.pose import PoseTask
 from ocr.kinematics.tasks.position import PositionTask
-from ocr.keys import suggest
 from ocr.robots.model import RobotModel
 
 __all__ = ["TASKS", "make_task"]

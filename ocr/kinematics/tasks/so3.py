@@ -15,6 +15,8 @@ replace the closed forms, which lose digits to cancellation there. A is singular
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -25,6 +27,11 @@ _BASIS = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
                    [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
                    [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]])
 """``[e_j]×`` for j = 0, 1, 2, of shape (3, 3, 3)."""
+
+_I3 = np.eye(3)
+_SYM = (np.einsum("im,jl->jilm", _I3, _I3) + np.einsum("ji,lm->jilm", _I3, _I3)
+        - 2.0 * np.einsum("jm,il->jilm", _I3, _I3))
+"""``_SYM @ φ = [e_j]×[φ]× + [φ]×[e_j]× = φ e_jᵀ + e_j φᵀ − 2 φ_j I``, of shape (3, 3, 3, 3)."""
 
 _SERIES = 0.3
 """Below this angle [rad] c and c'/θ come from their series (error < 1e-12 relative)."""
@@ -37,7 +44,7 @@ _A10 = 1382 / (4096 * 638512875)
 
 def skew(w: np.ndarray) -> np.ndarray:
     """``[w]×`` of shape (3, 3), so that ``[w]× u = w × u``."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    return np.asarray(w, dtype=float).dot(_BASIS.reshape(3, 9)).reshape(3, 3)
 
 
 def log_coefficients(theta: float) -> tuple[float, float]:
@@ -48,7 +55,7 @@ def log_coefficients(theta: float) -> tuple[float, float]:
         dc = 2 * _A2 + t2 * (4 * _A4 + t2 * (6 * _A6 + t2 * (8 * _A8 + t2 * 10 * _A10)))
         return c, dc
     half = 0.5 * theta
-    s, co = np.sin(half), np.cos(half)
+    s, co = math.sin(half), math.cos(half)
     cot = co / s
     c = 1.0 / theta**2 - cot / (2.0 * theta)
     dc = -2.0 / theta**3 + 1.0 / (4.0 * theta * s * s) + cot / (2.0 * theta**2)
@@ -57,18 +64,20 @@ def log_coefficients(theta: float) -> tuple[float, float]:
 
 def inv_right_jacobian(phi: np.ndarray) -> np.ndarray:
     """``A(φ) = J_r⁻¹(φ)`` of shape (3, 3) (``pin.Jlog3(exp3(φ))``), |φ| ≤ π."""
-    c, _ = log_coefficients(float(np.linalg.norm(phi)))
-    P = skew(phi)
-    return np.eye(3) + 0.5 * P + c * (P @ P)
+    theta2 = float(phi.dot(phi))
+    c, _ = log_coefficients(math.sqrt(theta2))
+    return _I3 + 0.5 * skew(phi) + c * (phi[:, None] * phi - theta2 * _I3)
 
 
 def inv_right_jacobian_derivative(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(A, D)``: A (3, 3) as :func:`inv_right_jacobian` and ``D[j] = ∂A/∂φ_j`` (3, 3, 3)."""
-    c, dc = log_coefficients(float(np.linalg.norm(phi)))
-    P = skew(phi)
-    P2 = P @ P
-    A = np.eye(3) + 0.5 * P + c * P2
-    D = 0.5 * _BASIS + c * (_BASIS @ P + P @ _BASIS) + dc * phi[:, None, None] * P2
+    theta2 = float(phi.dot(phi))
+    c, dc = log_coefficients(math.sqrt(theta2))
+    P2 = phi[:, None] * phi - theta2 * _I3  # [φ]×²
+    A = _I3 + 0.5 * skew(phi) + c * P2
+    D = _SYM.dot(c * phi)
+    D += 0.5 * _BASIS
+    D += (dc * phi)[:, None, None] * P2
     return A, D
 
 
