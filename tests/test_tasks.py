@@ -24,6 +24,7 @@ from ocr.kinematics.tasks import (
     OrientationTarget,
     OrientationTask,
     PoseTask,
+    PositionTarget,
     PositionTask,
     angular_hessian,
     make_task,
@@ -113,6 +114,7 @@ def test_position_task_is_bit_for_bit_todays_task_kinematics(name, rng):
     arm = robot(name)
     task, kin = PositionTask(arm), TaskKinematics(arm)
     assert task.labels == tuple(arm.axes) and task.units == ("m",) * arm.m
+    assert PositionTarget._fields == Target._fields  # the kinematics layer's twin of Target
     for _ in range(3):
         q, v = arm.random_configuration(rng), rng.standard_normal(arm.nv)
         target = Target(rng.standard_normal(arm.m), rng.standard_normal(arm.m))

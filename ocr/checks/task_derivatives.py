@@ -20,6 +20,7 @@ from ocr.kinematics.tasks import (
     OrientationTarget,
     OrientationTask,
     PoseTarget,
+    PositionTarget,
     PositionTask,
     Task,
 )
@@ -44,11 +45,10 @@ def moving_target(task: Task, q0: np.ndarray, rng: np.random.Generator
     u, a = rng.standard_normal(3) * 0.1, rng.standard_normal(3) * 0.2
     w, alpha = rng.standard_normal(3) * 0.5, rng.standard_normal(3)
     if isinstance(task, PositionTask):
-        from ocr.control.base import Target
-
         m = task.m
         x0 = held.x + 0.02 * rng.standard_normal(m)
-        return lambda t: Target(x0 + t * u[:m] + 0.5 * t * t * a[:m], u[:m] + t * a[:m], a[:m])
+        u, a = u[:m], a[:m]
+        return lambda t: PositionTarget(x0 + t * u + 0.5 * t * t * a, u + t * a, a)
     start = pin.exp3(rng.standard_normal(3) * 0.3) @ held.rotation
 
     def rotation(t: float) -> tuple[np.ndarray, np.ndarray]:

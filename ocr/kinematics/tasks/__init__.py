@@ -9,8 +9,13 @@ from ocr.kinematics.tasks.orientation import OrientationTask, angular_hessian
 from ocr.kinematics.tasks.pose import PoseTask
 from ocr.kinematics.tasks.position import PositionTask
 from ocr.kinematics.tasks.registry import TASKS, make_task
-from ocr.kinematics.tasks.targets import OrientationTarget, PoseTarget, PositionTargetLike
+from ocr.kinematics.tasks.targets import (
+    OrientationTarget,
+    PoseTarget,
+    PositionTarget,
+    PositionTargetLike,
+)
 
 __all__ = ["LINEAR_LABELS", "ROTATION_LABELS", "ROTATION_SCALE", "TASKS", "OrientationTarget",
-           "OrientationTask", "PoseTarget", "PoseTask", "PositionTargetLike", "PositionTask",
-           "Task", "TaskState", "angular_hessian", "make_task", "split_axes"]
+           "OrientationTask", "PoseTarget", "PoseTask", "PositionTarget", "PositionTargetLike",
+           "PositionTask", "Task", "TaskState", "angular_hessian", "make_task", "split_axes"]

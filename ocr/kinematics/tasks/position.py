@@ -13,7 +13,7 @@ import pinocchio as pin
 
 from ocr.kinematics.task import _axes_slice, _hessian_gather
 from ocr.kinematics.tasks.base import Task, TaskState
-from ocr.kinematics.tasks.targets import PositionTargetLike
+from ocr.kinematics.tasks.targets import PositionTarget, PositionTargetLike
 from ocr.robots.model import RobotModel, parse_axes
 
 __all__ = ["LinearPart", "PositionTask"]
@@ -63,7 +63,8 @@ class PositionTask(Task):
         model: Pinocchio model to use instead of ``robot.model`` (same structure).
         frame_id: Frame to use instead of ``robot.frame_id``.
 
-    Targets are ``ocr.control.Target(x, xd, xdd)`` on the task axes (m,).
+    Targets are ``ocr.control.Target(x, xd, xdd)`` or :class:`PositionTarget` on the task
+    axes (m,).
     """
 
     kind = "position"
@@ -100,17 +101,14 @@ class PositionTask(Task):
         return pin.updateFramePlacement(self.model, self.data,
                                         self.frame_id).translation[self.linear.rows].copy()
 
-    def hold(self, q: np.ndarray):
-        from ocr.control.base import Target  # kinematics does not import control at load
-
+    def hold(self, q: np.ndarray) -> PositionTarget:
         m = len(self.labels)
-        return Target(self.measure(q), np.zeros(m), np.zeros(m))
+        return PositionTarget(self.measure(q), np.zeros(m), np.zeros(m))
 
     def interpolate(self, start: PositionTargetLike, end: PositionTargetLike, s: float,
-                    sd: float = 0.0, sdd: float = 0.0):
+                    sd: float = 0.0, sdd: float = 0.0) -> PositionTarget:
         """``x₀ + (x₁ − x₀) s`` with velocity ``(x₁ − x₀) ṡ`` and acceleration ``(x₁ − x₀) s̈``."""
-        from ocr.control.base import Target
-
         delta = np.asarray(end.x, dtype=float) - np.asarray(start.x, dtype=float)
-        return Target(np.asarray(start.x, dtype=float) + delta * s, delta * sd, delta * sdd)
+        return PositionTarget(np.asarray(start.x, dtype=float) + delta * s, delta * sd,
+                              delta * sdd)
 

@@ -1,8 +1,11 @@
 """Targets of the tasks that need more than a position.
 
-A position task keeps today's ``ocr.control.Target(x, xd, xdd)`` on its m axes (any object
-with those three attributes). Orientation and pose targets carry a rotation and its world-frame
-rates; a pose target carries the full 3-D position (the task picks its axes).
+A position task reads today's ``ocr.control.Target(x, xd, xdd)`` on its m axes (any object
+with those three attributes, :class:`PositionTargetLike`) and makes :class:`PositionTarget`,
+the same three fields in this layer (kinematics sits below control and cannot import
+``Target``; ``ocr.control.base.Target`` can become an alias of it). Orientation and pose
+targets carry a rotation and its world-frame rates; a pose target carries the full 3-D
+position (the task picks its axes).
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-__all__ = ["OrientationTarget", "PoseTarget", "PositionTargetLike"]
+__all__ = ["OrientationTarget", "PoseTarget", "PositionTarget", "PositionTargetLike"]
 
 
 class PositionTargetLike(Protocol):
@@ -23,6 +26,17 @@ class PositionTargetLike(Protocol):
     """Desired velocity [m/s] (m,)."""
     xdd: np.ndarray | None
     """Desired acceleration [m/s²] (m,), None for zero."""
+
+
+class PositionTarget(NamedTuple):
+    """Desired motion on the task axes at one instant (the fields of ``ocr.control.Target``)."""
+
+    x: np.ndarray
+    """Desired position [m], of shape (m,)."""
+    xd: np.ndarray
+    """Desired velocity [m/s], of shape (m,)."""
+    xdd: np.ndarray | None = None
+    """Desired acceleration [m/s²], of shape (m,), None for zero."""
 
 
 class OrientationTarget(NamedTuple):
