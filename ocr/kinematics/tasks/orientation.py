@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ocr.kinematics.task import _axes_slice
 from ocr.kinematics.tasks.axes import ROTATION_LABELS, split_axes
 from ocr.kinematics.tasks.base import ROTATION_SCALE, Task, TaskState
 from ocr.kinematics.tasks.so3 import inv_right_jacobian_derivative, slerp
@@ -76,7 +77,7 @@ class AngularPart:
 
     def __init__(self, n: int, axes: np.ndarray) -> None:
         self.axes = np.asarray(axes, dtype=int)
-        self.rows = self.axes
+        self.rows = _axes_slice(self.axes)  # a slice (a view, no copy) for sorted rx, ry, rz
         self._gather = _cross_gather(n)
 
     def first_order(self, jac6: np.ndarray, rotation: np.ndarray, v: np.ndarray,

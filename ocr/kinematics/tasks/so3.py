@@ -28,6 +28,7 @@ _BASIS = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
                    [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]])
 """``[e_j]×`` for j = 0, 1, 2, of shape (3, 3, 3)."""
 
+_HALF_BASIS = 0.5 * _BASIS
 _I3 = np.eye(3)
 _SYM = (np.einsum("im,jl->jilm", _I3, _I3) + np.einsum("ji,lm->jilm", _I3, _I3)
         - 2.0 * np.einsum("jm,il->jilm", _I3, _I3))
@@ -76,7 +77,7 @@ def inv_right_jacobian_derivative(phi: np.ndarray) -> tuple[np.ndarray, np.ndarr
     P2 = phi[:, None] * phi - theta2 * _I3  # [φ]×²
     A = _I3 + 0.5 * skew(phi) + c * P2
     D = _SYM.dot(c * phi)
-    D += 0.5 * _BASIS
+    D += _HALF_BASIS
     D += (dc * phi)[:, None, None] * P2
     return A, D
 
