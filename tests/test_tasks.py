@@ -182,6 +182,8 @@ def test_conventions_of_pinocchio_log3_jacobian(rng):
 
 @pytest.mark.parametrize("gap", [1e-2, 1e-4])
 def test_orientation_derivatives_near_pi(gap, rng):
+    """A rotation error of π − gap, turning at ω_d about a fixed world axis: every row holds
+    with a step small enough that the perturbed error stays below π."""
     arm = robot("panda")
     task = OrientationTask(arm)
     q = arm.random_configuration(rng)
@@ -189,14 +191,17 @@ def test_orientation_derivatives_near_pi(gap, rng):
     axis /= np.linalg.norm(axis)
     rot_d = pin.exp3((np.pi - gap) * axis) @ task.measure(q)
     w = rng.standard_normal(3) * 0.3
-    target = OrientationTarget(rot_d, w, np.zeros(3))
-    v = np.ones(arm.nv)
-    state = task.evaluate(q, v, target)
-    assert abs(np.linalg.norm(state.e) - (np.pi - gap)) < 1e-9
-    h = gap * 1e-3  # the perturbed error must stay below π
-    J_fd = -fd_derivative(arm.model, q, lambda qq: task.evaluate(qq, v, target).e, h)
-    N_fd = -fd_derivative(arm.model, q, lambda qq: task.evaluate(qq, v, target).edot, h)
-    assert _close(state.J, J_fd, 1e-5) and _close(state.N, N_fd, 1e-5)
+
+    def target_at(t):
+        return OrientationTarget(pin.exp3(t * w) @ rot_d, w, np.zeros(3))
+
+    v, qdd = rng.standard_normal(arm.nv), rng.standard_normal(arm.nv)
+    assert abs(np.linalg.norm(task.evaluate(q, v, target_at(0.0)).e) - (np.pi - gap)) < 1e-9
+    pairs = task_derivative_pairs(task, q, v, qdd, target_at, rng.standard_normal(3) * 10,
+                                  h=gap * 1e-3)
+    for key, (analytic, reference) in pairs.items():
+        assert _close(analytic, reference, 1e-5), (key, np.abs(analytic - reference).max())
+        assert not _close(1.01 * analytic, reference, 1e-5), key
 
 
 def _minimum_jerk(t, T=2.0):
