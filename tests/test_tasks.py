@@ -271,3 +271,20 @@ def test_verify_task_rows_pass_on_kinova_pose():
     arm = robot("kinova")
     rows = verify_task(PoseTask(arm), arm, samples=2)
     assert len(rows) == 6 and all(row.ok for row in rows), rows
+
+
+def test_the_error_is_in_world_axes(rng):
+    """e = log(R_d Rᵀ): a target turned by θ about a world axis gives e = θ · axis, and a
+    tool turned about the world z only leaves rx and ry at zero ("point down, any yaw")."""
+    arm = robot("panda")
+    task = OrientationTask(arm)
+    q = arm.random_configuration(rng)
+    rot = task.measure(q)
+    axis = rng.standard_normal(3)
+    axis *= 0.4 / np.linalg.norm(axis)
+    np.testing.assert_allclose(task.error(q, OrientationTarget.fixed(pin.exp3(axis) @ rot)),
+                               axis, atol=1e-12)
+    tilt = OrientationTask(arm, "rx ry")
+    yawed = OrientationTarget.fixed(pin.exp3(np.array([0.0, 0.0, 0.7])) @ rot)
+    np.testing.assert_allclose(tilt.error(q, yawed), 0.0, atol=1e-12)
+    assert np.abs(task.error(q, yawed)[2] - 0.7) < 1e-12
