@@ -43,7 +43,7 @@ class TaskState(NamedTuple):
     J: np.ndarray
     """Task Jacobian ``−∂e/∂q`` (m, n)."""
     N: np.ndarray
-    """``−∂ė/∂q`` at fixed v and t (m, n); ``J v`` is ``−∂e/∂q v`` and ``∂ė/∂v = −J``."""
+    """``−∂ė/∂q`` at fixed v and t (m, n); for a position task ``∂(J v)/∂q``."""
     H: np.ndarray
     """``H[c, k, i] = ∂J[i, c]/∂q_k`` (n, n, m)."""
     bias: np.ndarray
