@@ -45,7 +45,7 @@ from ocr.experiments.results_folder import (
     read_summary,
     robot_ref_of,
 )
-from ocr.experiments.summary import summarize, units_of
+from ocr.experiments.summary import axis_unit, summarize, units_of
 from ocr.lifecycle import clean_stale_scratch, make_scratch, saving
 from ocr.robots.joints import JointInfo
 from ocr.safe_paths import inside, short_repr
@@ -54,8 +54,11 @@ from ocr.sim.simulate import SimResult
 __all__ = ["FORMAT", "check_writable", "read_results", "read_summary", "robot_ref_of",
            "safe_names", "write_results"]
 
+_OPTIONAL = ("e_true", "pose_d", "angle")
+"""Series of orientation and pose tasks only (None for a position task: not written)."""
 _SERIES = tuple(f.name for f in fields(SimResult)
-                if f.name not in ("controller", "wall_time", "status", "message", "meta"))
+                if f.name not in ("controller", "wall_time", "status", "message", "meta",
+                                  *_OPTIONAL))
 _RESERVED = {"summary", "config"}
 
 
@@ -98,7 +101,7 @@ def _check(results: dict[str, SimResult], axes: str, joint_names: list[str]) -> 
         raise ResultsError("no results to write; run at least one controller")
     for name, res in results.items():
         k = len(res.t)
-        for key in _SERIES:
+        for key in _SERIES + tuple(o for o in _OPTIONAL if getattr(res, o) is not None):
             if len(getattr(res, key)) != k:
                 raise ResultsError(f"result {name!r}: series {key!r} has {len(getattr(res, key))}"
                                    f" samples but t has {k}; the result is inconsistent")
@@ -118,6 +121,8 @@ def _write_npz(path: Path, res: SimResult) -> None:
                            f"({_one_line(exc)}); keep plain numbers, strings, lists and dicts"
                            ) from exc
     arrays = {key: np.asarray(getattr(res, key)) for key in _SERIES}
+    arrays.update({key: np.asarray(getattr(res, key)) for key in _OPTIONAL
+                   if getattr(res, key) is not None})
     np.savez(str(path), **arrays, controller=np.array(str(res.controller)),
              status=np.array(str(res.status)), message=np.array(str(res.message)),
              wall_time=np.array(float(res.wall_time)), meta=np.array(meta))
@@ -133,6 +138,9 @@ def _csv_columns(res: SimResult, axes: str, joints: list[str]) -> tuple[list[str
     k = len(res.t)
     cols = [res.t, res.q, res.v, res.x, res.x_d, res.e,
             res.tau, res.tau_task, res.tau_o, res.saturated, res.cost]
+    if res.e_true is not None:  # orientation and pose tasks: the true error and angle
+        header += [f"e_true_{a}" for a in axes] + ["angle"]
+        cols += [res.e_true, res.angle]
     cols = [np.asarray(c, dtype=float) for c in cols]
     return header, np.hstack([c.reshape(k, c.shape[1] if c.ndim == 2 else 1) for c in cols])
 
@@ -174,8 +182,10 @@ def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[st
     if config_text is not None:
         (stage / "config.toml").write_text(config_text, encoding="utf-8")
     summaries = {name: summarize(res, axes, joint_info) for name, res in results.items()}
-    summary = {"format": FORMAT, "axes": axes, "joints": list(joints), "files": files,
-               "units": units_of(joint_info), "thresholds": THRESHOLDS,
+    summary = {"format": FORMAT, "axes": axes if isinstance(axes, str) else list(axes),
+               "joints": list(joints), "files": files,
+               "units": units_of(joint_info, list(axes), [axis_unit(a) for a in axes]),
+               "thresholds": THRESHOLDS,
                "controllers": {name: s.to_dict() for name, s in summaries.items()},
                "partial": [name for name, s in summaries.items() if not s.completed],
                "warnings": [f"{name}: {w}" for name, s in summaries.items() for w in s.warnings],
@@ -193,7 +203,8 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
     Args:
         out_dir: The folder to create; its parent is created if needed.
         results: Controller name → run, in display order (the first is the reference).
-        axes: Task axes of the runs, e.g. ``"xz"``.
+        axes: Task axes of the runs, e.g. ``"xz"``, or their labels (a pose task's
+            ``("x", "y", "z", "rx", "ry", "rz")``).
         joint_names: Names of the n joints, for the CSV headers and the summary.
         config_text: Text of the experiment configuration, saved as ``config.toml``.
         extra_files: Relative path → bytes of further files (e.g. figures).
@@ -295,6 +306,7 @@ def read_results(out_dir: str | os.PathLike) -> dict[str, SimResult]:
         try:
             data = read_npz(path)
             series = {key: data[key] for key in _SERIES}
+            series.update({key: data[key] for key in _OPTIONAL if key in data})
             meta = load_json(str(data["meta"][()]), f"the meta of {path}")
             if not isinstance(meta, dict):
                 raise ValueError("meta is not a JSON object")

@@ -7,7 +7,7 @@ import contextlib
 import sys
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -16,13 +16,14 @@ import pinocchio as pin
 
 from ocr._version import __version__
 from ocr.control.registry import BuildContext, controller_type
-from ocr.exceptions import ConfigError, GainError, TrajectoryError
+from ocr.exceptions import AxesError, ConfigError, GainError, TrajectoryError
 from ocr.experiments.config import ExperimentConfig
 from ocr.experiments.factory import make_encoder, make_plant
 from ocr.experiments.schema import SCHEMA, default
 from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
+from ocr.kinematics.tasks import Task
 from ocr.robots import RobotModel, RobotRef
 from ocr.robots.joints import JointInfo
 from ocr.safe_paths import short_repr
@@ -31,10 +32,12 @@ from ocr.sim.feasibility import ensure_feasible
 from ocr.sim.posture import warn_singular_start
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
+from ocr.sim.task_paths import make_task_trajectory
+from ocr.sim.task_setup import task_axes_text, task_of, task_record
 from ocr.sim.trajectory_spec import make_trajectory
 
-__all__ = ["ExperimentRun", "build_robot", "initial_configuration", "run_experiment",
-           "save_experiment"]
+__all__ = ["ExperimentRun", "build_robot", "build_task", "initial_configuration", "labels_of",
+           "run_experiment", "save_experiment"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,7 @@ class ExperimentRun:
         results: Time series per controller name.
         summaries: :class:`~ocr.experiments.summary.RunSummary` per controller name.
         effective: The TOML of what ran, every default filled in (:func:`effective_config`).
+        task: The task the controllers tracked (None: the robot's position task).
     """
 
     config: ExperimentConfig
@@ -56,6 +60,13 @@ class ExperimentRun:
     results: dict[str, SimResult]
     summaries: dict[str, RunSummary]
     effective: str = ""
+    task: Task | None = None
+
+    @property
+    def labels(self) -> str | tuple[str, ...]:
+        """The task's axis labels: the robot's axes letters for a position task (``"xz"``), a
+        tuple such as ``("x", "y", "z", "rx", "ry", "rz")`` for the others."""
+        return labels_of(self.robot, self.task)
 
     @property
     def interrupted(self) -> bool:
@@ -66,6 +77,25 @@ class ExperimentRun:
 def build_robot(config: ExperimentConfig) -> RobotModel:
     """The ``[robot]`` table as a :class:`RobotModel`."""
     return RobotRef.from_table(config.robot).load()
+
+
+def build_task(config: ExperimentConfig, robot: RobotModel, model: pin.Model | None = None
+               ) -> Task:
+    """The task of the ``[robot]`` table (``task``, ``axes``) on the loaded robot, or on
+    another model of it (the plant's).
+
+    Raises:
+        AxesError: an unknown task or bad axes, naming the file.
+    """
+    try:
+        return task_of(RobotRef.from_table(config.robot), robot, model)
+    except AxesError as exc:
+        raise AxesError(f"{config.source}: [robot] {exc}") from None
+
+
+def labels_of(robot: RobotModel, task: Task | None) -> str | tuple[str, ...]:
+    """Axis labels of a run: ``robot.axes`` for a position task, else ``task.labels``."""
+    return robot.axes if task is None or task.kind == "position" else tuple(task.labels)
 
 
 def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
@@ -107,25 +137,39 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     controllers are skipped.
     """
     robot = build_robot(config)
+    task = build_task(config, robot)
+    tracked = task.kind != "position"
     q0 = initial_configuration(robot, config.robot)
     kin = TaskKinematics(robot)
     with _where(config, "trajectory"):
-        trajectory = make_trajectory(config.trajectory, robot.m, kin.position(q0))
+        if tracked:
+            task.measure(q0)
+            trajectory = make_task_trajectory(config.trajectory, task,
+                                              task.data.oMf[task.frame_id].copy())
+        else:
+            trajectory = make_trajectory(config.trajectory, robot.m, kin.position(q0))
     duration = config.duration if duration is None else check_duration(duration)
     plant_table = config.plant
     control = config.control
     sample_time = float(control.get("sample_time", default("control.sample_time")))
     if max_samples is None:
         max_samples = config.max_samples
-    check_budget(duration, sample_time, nq=robot.nq, nv=robot.nv, m=robot.m,
+    check_budget(duration, sample_time, nq=robot.nq, nv=robot.nv, m=task.m,
                  substeps=int(plant_table.get("substeps", default("plant.substeps"))),
                  max_samples=max_samples)  # before any work: refuse absurd runs in one line
     strict = bool(plant_table.get("strict", default("plant.strict")) if strict is None
                   else strict)
-    ensure_reachable(robot, trajectory, duration, strict=strict)
-    ensure_feasible(robot, trajectory, duration, q0, strict=strict)  # inside the joint limits
+    position_part = getattr(trajectory, "position", trajectory)
+    if position_part is not None:  # an orientation task has no position to check for reach
+        ensure_reachable(robot, position_part, duration, strict=strict)
+    ensure_feasible(robot, trajectory, duration, q0, strict=strict,  # inside the joint limits
+                    task=task if tracked else None)
     warn_singular_start(robot, q0)
-    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0)
+    task_option = {"task": task} if "task" in {f.name for f in fields(BuildContext)} else {}
+    if tracked and not task_option:
+        raise ConfigError(f"{config.source}: a {task.kind} task needs controllers that take a "
+                          "task (ocr.control's BuildContext.task); use task = \"position\"")
+    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, **task_option)
     with _where(config, "plant"):
         encoder = make_encoder(plant_table)
         make_plant(robot, plant_table)  # checked once before any run
@@ -144,24 +188,28 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                               f"or the shared [{'], ['.join(ctype.shared_tables) or 'pid'}]): "
                               f"{exc}") from None
         controllers.append(table)
-        plant_kin = TaskKinematics(robot, plant.model)
+        if tracked:  # the true error: the task on the plant's own kinematics
+            logged = {"task": task_of(RobotRef.from_table(config.robot), robot, plant.model)}
+        else:
+            logged = {"task_position": TaskKinematics(robot, plant.model).position}
         bar = _progress_bar(ctrl.name, duration, sample_time) if progress else None
         try:
-            res = simulate(plant, ctrl, trajectory, duration, q0, task_position=plant_kin.position,
+            res = simulate(plant, ctrl, trajectory, duration, q0, **logged,
                            encoder=encoder, seed=seed, on_divergence=on_divergence,
                            max_samples=max_samples,
                            progress=None if bar is None else bar.update_to)
         finally:
             if bar is not None:
                 bar.close()
-        res.meta.update(_meta(config, robot, q0, table, sample_time))
+        res.meta.update(_meta(config, robot, q0, table, sample_time, task))
         results[ctrl.name] = res
         if res.status == "interrupted":
             break
     joints = JointInfo.of(robot)
-    summaries = {name: summarize(res, robot.axes, joints) for name, res in results.items()}
-    effective = effective_config(config, robot, controllers, duration)
-    return ExperimentRun(config, robot, q0, results, summaries, effective)
+    labels = labels_of(robot, task)
+    summaries = {name: summarize(res, labels, joints) for name, res in results.items()}
+    effective = effective_config(config, robot, controllers, duration, task)
+    return ExperimentRun(config, robot, q0, results, summaries, effective, task)
 
 
 @contextlib.contextmanager
@@ -177,7 +225,7 @@ def _where(config: ExperimentConfig, table: str) -> Iterator[None]:
 
 
 def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: list[dict],
-                     duration: float) -> str:
+                     duration: float, task: Task | None = None) -> str:
     """The TOML of what ran: every table with the schema's defaults filled in, the robot with
     the frame, axes and locks it used, each controller with its complete gains."""
     data: dict[str, Any] = {}
@@ -189,7 +237,7 @@ def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: l
                   if k.default is not None and k.kind != "a table"}
         filled.update(given)
         data[table] = filled
-    data["robot"] = {**RobotRef.from_table(config.robot).resolved(robot).to_table(),
+    data["robot"] = {**_robot_table(config, robot, task),
                      **{k: v for k, v in config.robot.items() if k in ("q0", "q0_deg")}}
     data["trajectory"] = config.trajectory
     data["controllers"] = controllers
@@ -200,10 +248,20 @@ def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: l
                                                      "controllers")})
 
 
-def _meta(config: ExperimentConfig, robot: RobotModel, q0, table: dict, sample_time) -> dict:
+def _robot_table(config: ExperimentConfig, robot: RobotModel, task: Task | None) -> dict:
+    """The ``[robot]`` table of what ran: frame, locks and axes resolved (an orientation or pose
+    task: its type and its axes, ``"x y z rx ry rz"``)."""
+    ref = RobotRef.from_table(config.robot)
+    axes = None if task is None or task.kind == "position" else task_axes_text(task)
+    return ref.resolved(robot, axes).to_table()
+
+
+def _meta(config: ExperimentConfig, robot: RobotModel, q0, table: dict, sample_time,
+          task: Task | None = None) -> dict:
+    extra = {} if task is None or task.kind == "position" else {"task": task_record(task)}
     return {
         "experiment": config.name,
-        "robot": RobotRef.from_table(config.robot).resolved(robot).to_table(),
+        "robot": _robot_table(config, robot, task), **extra,
         "q0": np.asarray(q0).tolist(),
         "controller": {k: (np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray))
                            else v) for k, v in table.items()},
@@ -256,7 +314,7 @@ def save_experiment(run: ExperimentRun, out_dir: str | Path, *, overwrite: bool 
         extra: dict[str, bytes] = {}
         if plots:
             extra = _figures(run)
-        return write_results(out_dir, run.results, axes=run.robot.axes,
+        return write_results(out_dir, run.results, axes=run.labels,
                              joint_names=run.robot.joint_names,
                              config_text=run.effective or run.config.text,
                              extra_files=extra, overwrite=overwrite,
@@ -270,6 +328,6 @@ def _figures(run: ExperimentRun) -> dict[str, bytes]:
 
     bound = run.config.control.get("torque_limit")
     with tempfile.TemporaryDirectory() as tmp:
-        paths = plot_all(run.results, run.robot.axes, run.robot.joint_names, Path(tmp),
+        paths = plot_all(run.results, run.labels, run.robot.joint_names, Path(tmp),
                          bound=bound, torque_units=JointInfo.of(run.robot).units("torque"))
         return {f"figures/{p.name}": p.read_bytes() for p in paths}

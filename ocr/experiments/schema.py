@@ -15,6 +15,7 @@ from ocr.control.constants import SAMPLE_TIME
 from ocr.control.registry import COMMON_KEYS, CONTROLLERS
 from ocr.exceptions import ConfigError
 from ocr.keys import BOOL, INT, LOCK, NUMBER, NUMBERS, STR, TABLE, Key, suggest
+from ocr.kinematics.tasks import TASKS
 from ocr.sim.mujoco_plant import INTEGRATORS
 from ocr.sim.plant import DEFAULT_SUBSTEPS
 
@@ -42,8 +43,13 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("path", STR, "", None, "a URDF file instead, relative to the configuration file"),
         Key("frame", STR, "", None, "end-effector frame",
             "the built-in's, or the frame at the end of the longest chain"),
-        Key("axes", STR, "", None, "task axes, a subset of `xyz`, at most one per joint",
-            "the built-in's, or the world axes the frame moves along"),
+        Key("task", STR, "", "position", "what the frame tracks: its position, its orientation "
+            "(SO(3)) or both (docs/method.md, Tasks)", choices=tuple(TASKS)),
+        Key("axes", STR, "", None, "task axes, at most one per joint: a subset of `xyz` for a "
+            "position task; of `x y z rx ry rz` (world axes) for a pose task, e.g. `\"xyz rx ry "
+            "rz\"`; of `rx ry rz` for an orientation task",
+            "the built-in's, or the world axes the frame moves along (a pose task adds the "
+            "world axes it turns about)"),
         Key("lock", LOCK, "rad or m", None, "joints to lock: `{joint = value}`, or names "
             "(locked at 0); `{}` locks nothing", "the built-in's (Panda's fingers...)"),
         Key("q0", NUMBERS, "rad", None, "initial joint values, one per joint (continuous "

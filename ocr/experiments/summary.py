@@ -1,7 +1,10 @@
 """Figures of merit of closed-loop runs (the tables that show them: :mod:`ocr.experiments.report`).
 
-The numbers come from the TRUE Cartesian error ``x_d - x`` (what the arm really did), not from
-the error the controller saw through its encoders. "Second half" means the samples with
+The numbers come from the TRUE task error (what the arm really did: ``x_d - x`` for a position
+task, the task evaluated on the plant's kinematics for orientation and pose tasks), not from
+the error the controller saw through its encoders. Errors are per axis label (``x``, ``rx``)
+in the axis's unit (m or rad); an orientation or pose task adds the rotation angle
+``|log(R_d Rᵀ)|`` [rad] over all three axes. "Second half" means the samples with
 ``t >= t_end / 2``, the steady-state part once the transient from the initial pose has died out.
 """
 
@@ -15,24 +18,37 @@ import numpy as np
 
 from ocr.exceptions import ResultsError
 from ocr.experiments.flags import LimitExcess, limit_excess, run_flags, run_warnings
+from ocr.kinematics.tasks import ROTATION_SCALE
 from ocr.robots.joints import JointInfo
 from ocr.sim.simulate import SimResult
 
-__all__ = ["UNITS", "AxisError", "RunSummary", "second_half", "summarize", "units_of"]
+__all__ = ["UNITS", "AxisError", "RunSummary", "axis_unit", "second_half", "summarize",
+           "units_of"]
 
 UNITS = {"error": "m", "torque": "N m", "time": "s", "saturation": "fraction of samples"}
 """Units of the summary's values on an arm of revolute joints (the terminal tables show errors
 in mm); :func:`units_of` gives those of a given arm."""
 
 
-def units_of(joints: JointInfo | None) -> dict[str, Any]:
+def units_of(joints: JointInfo | None, axes=None, axis_units=None) -> dict[str, Any]:
     """The ``units`` of ``summary.json``: :data:`UNITS` with ``torque`` [N m, or N for a
     prismatic joint] and ``limit`` [rad or m] labelled for the arm's joints, and ``joints``,
-    the position, velocity and torque units of each joint by name."""
-    if joints is None:
-        return dict(UNITS)
-    return {**UNITS, "torque": joints.unit("torque"), "limit": joints.unit("position"),
-            "joints": joints.to_dict()}
+    the position, velocity and torque units of each joint by name. With the task's axis
+    labels and units (an orientation or pose task): ``error`` is ``"m or rad"``, ``axes`` maps
+    each label to its unit and ``rotation_angle`` is ``"rad"``."""
+    out = dict(UNITS) if joints is None else {
+        **UNITS, "torque": joints.unit("torque"), "limit": joints.unit("position"),
+        "joints": joints.to_dict()}
+    if axes is not None and axis_units is not None and "rad" in axis_units:
+        out["error"] = "m or rad"
+        out["axes"] = dict(zip(axes, axis_units, strict=True))
+        out["rotation_angle"] = "rad"
+    return out
+
+
+def axis_unit(label: str) -> str:
+    """``"rad"`` for a rotational axis label (``rx``), else ``"m"``."""
+    return "rad" if label.startswith("r") else "m"
 
 
 def second_half(t: np.ndarray) -> np.ndarray:
@@ -74,16 +90,23 @@ def _mean(a: np.ndarray, axis: int = 0) -> np.ndarray:
 
 @dataclass(frozen=True)
 class AxisError:
-    """Statistics of the true error on one task axis [m]; None where there are no samples."""
+    """Statistics of the true error on one task axis [m, or rad for a rotational axis]; None
+    where there are no samples."""
 
     rms: float | None
-    """RMS over the run [m]."""
+    """RMS over the run [m or rad]."""
     max: float | None
-    """Largest |error| over the run [m]."""
+    """Largest |error| over the run [m or rad]."""
     rms_second_half: float | None
-    """RMS over the second half [m]."""
+    """RMS over the second half [m or rad]."""
     max_second_half: float | None
-    """Largest |error| over the second half [m]."""
+    """Largest |error| over the second half [m or rad]."""
+
+    @classmethod
+    def of(cls, col: np.ndarray, half: np.ndarray) -> AxisError:
+        """The statistics of one error column (K,) with the second-half mask."""
+        return cls(_num(_rms(col)), _num(_max_abs(col)), _num(_rms(col[half])),
+                   _num(_max_abs(col[half])))
 
 
 @dataclass(frozen=True)
@@ -106,7 +129,7 @@ class RunSummary:
     duration: float
     """Simulated time covered [s]."""
     error: dict[str, AxisError]
-    """Per task-axis letter, statistics of the true error [m]."""
+    """Per task-axis label (``x``, ``rz``), statistics of the true error [m or rad]."""
     torque_rms: list[float | None]
     """RMS torque per joint [N m, or N for a prismatic joint], of length n."""
     torque_peak: list[float | None]
@@ -133,23 +156,47 @@ class RunSummary:
     (:func:`~ocr.experiments.flags.run_flags`)."""
     warnings: list[str] = field(default_factory=list)
     """One sentence per flag, as the terminal report prints them."""
+    rotation_angle: AxisError | None = None
+    """Orientation and pose tasks: statistics of the rotation angle ``|log(R_d Rᵀ)|`` [rad]
+    (all three axes, whichever the task tracks); None (not in ``summary.json``) otherwise."""
+    scale: float | None = None
+    """Orientation and pose tasks: the length [m] weighing a radian as metres in the combined
+    figures (:attr:`~ocr.kinematics.tasks.Task.weights`); None otherwise."""
 
     @property
     def completed(self) -> bool:
         """Whether the run covered its whole duration."""
         return self.status == "completed"
 
-    @property
-    def worst_rms_second_half(self) -> float | None:
-        """Largest second-half RMS error over the task axes [m]."""
-        values = [e.rms_second_half for e in self.error.values()]
+    def _weight(self, label: str) -> float:
+        return 1.0 if axis_unit(label) == "m" else float(self.scale or 1.0)
+
+    def _worst(self, field_name: str, unit: str | None = None) -> float | None:
+        if unit is None:  # every axis, in metres (rotations weighed by the scale)
+            values = [None if getattr(e, field_name) is None
+                      else self._weight(a) * getattr(e, field_name)
+                      for a, e in self.error.items()]
+        else:
+            values = [getattr(e, field_name) for a, e in self.error.items()
+                      if axis_unit(a) == unit]
         return None if not values or None in values else max(values)
 
     @property
+    def worst_rms_second_half(self) -> float | None:
+        """Largest second-half RMS error over the task axes [m]; a rotational axis counts as
+        ``scale`` × its error in rad (:attr:`scale`, the task's weights)."""
+        return self._worst("rms_second_half")
+
+    @property
     def worst_max_second_half(self) -> float | None:
-        """Largest second-half |error| over the task axes [m]."""
-        values = [e.max_second_half for e in self.error.values()]
-        return None if not values or None in values else max(values)
+        """Largest second-half |error| over the task axes [m], weighed as
+        :attr:`worst_rms_second_half`."""
+        return self._worst("max_second_half")
+
+    def worst_of(self, unit: str, field_name: str = "rms_second_half") -> float | None:
+        """The largest of one statistic over the linear (``unit="m"``) or the rotational
+        (``"rad"``) axes, in that unit; None when the task has none."""
+        return self._worst(field_name, unit)
 
     @property
     def torque_rms_max(self) -> float | None:
@@ -158,18 +205,27 @@ class RunSummary:
         return max(values, default=None)
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON-serialisable record of ``summary.json`` (plain floats and lists)."""
-        return asdict(self)
+        """The JSON-serialisable record of ``summary.json`` (plain floats and lists); a
+        position task's record has no ``rotation_angle`` nor ``scale``."""
+        out = asdict(self)
+        for key in ("rotation_angle", "scale"):
+            if out[key] is None:
+                del out[key]
+        return out
 
 
-def summarize(result: SimResult, axes: str, joints: JointInfo | None = None) -> RunSummary:
+def summarize(result: SimResult, axes, joints: JointInfo | None = None,
+              scale: float | None = None) -> RunSummary:
     """Figures of merit of one run.
 
     Args:
         result: The run.
-        axes: Its task axes, one letter per column of ``result.x`` (e.g. ``"xz"``).
+        axes: Its task axes, one label per column of ``result.x`` (``"xz"``, or a sequence
+            such as ``("x", "y", "z", "rx", "ry", "rz")``).
         joints: The arm's joints (:meth:`JointInfo.of`), for the joint-limit figures; without
             them, those are not checked (``ended_past_limits`` is None).
+        scale: The task's metres per radian (orientation and pose tasks; default the run's
+            ``meta["task"]["scale"]``, else :data:`~ocr.kinematics.tasks.ROTATION_SCALE`).
 
     Raises:
         ResultsError: ``axes`` does not match the number of task columns.
@@ -186,9 +242,14 @@ def summarize(result: SimResult, axes: str, joints: JointInfo | None = None) -> 
     duration = float(t[-1] - t[0]) if t.size else 0.0
     error = {}
     for i, letter in enumerate(axes):
-        col = err[:, i]
-        error[letter] = AxisError(_num(_rms(col)), _num(_max_abs(col)), _num(_rms(col[half])),
-                                  _num(_max_abs(col[half])))
+        error[letter] = AxisError.of(err[:, i], half)
+    angle = None
+    if result.angle is not None:
+        angle = AxisError.of(np.asarray(result.angle, dtype=float), half)
+        if scale is None:
+            scale = (result.meta.get("task") or {}).get("scale", ROTATION_SCALE)
+    else:
+        scale = None
     tau_o_final = (np.asarray(result.tau_o, dtype=float)[-1] if len(result.tau_o)
                    else np.full(tau.shape[1], np.nan))
     wall = float(result.wall_time)
@@ -207,4 +268,5 @@ def summarize(result: SimResult, axes: str, joints: JointInfo | None = None) -> 
         ended_past_limits=ended, max_limit_excess=worst,
         flags=run_flags(ended, worst, saturation_any),
         warnings=run_warnings(ended, worst, saturation_any),
+        rotation_angle=angle, scale=None if scale is None else float(scale),
     )

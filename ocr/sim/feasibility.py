@@ -11,6 +11,12 @@ damped Newton steps on the task-position error, each integrated on the configura
 its bound that the step pushes outward is taken out of the next solve (active set), so the
 other joints make up for it. The controllers use no IK; this is a check before a run.
 
+An orientation or pose task (``task=``) is followed the same way on the task's own error and
+Jacobian (``e``, ``J = −∂e/∂q`` from :meth:`~ocr.kinematics.tasks.Task.first_order`: a damped
+least-squares step on any task), each row weighed by :attr:`~ocr.kinematics.tasks.Task.weights`
+so that the miss is in metres (a rotation of θ rad counts as ``scale·θ``, 0.1 m per rad by
+default: 1 mm of tolerance is 10 mrad).
+
 The thresholds of the defaults fitted to an arm (this check, the singular start of
 :mod:`ocr.sim.posture`) are the constants below, stated once.
 """
@@ -27,6 +33,7 @@ import pinocchio as pin
 from ocr.control.base import Target
 from ocr.control.nullspace import bounded_joints
 from ocr.exceptions import TrajectoryError
+from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["AT_LIMIT", "LIMIT_MARGIN", "MISS_TOLERANCE", "SINGULAR_RATIO", "FeasibilityWarning",
@@ -99,9 +106,10 @@ class PathFeasibility(NamedTuple):
 
 
 class _Solver:
-    """Bounded damped least-squares IK on the task axes of a robot."""
+    """Bounded damped least-squares IK on the task axes of a robot (or on a task's error)."""
 
-    def __init__(self, robot: RobotModel, margin: float, reach: float) -> None:
+    def __init__(self, robot: RobotModel, margin: float, reach: float,
+                 task: Task | None = None) -> None:
         self.model, self.data = robot.model, robot.model.createData()
         self.fid, self.rows = robot.frame_id, robot.axis_index
         iq, iv, lo, hi = bounded_joints(self.model)
@@ -109,10 +117,19 @@ class _Solver:
         self.iq, self.iv, self.lo, self.hi, self.span = iq, iv, lo, hi, span
         self.clo, self.chi = lo + margin * span, hi - margin * span
         self.mid = 0.5 * (lo + hi)
-        self.lam2 = (_DAMPING * reach) ** 2 * np.eye(len(self.rows))
+        self.task = task
+        m = len(self.rows) if task is None else task.m
+        self.lam2 = (_DAMPING * reach) ** 2 * np.eye(m)
+        if task is not None:
+            self.weights, self.zero_v = task.weights, np.zeros(self.model.nv)
 
-    def error(self, q: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Task error [m] (m,) and task Jacobian [m/rad] (m, nv) at q."""
+    def error(self, q: np.ndarray, target) -> tuple[np.ndarray, np.ndarray]:
+        """Task error [m] (m,) and task Jacobian [m/rad] (m, nv) at q (a task's: both weighed
+        into metres)."""
+        if self.task is not None:
+            e, _, jac = self.task.first_order(q, self.zero_v, target)
+            w = self.weights
+            return w * e, w[:, None] * jac
         jac = pin.computeFrameJacobian(self.model, self.data, q, self.fid,
                                        pin.LOCAL_WORLD_ALIGNED)
         jac = np.reshape(jac, (6, self.model.nv))[:3][self.rows]
@@ -163,7 +180,8 @@ class _Solver:
 
 def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], duration: float,
                    q0: np.ndarray, *, margin: float = 0.0, samples: int = _SAMPLES,
-                   stop_above: float | None = None) -> PathFeasibility:
+                   stop_above: float | None = None, task: Task | None = None
+                   ) -> PathFeasibility:
     """Follow a path with a bounded IK from q0 and report its worst miss and tightest joint.
 
     Args:
@@ -176,6 +194,9 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], dur
         samples: Number of path samples, evenly spaced over [0, duration].
         stop_above: Stop at the first sample missed by more than this [m] (a quick "no"); the
             result then covers the samples up to it (None: the whole path).
+        task: An orientation or pose task whose targets the trajectory gives: the IK follows
+            its weighed error (see the module docstring); ``target`` of the result is then the
+            target's position (3,), or empty for an orientation task.
 
     Returns:
         A :class:`PathFeasibility`.
@@ -190,10 +211,13 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], dur
                               f"got {duration!r}")
     if not 0.0 <= margin < 0.5:
         raise TrajectoryError(f"joint-limit margin must be in [0, 0.5), got {margin!r}")
-    solver = _Solver(robot, margin, estimate_workspace(robot).r_max)
+    solver = _Solver(robot, margin, estimate_workspace(robot).r_max, task)
     times = np.linspace(0.0, float(duration), max(int(samples), 2))
-    targets = np.array([np.asarray(trajectory(float(t)).x, dtype=float) for t in times])
-    if targets.shape[1:] != (robot.m,) or not np.all(np.isfinite(targets)):
+    if task is not None:
+        targets = [trajectory(float(t)) for t in times]
+    else:
+        targets = np.array([np.asarray(trajectory(float(t)).x, dtype=float) for t in times])
+    if task is None and (targets.shape[1:] != (robot.m,) or not np.all(np.isfinite(targets))):
         raise TrajectoryError(f"the trajectory must give {robot.m} finite task positions "
                               f"({robot.axes}) at every time")
     q = np.asarray(q0, dtype=float)
@@ -228,7 +252,9 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], dur
         k, j = np.unravel_index(np.argmin(share), share.shape)
         margin_left, margin_time = float(share[k, j]), float(times[k])
         margin_joint = robot.model.names[int(solver.iv[j]) + 1]
-    return PathFeasibility(float(errors[worst]), float(times[worst]), targets[worst].copy(),
+    shown = (targets[worst].copy() if task is None
+             else np.asarray(getattr(targets[worst], "x", np.zeros(0)), dtype=float).copy())
+    return PathFeasibility(float(errors[worst]), float(times[worst]), shown,
                            joint, side, overshoot, margin_left, margin_joint, margin_time,
                            times, errors, qs)
 
@@ -242,7 +268,8 @@ def joint_unit(robot: RobotModel, name: str | None) -> str:
 
 
 def ensure_feasible(robot: RobotModel, trajectory: Callable[[float], Target], duration: float,
-                    q0: np.ndarray, strict: bool = False) -> PathFeasibility:
+                    q0: np.ndarray, strict: bool = False, task: Task | None = None
+                    ) -> PathFeasibility:
     """Warn (:class:`FeasibilityWarning`) when the path cannot be followed inside the joint
     limits, or raise if strict; a feasible path that needs a joint within :data:`AT_LIMIT` of
     its range from a limit also warns (never raises).
@@ -256,10 +283,10 @@ def ensure_feasible(robot: RobotModel, trajectory: Callable[[float], Target], du
     Raises:
         TrajectoryError: strict and the path is not feasible.
     """
-    found = check_feasible(robot, trajectory, duration, q0, margin=LIMIT_MARGIN)
+    found = check_feasible(robot, trajectory, duration, q0, margin=LIMIT_MARGIN, task=task)
     if found.feasible:  # a route with the defaults' margin: nothing to say
         return found
-    found = check_feasible(robot, trajectory, duration, q0)
+    found = check_feasible(robot, trajectory, duration, q0, task=task)
     if found.feasible:
         if found.margin < AT_LIMIT:
             warnings.warn(f"the path can be followed inside the joint limits only with "

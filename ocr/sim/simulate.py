@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from ocr.control.base import Controller, Target
 from ocr.exceptions import ConfigError, DivergenceError
+from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
 from ocr.sim.budget import check_budget
 from ocr.sim.plant import Encoder, Plant
@@ -34,11 +35,13 @@ class SimResult:
         t: Sample times [s], of shape (K,).
         q: True configurations, of shape (K, nq).
         v: True joint velocities [rad/s], of shape (K, n).
-        x: True task positions [m], of shape (K, m).
-        x_d: Desired task positions [m], of shape (K, m).
-        xd_d: Desired task velocities [m/s], of shape (K, m).
-        e: Position errors as the controller saw them [m], of shape (K, m).
-        edot: Velocity errors as the controller saw them [m/s], of shape (K, m).
+        x: True task positions [m], of shape (K, m); an orientation or pose task's rotational
+            columns hold the rotation from the start orientation [rad]
+            (:class:`~ocr.sim.task_paths.TaskLog`).
+        x_d: Desired task positions [m], of shape (K, m) (rotational columns: as ``x``).
+        xd_d: Desired task velocities [m/s], of shape (K, m) (rotational: ω_d [rad/s]).
+        e: Task errors as the controller saw them [m, rad], of shape (K, m).
+        edot: Their rates as the controller saw them [m/s, rad/s], of shape (K, m).
         tau: Applied torques [N m], of shape (K, n).
         tau_task: Feedback torque (``J^T F_PID``) [N m], of shape (K, n).
         tau_o: Optimal torque [N m], of shape (K, n).
@@ -47,7 +50,14 @@ class SimResult:
         wall_time: Wall-clock duration of the run [s].
         status: ``"completed"``, ``"interrupted"`` or ``"diverged"``.
         message: Why the run stopped early, or empty.
-        meta: Free-form run metadata (robot, axes, frame, gains, ...).
+        meta: Free-form run metadata (robot, axes, frame, gains, task, ...).
+        e_true: Orientation and pose tasks: the true task error, the task evaluated on the
+            plant's own kinematics at the true q [m, rad], of shape (K, m); None for a position
+            task (its true error is ``x_d − x``).
+        pose_d: Orientation and pose tasks: the target's position [m] and rotation
+            (row-major), of shape (K, 12); else None.
+        angle: Orientation and pose tasks: the true rotation angle ``|log(R_d Rᵀ)|`` over all
+            three axes [rad], of shape (K,); else None.
     """
 
     controller: str
@@ -68,11 +78,15 @@ class SimResult:
     status: str = "completed"
     message: str = ""
     meta: dict = field(default_factory=dict)
+    e_true: np.ndarray | None = None
+    pose_d: np.ndarray | None = None
+    angle: np.ndarray | None = None
 
     @property
     def true_error(self) -> np.ndarray:
-        """``x_d - x`` from the true state [m], of shape (K, m)."""
-        return self.x_d - self.x
+        """The true task error [m, rad], of shape (K, m): ``x_d − x`` for a position task,
+        :attr:`e_true` for the others."""
+        return self.x_d - self.x if self.e_true is None else self.e_true
 
 
 def _measure(model: pin.Model, encoder: Encoder, q: np.ndarray, v: np.ndarray,
@@ -109,7 +123,8 @@ def simulate(
     q0: np.ndarray,
     v0: np.ndarray | None = None,
     *,
-    task_position: Callable[[np.ndarray], np.ndarray],
+    task_position: Callable[[np.ndarray], np.ndarray] | None = None,
+    task: Task | None = None,
     encoder: Encoder | None = None,
     seed: int = 0,
     on_divergence: str = "raise",
@@ -126,8 +141,12 @@ def simulate(
         duration: Simulated time [s].
         q0: Initial configuration, of shape (nq,).
         v0: Initial velocity [rad/s], default zero.
-        task_position: True task position of a configuration (for the log), e.g.
-            ``TaskKinematics(robot, plant.model).position``.
+        task_position: True task position of a configuration (for the log of a position
+            task), e.g. ``TaskKinematics(robot, plant.model).position``.
+        task: The task evaluated on the plant's own model (``make_task(kind, robot, axes,
+            model=plant.model)``), for the true error of the log. An orientation or pose task
+            needs it (the trajectory then gives its targets); a position task may give it
+            instead of ``task_position``.
         encoder: Measurement model; default exact.
         seed: Seed of the measurement noise.
         on_divergence: ``"raise"`` a :class:`DivergenceError`, or ``"stop"`` and return the
@@ -144,6 +163,13 @@ def simulate(
     Raises:
         ConfigError: bad arguments, or a run beyond the caps of :mod:`ocr.sim.budget`.
     """
+    tracked = task is not None and task.kind != "position"
+    if task_position is None:
+        if task is None:
+            raise ConfigError("simulate needs task_position or task (the task on the plant's "
+                              "model) for the log")
+        if not tracked:
+            task_position = task.measure
     if on_divergence not in ("raise", "stop"):
         raise ConfigError(f"on_divergence {on_divergence!r} must be 'raise' or 'stop'")
     if not (duration >= 0 and np.isfinite(duration)):
@@ -163,6 +189,9 @@ def simulate(
         "tau_task": np.zeros((steps, n)), "tau_o": np.zeros((steps, n)),
         "saturated": np.zeros((steps, n), dtype=bool), "cost": np.zeros(steps),
     }
+    if tracked:
+        log.update({"e_true": np.zeros((steps, m)), "pose_d": np.zeros((steps, 12)),
+                    "angle": np.zeros(steps)})
     encoder = encoder or Encoder()
     rng = np.random.default_rng(seed)
     q = np.array(q0, dtype=float)
@@ -177,6 +206,13 @@ def simulate(
     sat_log, cost_log = log["saturated"], log["cost"]
     exact, model = encoder.exact, plant.model
     ctrl_step, plant_step = controller.step, plant.step
+    if tracked:
+        from ocr.sim.task_paths import TaskLog
+
+        task.measure(np.asarray(q0, dtype=float))
+        tlog = TaskLog(task, task.data.oMf[task.frame_id].copy())
+        true_log, pose_log, angle_log = log["e_true"], log["pose_d"], log["angle"]
+        task_data, fid = task.data, task.frame_id
     start = time.perf_counter()
     floating = np.errstate(all="ignore")  # non-finite values are caught as divergence below
     floating.__enter__()
@@ -193,8 +229,15 @@ def simulate(
             sig = controller.signals
             t_log[k] = t
             q_log[k], v_log[k] = q, v
-            x_log[k] = task_position(q)
-            xd_log[k], xdd_log[k] = target.x, target.xd
+            if tracked:
+                true_log[k] = task.error(q, target)
+                placement = task_data.oMf[fid]  # the pass of task.error, at q
+                x_log[k] = tlog.actual(placement)
+                xd_log[k], xdd_log[k], pose_log[k] = tlog.desired(target)
+                angle_log[k] = tlog.angle(target, placement)
+            else:
+                x_log[k] = task_position(q)
+                xd_log[k], xdd_log[k] = target.x, target.xd
             e_log[k], edot_log[k] = sig.e, sig.edot
             tau_log[k], task_log[k], tau_o_log[k] = tau, sig.tau_task, sig.tau_o
             sat_log[k], cost_log[k] = sig.saturated, sig.cost
