@@ -121,7 +121,8 @@ def robot_ref_from_args(args: argparse.Namespace) -> RobotRef:
     """The robot the arguments name (ROBOT, --frame, --axes, --lock, --gravity)."""
     gravity = parse_floats(args.gravity, "--gravity", 3) if args.gravity else None
     return RobotRef.create(args.robot, frame=args.frame, axes=args.axes,
-                           lock=parse_lock(args.lock), gravity=gravity)
+                           lock=parse_lock(args.lock), gravity=gravity,
+                           task=getattr(args, "task", None))
 
 
 def robot_from_args(args: argparse.Namespace) -> RobotModel:

@@ -25,6 +25,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a tracking experiment from a TOML file, or on any arm "
                        "(built-in name or URDF) with working defaults")
     add_robot_arguments(p)
+    p.add_argument("--task", metavar="TASK", help="what the frame tracks: position (default), "
+                   "orientation or pose; --axes then takes x y z rx ry rz, e.g. --task pose "
+                   "--axes 'xyz rx ry rz' (default: the position axes and the rotation axes "
+                   "the frame turns about)")
     p.add_argument("--q0", metavar="Q1,Q2,...", help="initial joint values [rad, or m for a "
                    "prismatic joint], comma- or space-separated, e.g. --q0 -0.1,0.2 or --q0 "
                    "-0.1 0.2 (default home)")
@@ -116,6 +120,7 @@ def _check_duration(args: argparse.Namespace) -> None:
 
 
 _ARM_OPTIONS = {"q0": "[robot] q0", "frame": "[robot] frame", "axes": "[robot] axes",
+                "task": "[robot] task",
                 "lock": "[robot] lock", "gravity": "[robot] gravity",
                 "trajectory": "[trajectory]", "radius": "[trajectory]",
                 "sample_time": "[control] sample_time", "torque_limit": "[control] torque_limit"}
@@ -167,7 +172,10 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
         check_output_file(args.html, overwrite=args.overwrite, results_dir=out)
     run = run_experiment(config, duration=args.duration, progress=not args.quiet,
                          strict=args.strict or None, max_samples=args.max_samples)
-    print(f"{config.name}: {run.robot.name}, axes {run.robot.axes}, frame {run.robot.frame}, "
+    labels = run.labels
+    what = (f"axes {labels}" if isinstance(labels, str)
+            else f"{run.task.kind} task, axes {' '.join(labels)}")
+    print(f"{config.name}: {run.robot.name}, {what}, frame {run.robot.frame}, "
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")
     print(f"plant: {describe_plant(config.plant)}")
     if config.source.endswith("(generated)") and config.experiment.get("description"):
@@ -177,12 +185,12 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
                if len(res.t)}
     joints = JointInfo.of(run.robot)
-    print(comparison_table(run.summaries, run.robot.axes, margins, joints))
+    print(comparison_table(run.summaries, labels, margins, joints))
     if args.detail:
         from ocr.studies.metrics import redundancy_metrics
 
         print()
-        print(detail_table(run.summaries, run.robot.axes, joints))
+        print(detail_table(run.summaries, labels, joints))
         rows = []
         for name, res in run.results.items():
             if len(res.t):

@@ -15,7 +15,7 @@ import numpy as np
 
 from ocr.exceptions import ResultsError
 from ocr.experiments.results import safe_names
-from ocr.experiments.summary import second_half
+from ocr.experiments.summary import axis_unit, second_half
 from ocr.sim.simulate import SimResult
 
 __all__ = ["plot_all", "plot_errors", "plot_path", "plot_torque_composition", "plot_torques"]
@@ -63,7 +63,12 @@ def _title(results: dict[str, SimResult]) -> str:
     return names + (f"; {', '.join(odd)}" if odd else "")
 
 
-def _check_axes(results: dict[str, SimResult], axes: str) -> None:
+def _linear(axes) -> list[int]:
+    """Columns of the linear axes (all of a position task's; none of an orientation task's)."""
+    return [i for i, a in enumerate(axes) if axis_unit(a) == "m"]
+
+
+def _check_axes(results: dict[str, SimResult], axes) -> None:
     for name, res in results.items():
         if res.x.shape[1] != len(axes):
             raise ResultsError(f"axes {axes!r} name {len(axes)} task axes but the {name!r} run "
@@ -108,21 +113,23 @@ def plot_path(results: dict[str, SimResult], axes: str, path: str | os.PathLike)
     colours, ref, t0 = _colours(results), _reference(results), _window(results)
     fig, axs = _figure(1, 2, 11.0, 5.0)
     full, zoom = axs[0]
-    if len(axes) >= 2:
-        a, b = axes[0], axes[1]
+    cols = _linear(axes) or [0]  # an orientation task: its first axis against time
+    unit = "m" if _linear(axes) else "rad"
+    if len(cols) >= 2:
+        (i, k), (a, b) = cols[:2], (axes[cols[0]], axes[cols[1]])
         for ax, title in ((full, "whole run"), (zoom, f"zoom: t >= {t0:.3g} s (steady state)")):
             xs, ys = [], []
             mask = ref.t >= t0 if ax is zoom else slice(None)
-            ax.plot(ref.x_d[mask, 0], ref.x_d[mask, 1], **_DESIRED)
-            xs.append(ref.x_d[mask, 0])
-            ys.append(ref.x_d[mask, 1])
+            ax.plot(ref.x_d[mask, i], ref.x_d[mask, k], **_DESIRED)
+            xs.append(ref.x_d[mask, i])
+            ys.append(ref.x_d[mask, k])
             for name, res in results.items():
                 m = res.t >= t0 if ax is zoom else slice(None)
-                ax.plot(res.x[m, 0], res.x[m, 1], color=colours[name], linewidth=1.3, label=name)
-                xs.append(res.x[m, 0])
-                ys.append(res.x[m, 1])
+                ax.plot(res.x[m, i], res.x[m, k], color=colours[name], linewidth=1.3, label=name)
+                xs.append(res.x[m, i])
+                ys.append(res.x[m, k])
                 if ax is full:
-                    ax.plot(res.x[0, 0], res.x[0, 1], "o", color=colours[name], markersize=5)
+                    ax.plot(res.x[0, i], res.x[0, k], "o", color=colours[name], markersize=5)
             ax.set_xlabel(f"{a} [m]")
             ax.set_ylabel(f"{b} [m]")
             ax.set_title(title)
@@ -136,24 +143,28 @@ def plot_path(results: dict[str, SimResult], axes: str, path: str | os.PathLike)
         fig.suptitle(f"End-effector path in the {a}-{b} plane ({_title(results)}); "
                      "dots: start")
     else:
-        a = axes[0]
+        i = cols[0]
+        a = axes[i]
         for ax, title in ((full, "whole run"), (zoom, f"zoom: t >= {t0:.3g} s (steady state)")):
             mask = ref.t >= t0 if ax is zoom else slice(None)
-            ax.plot(ref.t[mask], ref.x_d[mask, 0], **_DESIRED)
+            ax.plot(ref.t[mask], ref.x_d[mask, i], **_DESIRED)
             for name, res in results.items():
                 m = res.t >= t0 if ax is zoom else slice(None)
-                ax.plot(res.t[m], res.x[m, 0], color=colours[name], linewidth=1.3, label=name)
+                ax.plot(res.t[m], res.x[m, i], color=colours[name], linewidth=1.3, label=name)
             ax.set_xlabel("time [s]")
-            ax.set_ylabel(f"{a} [m]")
+            ax.set_ylabel(f"{a} [{unit}]" if unit == "m" else f"{a}: turn from the start [rad]")
             ax.set_title(title)
             ax.grid(True, alpha=0.3)
         full.legend(loc="best", fontsize=9)
-        fig.suptitle(f"End-effector position along {a} ({_title(results)})")
+        what = "position along" if unit == "m" else "orientation about"
+        fig.suptitle(f"End-effector {what} {a} ({_title(results)})")
     return _save(fig, path)
 
 
 def plot_errors(results: dict[str, SimResult], axes: str, path: str | os.PathLike) -> Path:
-    """True Cartesian errors ``x_d - x`` per axis against time, with a zoom (Figs. 3, 6).
+    """True task errors per axis against time, with a zoom (Figs. 3, 6): ``x_d - x`` [mm] on
+    linear axes; on rotational axes ``log(R_d Rᵀ)`` [mrad], then the rotation angle
+    ``|log(R_d Rᵀ)|`` [mrad] (orientation and pose tasks).
 
     Args:
         results: Controller name → run.
@@ -166,22 +177,31 @@ def plot_errors(results: dict[str, SimResult], axes: str, path: str | os.PathLik
     results = _nonempty(results)
     _check_axes(results, axes)
     colours, t0 = _colours(results), _window(results)
-    fig, axs = _figure(len(axes), 2, 11.0, 2.6 * len(axes) + 0.8, sharex="col")
-    for i, a in enumerate(axes):
+    angle = all(res.angle is not None for res in results.values())
+    panels = len(axes) + int(angle)
+    fig, axs = _figure(panels, 2, 11.0, 2.6 * panels + 0.8, sharex="col")
+    for i in range(panels):
+        a = axes[i] if i < len(axes) else "angle"
         for j, ax in enumerate(axs[i]):
             for name, res in results.items():
                 m = res.t >= t0 if j else slice(None)
-                ax.plot(res.t[m], 1e3 * res.true_error[m, i], color=colours[name],
-                        linewidth=1.1, label=name)
+                series = res.angle[m] if a == "angle" else res.true_error[m, i]
+                ax.plot(res.t[m], 1e3 * series, color=colours[name], linewidth=1.1, label=name)
             ax.axhline(0.0, color="black", linewidth=0.6)
-            ax.set_ylabel(f"e_{a} = {a}_d - {a} [mm]")
+            if a == "angle":
+                ax.set_ylabel("|log(R_d Rᵀ)| [mrad]")
+            elif axis_unit(a) == "rad":
+                ax.set_ylabel(f"e_{a} (log R_d Rᵀ) [mrad]")
+            else:
+                ax.set_ylabel(f"e_{a} = {a}_d - {a} [mm]")
             ax.grid(True, alpha=0.3)
             if i == 0:
                 ax.set_title("whole run" if j == 0 else f"zoom: t >= {t0:.3g} s (steady state)")
-            if i == len(axes) - 1:
+            if i == panels - 1:
                 ax.set_xlabel("time [s]")
     axs[0, 0].legend(loc="best", fontsize=9)
-    fig.suptitle(f"Cartesian tracking errors ({_title(results)})")
+    kind = "Cartesian" if not any(axis_unit(a) == "rad" for a in axes) else "Pose"
+    fig.suptitle(f"{kind} tracking errors ({_title(results)})")
     return _save(fig, path)
 
 

@@ -19,8 +19,8 @@ from ocr.experiments.toml_writer import dumps_toml
 from ocr.keys import suggest
 from ocr.robots import RobotModel, RobotRef
 
-__all__ = ["FITTED", "PRESET_SUBSTEPS", "TRAJECTORIES", "default_config", "fit_circle", "fit_path",
-           "paper_config"]
+__all__ = ["FITTED", "ORIENTATION_TURN", "PRESET_SUBSTEPS", "TRAJECTORIES", "default_config",
+           "fit_circle", "fit_orientation_keys", "fit_path", "paper_config"]
 
 PAPER_CONFIG = "configs/paper.toml"
 TRAJECTORIES = ("circle", "figure8", "minjerk", "paper", "hold")
@@ -72,9 +72,11 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
     from ocr.experiments.runner import initial_configuration
     from ocr.kinematics import TaskKinematics
     from ocr.sim.reach import estimate_workspace
+    from ocr.sim.task_setup import task_axes_text, task_of
 
     ref = robot if isinstance(robot, RobotRef) else RobotRef.create(robot)
     arm = ref.load()
+    task = task_of(ref, arm) if ref.task_kind != "position" else None
     bad = [c for c in controllers if c not in CONTROLLERS]
     if bad or not controllers:
         raise ConfigError(f"unknown controller {', '.join(bad) or '(none)'}; "
@@ -82,7 +84,7 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
     if trajectory not in TRAJECTORIES:
         raise ConfigError(f"unknown trajectory {trajectory!r}; "
                           f"{suggest(trajectory, TRAJECTORIES, 'choose among')}")
-    robot_table = ref.resolved(arm).to_table()
+    robot_table = ref.resolved(arm, None if task is None else task_axes_text(task)).to_table()
     if ref.lock is None:  # the built-in's locks stay implicit, as a user would write it
         robot_table.pop("lock", None)
     q_start, start_note = arm.q_home, None
@@ -96,8 +98,16 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
     duration = default("experiment.duration") if duration is None else duration
     path = _trajectory(trajectory, list(x_start), size, arm.m)
     description = f"{trajectory} through the start position"
-    if trajectory in FITTED and radius is None and (arm.m >= 2 or trajectory == "minjerk"):
-        path, description = fit_path(arm, trajectory, x_start, size, float(duration), q_start)
+    linear = task is None or any(u == "m" for u in task.units)
+    if not linear:  # an orientation task: key orientations, no position path
+        path, description = fit_orientation_keys(arm, task, float(duration), q_start)
+    elif trajectory in FITTED and radius is None and (arm.m >= 2 or trajectory == "minjerk"):
+        path, description = fit_path(arm, trajectory, x_start, size, float(duration), q_start,
+                                     task=task)
+    elif task is not None:
+        path = {**path, "orientation": {"type": "hold"}}
+    if task is not None and linear:
+        description += ", holding the start orientation"
     control: dict = {"sample_time": default("control.sample_time") if sample_time is None
                      else sample_time}
     if torque_limit is not None:
@@ -211,7 +221,7 @@ def _table(robot: RobotModel, kind: str, x_start: np.ndarray, size: float,
 
 
 def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, duration: float,
-             q0: np.ndarray) -> tuple[dict, str]:
+             q0: np.ndarray, task=None) -> tuple[dict, str]:
     """A default path through the start position, fitted to the arm (docs/method.md).
 
     Each candidate must be followed by a bounded IK inside the joint limits (which also shows
@@ -228,6 +238,9 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
         size: Radius / figure-8 half-width / min-jerk distance [m] to try first.
         duration: Length of the run [s].
         q0: Start posture, of shape (nq,).
+        task: An orientation or pose task with linear axes (the robot's axes): the path is its
+            position part, the start orientation held (``[trajectory.orientation] type =
+            "hold"``), and the IK follows the whole pose (the task's weighed error).
 
     Returns:
         The ``[trajectory]`` table and a one-line description of what was chosen and why.
@@ -247,8 +260,14 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
             table = _table(robot, kind, x_start, size / scale, d)
             path = make_trajectory(table, robot.m, x_start)
             why = None
-            found = check_feasible(robot, path, duration, q0, margin=LIMIT_MARGIN,
-                                   stop_above=MISS_TOLERANCE)
+            if task is not None:
+                table = {**table, "orientation": {"type": "hold"}}
+                found = check_feasible(robot, _task_path(table, task, q0), duration, q0,
+                                       margin=LIMIT_MARGIN, stop_above=MISS_TOLERANCE,
+                                       task=task)
+            else:
+                found = check_feasible(robot, path, duration, q0, margin=LIMIT_MARGIN,
+                                       stop_above=MISS_TOLERANCE)
             if not found.feasible:  # the IK followed it: in reach, whatever the estimate says
                 why = (f"inside the joint limits of {found.joint}" if found.joint
                        else "in reach")
@@ -262,6 +281,46 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
                       f"{size / 16:.2g} m through the start position stays {reason} (plane "
                       f"{axes}, {LIMIT_MARGIN:.0%} margin); give a smaller --radius, another "
                       "start posture with --q0, or a trajectory in a configuration file")
+
+
+def _task_path(table: dict, task, q0: np.ndarray):
+    """The desired motion of a task from a ``[trajectory]`` table, from the start q0."""
+    from ocr.sim.task_paths import make_task_trajectory
+
+    task.measure(q0)
+    return make_task_trajectory(table, task, task.data.oMf[task.frame_id].copy())
+
+
+ORIENTATION_TURN = 0.2
+"""Largest turn [rad] of the default key orientations of an orientation task (about 11°)."""
+
+
+def fit_orientation_keys(robot: RobotModel, task, duration: float, q0: np.ndarray
+                         ) -> tuple[dict, str]:
+    """The default path of an orientation task: from the start orientation, a turn of
+    :data:`ORIENTATION_TURN` about each of its world axes in turn and back (key orientations,
+    minimum-jerk geodesics), fitted to the arm by the bounded IK of the task (halved until it
+    is followed inside the joint limits with their margin).
+
+    Raises:
+        ConfigError: no turn down to an eighth is feasible.
+    """
+    from ocr.sim.feasibility import LIMIT_MARGIN, MISS_TOLERANCE, check_feasible
+
+    axes = [("xyz".index(label[1])) for label in task.labels]
+    for scale in (1, 2, 4, 8):
+        turn = ORIENTATION_TURN / scale
+        turns = [[0.0, 0.0, 0.0]] + [(turn * np.eye(3)[i]).tolist() for i in axes] + \
+            [[0.0, 0.0, 0.0]]
+        table = {"orientation": {"type": "keys", "turns": turns,
+                                 "duration": round(0.8 * duration, 6), "hold": 0.0}}
+        found = check_feasible(robot, _task_path(table, task, q0), duration, q0,
+                               margin=LIMIT_MARGIN, stop_above=MISS_TOLERANCE, task=task)
+        if found.feasible:
+            return table, (f"key orientations: turns of {turn:.3g} rad about "
+                           f"{', '.join(task.labels)} in turn from the start orientation")
+    raise ConfigError(f"no default orientation path down to {ORIENTATION_TURN / 8:.3g} rad "
+                      "stays inside the joint limits; give [trajectory.orientation] in a file")
 
 
 def _describe(robot: RobotModel, kind: str, word: str, size: float, scale: int, d: np.ndarray,

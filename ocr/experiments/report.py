@@ -7,7 +7,8 @@ import textwrap
 
 from ocr.exceptions import ResultsError
 from ocr.experiments.flags import status_text
-from ocr.experiments.summary import RunSummary
+from ocr.experiments.summary import RunSummary, axis_unit
+from ocr.kinematics.tasks import ROTATION_SCALE
 from ocr.robots.joints import JointInfo, unit_label
 from ocr.tables import format_table
 
@@ -16,6 +17,17 @@ __all__ = ["comparison_table", "detail_table", "format_ratio", "warning_lines"]
 
 def _mm(value: float | None) -> str:
     return "-" if value is None else f"{1e3 * value:.3f}"
+
+
+_SHOWN = {"m": "mm", "rad": "mrad"}
+"""Units of the terminal tables: errors in mm and rotations in mrad (the summary's m and rad
+times 1000 alike; at the default scale of 0.1 m per rad, 1 mrad weighs as 0.1 mm)."""
+
+
+def _kinds(axes) -> tuple[bool, bool]:
+    """Whether the axes have linear ones and rotational ones."""
+    units = [axis_unit(a) for a in axes]
+    return "m" in units, "rad" in units
 
 
 def format_ratio(reference: RunSummary, run: RunSummary, value: str) -> str:
@@ -65,6 +77,9 @@ def comparison_table(summaries: dict[str, RunSummary], axes: str,
         ResultsError: no summaries, or a summary lacks one of the axes.
     """
     _check(summaries, axes)
+    linear, rotational = _kinds(axes)
+    if rotational:
+        return _pose_comparison(summaries, axes, margins, joints, linear)
     names = list(summaries)
     ref_name, ref = names[0], summaries[names[0]]
     torque = "N m" if joints is None else joints.unit("torque")
@@ -91,6 +106,47 @@ def comparison_table(summaries: dict[str, RunSummary], axes: str,
     return "\n".join([format_table(header, rows), note, *warnings])
 
 
+def _pose_comparison(summaries: dict[str, RunSummary], axes,
+                     margins: dict[str, float | None] | None, joints: JointInfo | None,
+                     linear: bool) -> str:
+    """:func:`comparison_table` of a task with rotational axes: the worst linear axis [mm], the
+    worst rotational axis and the rotation angle [mrad]; vs the first on the combined figure
+    (rotations weighed by the task's scale)."""
+    names = list(summaries)
+    ref_name, ref = names[0], summaries[names[0]]
+    torque = "N m" if joints is None else joints.unit("torque")
+    header = ["controller", "status"]
+    if linear:
+        header += ["rms [mm]", "max [mm]"]
+    header += ["rot rms [mrad]", "rot max [mrad]", "angle [mrad]", f"tau_rms [{torque}]",
+               "sat [%]"]
+    if margins is not None:
+        header.append(f"margin [{'rad' if joints is None else joints.unit('position')}]")
+    header.append(f"vs {ref_name}")
+    rows = []
+    for name in names:
+        s = summaries[name]
+        row: list[object] = [name, status_text(s.status, s.flags)]
+        if linear:
+            row += [_mm(s.worst_of("m")), _mm(s.worst_of("m", "max_second_half"))]
+        angle = s.rotation_angle
+        tau, sat = s.torque_rms_max, s.saturation_any
+        row += [_mm(s.worst_of("rad")), _mm(s.worst_of("rad", "max_second_half")),
+                _mm(None if angle is None else angle.rms_second_half),
+                "-" if tau is None else f"{tau:.3f}", "-" if sat is None else f"{100 * sat:.1f}"]
+        if margins is not None:
+            margin = margins.get(name)
+            row.append("-" if margin is None else f"{margin:+.3f}")
+        row.append(format_ratio(ref, s, "worst_rms_second_half"))
+        rows.append(row)
+    scale = ref.scale or ROTATION_SCALE
+    note = (f"errors: second half of the run, RMS and max of the worst task axis "
+            f"({' '.join(axes)}), linear [mm] and rotational [mrad]; angle: RMS of |log(R_d R^T)|"
+            f"\nvs {ref_name}: its worst axis over this one's, rotations weighed as {scale:g} m "
+            "per rad (above 1 is better; only between completed runs)")
+    return "\n".join([format_table(header, rows), note, *warning_lines(summaries)])
+
+
 def warning_lines(summaries: dict[str, RunSummary], width: int = 100) -> list[str]:
     """``"warning: pid: ended past a joint limit: ..."``, one per warning of each run, wrapped
     to ``width`` columns (continuation lines indented)."""
@@ -111,13 +167,20 @@ def detail_table(summaries: dict[str, RunSummary], axes: str,
     """
     _check(summaries, axes)
     rows = []
+    rotational = _kinds(axes)[1]
     for name, s in summaries.items():
-        for a in axes:
-            e = s.error[a]
+        stats = [(a, s.error[a], _SHOWN[axis_unit(a)]) for a in axes]
+        if rotational and s.rotation_angle is not None:
+            stats.append(("angle", s.rotation_angle, "mrad"))
+        for a, e, unit in stats:
             rows.append([name, a, _mm(e.rms), _mm(e.rms_second_half), _mm(e.max_second_half),
-                         _mm(e.max)])
-    axes_table = format_table(["controller", "axis", "rms [mm]", "rms 2nd half [mm]",
-                               "max 2nd half [mm]", "max [mm]"], rows)
+                         _mm(e.max)] + ([unit] if rotational else []))
+    if rotational:  # mm and mrad: a unit column
+        axes_table = format_table(["controller", "axis", "rms", "rms 2nd half", "max 2nd half",
+                                   "max", "unit"], rows)
+    else:
+        axes_table = format_table(["controller", "axis", "rms [mm]", "rms 2nd half [mm]",
+                                   "max 2nd half [mm]", "max [mm]"], rows)
     units = None if joints is None else joints.units("torque")
     mixed = units is not None and len(set(units)) > 1
     label = "" if mixed else f" [{'N m' if units is None else unit_label(units)}]"

@@ -16,7 +16,7 @@ from ocr.exceptions import VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.sim.simulate import SimResult
 from ocr.viz.recording import check_playback, frame_run
-from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
+from ocr.viz.scene import ArmScene, require_meshcat, target_poses
 from ocr.viz.server import DEFAULT_PORT, HOST, LiveWindow, start_server, stop_process
 
 __all__ = ["DEFAULT_PORT", "HOST", "LiveViewer", "serve"]
@@ -46,7 +46,7 @@ class LiveViewer:
               wait_for_browser: bool) -> None:
         robot, scene = self.scene.robot, self.scene
         t = np.asarray(result.t, dtype=float)
-        targets = task_to_world(robot, result.x_d, home_position(robot))
+        targets, rotations = target_poses(robot, result)
         ee = np.array([scene.end_effector(q) for q in result.q])
         try:
             if wait_for_browser:
@@ -57,7 +57,7 @@ class LiveViewer:
                     now = t[0] + speed * (time.monotonic() - start)
                     k = int(min(np.searchsorted(t, now), len(t) - 1))
                     scene.set_configuration(result.q[k])
-                    scene.set_target(targets[k])
+                    scene.set_target(targets[k], None if rotations is None else rotations[k])
                     trail = ee[: k + 1: max(1, (k + 1) // _MAX_TRAIL)]
                     scene.set_trail(np.vstack([trail, ee[k]]))
                     if now >= t[-1]:
@@ -153,8 +153,9 @@ def serve(robot: RobotModel, result: SimResult, *, port: int | None = None, spee
         window = LiveWindow(urls["zmq_url"], urls["web_url"])
         scene = ArmScene(robot, mc.Visualizer(window=window), meshes=meshes)
         targets = frame_run(scene, result)
+        rotations = target_poses(robot, result)[1]
         scene.set_configuration(result.q[0])
-        scene.set_target(targets[0])
+        scene.set_target(targets[0], None if rotations is None else rotations[0])
     except BaseException:
         if window is not None:
             window.close()

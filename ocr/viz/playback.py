@@ -34,12 +34,15 @@ def check_playback(robot: RobotModel, result: SimResult, fps: float, speed: floa
     if t.ndim != 1 or len(t) < 1:
         raise VisualizationError(f"the result has times of shape {t.shape}, not (K,) with K >= "
                                  "1; run a longer simulation (or rerun a tampered one)")
-    if result.q.shape[1:] != (robot.nq,) or result.x_d.shape[1:] != (robot.m,):
+    pose_d = getattr(result, "pose_d", None)  # orientation and pose tasks: the target frames
+    name, desired, width = ("x_d", result.x_d, robot.m) if pose_d is None else \
+        ("pose_d", np.asarray(pose_d), 12)
+    if result.q.shape[1:] != (robot.nq,) or desired.shape[1:] != (width,):
         raise VisualizationError(
-            f"the result has q of shape {result.q.shape} and x_d of {result.x_d.shape}, not "
-            f"(K, {robot.nq}) and (K, {robot.m}) for {robot.name}; pass the robot the run used")
-    finite = {name: bool(np.isfinite(np.asarray(value, dtype=float)).all())
-              for name, value in (("t", t), ("q", result.q), ("x_d", result.x_d))}
+            f"the result has q of shape {result.q.shape} and {name} of {desired.shape}, not "
+            f"(K, {robot.nq}) and (K, {width}) for {robot.name}; pass the robot the run used")
+    finite = {key: bool(np.isfinite(np.asarray(value, dtype=float)).all())
+              for key, value in (("t", t), ("q", result.q), (name, desired))}
     if not all(finite.values()):
         bad = ", ".join(name for name, ok in finite.items() if not ok)
         raise VisualizationError(f"the result's {bad} hold NaN or infinite values, which cannot "

@@ -23,7 +23,7 @@ from ocr.sim.simulate import SimResult
 from ocr.viz.html_page import build_html
 from ocr.viz.mesh_policy import confine_meshes, mesh_budget
 from ocr.viz.playback import MAX_FRAMES, check_frames, check_playback
-from ocr.viz.scene import ArmScene, home_position, require_meshcat, task_to_world
+from ocr.viz.scene import ArmScene, require_meshcat, target_poses
 
 __all__ = ["MAX_FRAMES", "RecordingWindow", "build_html", "check_frames", "check_playback",
            "frame_run", "record_animation", "write_html"]
@@ -114,9 +114,12 @@ def frame_run(scene: ArmScene, result: SimResult) -> np.ndarray:
         result: A :class:`~ocr.sim.SimResult` with ``q`` (K, nq) and ``x_d`` (K, m).
 
     Returns:
-        The desired positions lifted to world points [m], of shape (K, 3).
+        The desired positions lifted to world points [m], of shape (K, 3) (an orientation or
+        pose task's target rotations: :func:`~ocr.viz.scene.target_poses`).
     """
-    targets = task_to_world(scene.robot, result.x_d, home_position(scene.robot))
+    targets, rotations = target_poses(scene.robot, result)
+    if rotations is not None:
+        scene.show_frames()
     scene.set_path(targets[:: max(1, len(targets) // 2000)])
     stride = max(1, len(result.q) // 40)
     samples = list(result.q[::stride]) + [result.q[-1]]
@@ -150,8 +153,10 @@ def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, spee
     check_frames(np.asarray(result.t, dtype=float), fps, speed)
     index = _frame_indices(np.asarray(result.t, dtype=float), fps, speed)
     targets = frame_run(scene, result)[index]
+    rotations = target_poses(robot, result)[1]
+    rotations = None if rotations is None else rotations[index]
     trail = np.array([scene.end_effector(result.q[k]) for k in index])
-    scene.set_target(targets[0])
+    scene.set_target(targets[0], None if rotations is None else rotations[0])
 
     anim = mc.animation.Animation(default_framerate=fps)
     for i, k in enumerate(index):
@@ -162,6 +167,10 @@ def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, spee
             target = np.eye(4)
             target[:3, 3] = targets[i]
             base["target"].set_transform(target)
+            if rotations is not None:  # the target's and the tool's frames
+                target[:3, :3] = rotations[i]
+                base["target_frame"].set_transform(target)
+                base["tool_frame"].set_transform(scene.tool_pose(result.q[k]))
     # The trail grows in chunks, each revealed when the end-effector has drawn it.
     chunks = min(_MAX_TRAIL_CHUNKS, len(index) - 1)
     bounds = np.linspace(0, len(index) - 1, chunks + 1).round().astype(int) if chunks else []

@@ -23,7 +23,7 @@ from ocr.exceptions import RobotError, VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.viz.geometry import geometry_without_missing_meshes, material, meshcat_shape
 
-__all__ = ["ArmScene", "home_position", "require_meshcat", "task_to_world"]
+__all__ = ["ArmScene", "home_position", "require_meshcat", "target_poses", "task_to_world"]
 
 _PATH_COLOUR, _TRAIL_COLOUR, _TARGET_COLOUR, _STICK_COLOUR = 0xFF8C00, 0x00C853, 0xE53935, 0xFFB300
 _FOV = 45.0  # vertical field of view of the camera [deg] (meshcat's default, 75, distorts more)
@@ -77,11 +77,23 @@ def task_to_world(robot: RobotModel, x_task: np.ndarray, x_home_world: np.ndarra
     return world
 
 
+def target_poses(robot: RobotModel, result) -> tuple[np.ndarray, np.ndarray | None]:
+    """A run's targets as world points (K, 3) [m] and, for an orientation or pose task, their
+    rotations (K, 3, 3) (from ``pose_d``; None for a position task)."""
+    pose_d = getattr(result, "pose_d", None)
+    if pose_d is None:
+        return task_to_world(robot, result.x_d, home_position(robot)), None
+    pose_d = np.asarray(pose_d, dtype=float)
+    return pose_d[:, :3].copy(), pose_d[:, 3:].reshape(-1, 3, 3).copy()
+
+
 class ArmScene:
     """The arm and its task drawn under ``viewer[prefix]``.
 
     Nodes (relative to the prefix): ``arm/<geometry>`` (posed by :meth:`set_configuration`),
-    ``path`` (desired path), ``trail`` (end-effector trail), ``target`` (marker sphere).
+    ``path`` (desired path), ``trail`` (end-effector trail), ``target`` (marker sphere); for an
+    orientation or pose task (:meth:`show_frames`) ``target_frame`` and ``tool_frame``, small
+    axis triads (x red, y green, z blue) of the target's and the tool's orientation.
 
     Args:
         robot: The arm.
@@ -114,6 +126,7 @@ class ArmScene:
         self._geom_nodes: list[tuple[int, str]] = []  # (geometry index, node)
         self._stick_nodes: list[tuple[int, str]] = []  # (joint index, node)
         self._has_target = False
+        self.frames = False
         geom = None
         if meshes:
             try:
@@ -213,12 +226,30 @@ class ArmScene:
         return np.array(points)
 
     def set_configuration(self, q: np.ndarray) -> None:
-        """Pose the arm at configuration q, of shape (nq,)."""
+        """Pose the arm at configuration q, of shape (nq,) (and the tool triad, if shown)."""
         for node, matrix in self.transforms(q):
             self.root[node].set_transform(matrix)
+        if self.frames:
+            self.root["tool_frame"].set_transform(self.tool_pose(q))
 
-    def set_target(self, x3: np.ndarray) -> None:
-        """Put the target marker at world point x3 [m], shape (3,)."""
+    def tool_pose(self, q: np.ndarray) -> np.ndarray:
+        """World pose (4, 4) of the end-effector frame at q."""
+        pin.framesForwardKinematics(self.robot.model, self._data, np.asarray(q, dtype=float))
+        return self._data.oMf[self.robot.frame_id].homogeneous.copy()
+
+    def show_frames(self) -> None:
+        """Draw the target's and the tool's frames as axis triads (orientation and pose
+        tasks), sized to the arm."""
+        if self.frames:
+            return
+        self.frames = True
+        scale = float(np.clip(0.12 * self.size, 0.03, 0.15))
+        for node in ("target_frame", "tool_frame"):
+            self.root[node].set_object(self._mc.geometry.triad(scale))
+
+    def set_target(self, x3: np.ndarray, rotation: np.ndarray | None = None) -> None:
+        """Put the target marker at world point x3 [m], shape (3,), and, with a rotation (3, 3),
+        the target triad (:meth:`show_frames`)."""
         if not self._has_target:
             self._has_target = True
             radius = float(np.clip(0.04 * self.size, 0.004, 0.03))
@@ -228,6 +259,10 @@ class ArmScene:
         matrix = np.eye(4)
         matrix[:3, 3] = np.asarray(x3, dtype=float).reshape(3)
         self.root["target"].set_transform(matrix)
+        if rotation is not None:
+            self.show_frames()
+            matrix[:3, :3] = np.asarray(rotation, dtype=float).reshape(3, 3)
+            self.root["target_frame"].set_transform(matrix)
 
     def set_line(self, node: str, points: np.ndarray, colour: int) -> None:
         """Draw a polyline through world points (K, 3) [m] at ``node``; fewer than 2: delete."""
