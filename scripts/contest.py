@@ -34,6 +34,7 @@ from ocr.control.registry import CONTROLLERS
 from ocr.experiments.presets import fit_circle
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
+from ocr.kinematics.tasks import ROTATION_SCALE
 from ocr.robots import ROBOTS, load_robot
 from ocr.sim.reach import check_reachable, estimate_workspace
 from ocr.sim.trajectory_spec import make_trajectory
@@ -134,9 +135,13 @@ def _float(row: dict, key: str) -> float | None:
     return float(value) if value not in ("", None) else None
 
 
-def worst(row: dict) -> float | None:
-    """Worst-axis second-half RMS of the true error [m] of a CSV row."""
+def worst(row: dict, scale: float = ROTATION_SCALE) -> float | None:
+    """Worst-axis second-half RMS of the true error [m] of a CSV row. Rotational axes (columns
+    ``rms_rx_2nd_half`` ..., a pose contest's) count in metres as ``scale`` × their error in
+    rad: the task's weights (``Task.weights * e``), 0.1 m per rad by default."""
     values = [_float(row, f"rms_{a}_2nd_half") for a in "xyz"]
+    values += [None if _float(row, f"rms_r{a}_2nd_half") is None
+               else scale * _float(row, f"rms_r{a}_2nd_half") for a in "xyz"]
     values = [v for v in values if v is not None]
     return max(values) if values and row["status"] == "completed" else None
 

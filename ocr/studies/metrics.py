@@ -101,7 +101,25 @@ def _trapezoid(values: np.ndarray, t: np.ndarray) -> float:
     return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(t)))
 
 
+_SIX = ("x", "y", "z", "rx", "ry", "rz")
+
+
 def _jacobians(result: SimResult, robot: RobotModel) -> np.ndarray:
+    """The task Jacobians along the run (K, m, n): the robot's position axes, or for an
+    orientation or pose task (``meta["task"]``) the rows of the frame's world-aligned Jacobian
+    on its axes (linear and angular velocity: the same null space as the task's error
+    Jacobian ``A J_ω`` wherever A is invertible)."""
+    labels = (result.meta.get("task") or {}).get("labels") if isinstance(result.meta, dict) \
+        else None
+    if labels:
+        rows = [_SIX.index(label) for label in labels]
+        data = robot.model.createData()
+        out = []
+        for q in result.q:
+            jac = pin.computeFrameJacobian(robot.model, data, q, robot.frame_id,
+                                           pin.LOCAL_WORLD_ALIGNED)
+            out.append(np.reshape(jac, (6, robot.nv))[rows])
+        return np.stack(out)
     kin = TaskKinematics(robot)
     return np.stack([kin.jacobian(q) for q in result.q])
 

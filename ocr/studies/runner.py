@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ocr.exceptions import DivergenceError, OcrError, ResultsError
-from ocr.experiments.summary import RunSummary
+from ocr.experiments.summary import RunSummary, axis_unit
 from ocr.safe_paths import open_no_follow
 from ocr.studies.executors import Executor, make_executor
 from ocr.studies.faults import unexpected_message
@@ -76,7 +76,10 @@ def _metrics(summary: RunSummary, result, robot) -> dict[str, Any]:
         "status", "message", "samples", "duration", "wall_time", "real_time_factor")}
     for half in ("", "_2nd_half"):
         stat_names = ("rms", "max") if not half else ("rms_second_half", "max_second_half")
-        rms = [getattr(e, stat_names[0]) for e in summary.error.values()]
+        # in metres: a rotational axis weighs scale × its error in rad (the task's weights)
+        rms = [None if e is None or getattr(e, stat_names[0]) is None else
+               getattr(e, stat_names[0]) * (1.0 if axis_unit(a) == "m" else summary.scale)
+               for a, e in summary.error.items()]
         row[f"rms_error{half}"] = (math.sqrt(sum(r * r for r in rms))
                                    if all(r is not None for r in rms) else None)
         for a, stats in summary.error.items():
@@ -155,8 +158,9 @@ class StudyResult:
 
 def _preflight(runs: list[RunSpec]) -> None:
     """Build each distinct robot and trajectory once, so that a typo fails before any run."""
-    from ocr.experiments.runner import build_robot, initial_configuration
+    from ocr.experiments.runner import build_robot, build_task, initial_configuration
     from ocr.kinematics import TaskKinematics
+    from ocr.sim.task_paths import make_task_trajectory
     from ocr.sim.trajectory_spec import make_trajectory
 
     seen = set()
@@ -169,7 +173,12 @@ def _preflight(runs: list[RunSpec]) -> None:
         try:
             robot = build_robot(config)
             q0 = initial_configuration(robot, config.robot)
-            make_trajectory(config.trajectory, robot.m, TaskKinematics(robot).position(q0))
+            task = build_task(config, robot)
+            if task.kind == "position":
+                make_trajectory(config.trajectory, robot.m, TaskKinematics(robot).position(q0))
+            else:
+                task.measure(q0)
+                make_task_trajectory(config.trajectory, task, task.data.oMf[task.frame_id])
         except OcrError as exc:
             raise type(exc)(f"{run.source} ({_describe(run.params)}): {exc}") from None
 
