@@ -132,18 +132,18 @@ def _rotation(value, what: str) -> np.ndarray:
 
 
 def _turns(value, what: str, count: int | None = None) -> np.ndarray:
-    """Rows of 3 finite numbers [rad]."""
+    """Rows of 3 finite numbers [rad] (``count`` of them when given)."""
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
         arr = np.zeros((0, 0))
-    if arr.ndim == 1 and count is None:
+    if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 3 or not np.all(np.isfinite(arr)) or \
             (count is not None and arr.shape[0] != count):
         raise TrajectoryError(f"orientation {what} {value!r} must be "
-                              + ("rows" if count is None else f"{count} row(s)")
-                              + " of 3 finite numbers [rad] (x, y, z), e.g. [0, 0, 0.3]")
+                              + ("rows of " if count is None else "")
+                              + "3 finite numbers [rad] (x, y, z), e.g. [0, 0, 0.3]")
     return arr
 
 

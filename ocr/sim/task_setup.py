@@ -81,15 +81,15 @@ def build_task(robot: RobotModel, kind: str = "position", axes: str | None = Non
         axes = robot.axes
     if axes is None:
         axes = default_task_axes(robot, name)
-    if name != "position":
-        split_axes(axes, robot.nv, rotation_only=name == "orientation")  # the one-line error
+    options = {} if model is None else {"model": model}
+    try:
         if name == "pose" and not split_axes(axes, robot.nv)[1].size:
             raise AxesError(f"pose axes {axes!r} name no rotation axis; add some of rx ry rz, "
                             "or use --task position")
-    options = {} if model is None else {"model": model}
-    try:
         return make_task(name, robot, axes, **options)
     except AxesError as exc:
+        if "--task" in str(exc):
+            raise
         raise AxesError(f"{exc} (--axes, or [robot] axes)") from None
 
 

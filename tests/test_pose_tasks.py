@@ -1,0 +1,201 @@
+"""Orientation and pose tasks downstream of the controllers (issue 20): the experiment file and
+CLI, the orientation paths, the log, the summaries, the one-line errors, and closed-loop runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ocr.cli import main
+from ocr.exceptions import AxesError, OcrError, TrajectoryError
+from ocr.experiments.config import parse_config
+from ocr.experiments.presets import default_config
+from ocr.experiments.summary import summarize
+from ocr.robots import RobotRef
+from ocr.sim.task_paths import KeyOrientations, make_orientation, make_task_trajectory
+from ocr.sim.task_setup import build_task, default_task_axes, task_of
+
+POSE_FILE = """
+[experiment]
+name = "pose"
+duration = {duration}
+
+[robot]
+name = "panda"
+task = "{task}"
+{axes}
+
+[trajectory]
+type = "circle"
+radius = 0.03
+plane = [0, 2]
+
+[trajectory.orientation]
+type = "keys"
+turns = [[0, 0, 0], [0, 0, 0.1]]
+duration = 0.2
+
+[plant]
+substeps = 1
+
+[[controllers]]
+type = "pid+g"
+"""
+
+
+def _start(task, q):
+    task.measure(q)
+    return task.data.oMf[task.frame_id].copy()
+
+
+@pytest.fixture(scope="module")
+def panda():
+    ref = RobotRef.create("panda", task="pose")
+    return ref, ref.load()
+
+
+# -- the task of a run -----------------------------------------------------------------------
+
+
+def test_a_pose_task_defaults_to_the_position_axes_and_the_turning_ones(panda):
+    ref, robot = panda
+    assert robot.axes == "xyz" and ref.model_axes is None
+    task = task_of(ref, robot)
+    assert task.kind == "pose" and task.labels == ("x", "y", "z", "rx", "ry", "rz")
+    assert task.units == ("m",) * 3 + ("rad",) * 3
+    planar = RobotRef.create("planar-3dof", task="pose").load()  # xz, turns about world y
+    assert default_task_axes(planar, "pose") == "x z ry"
+    assert default_task_axes(planar, "orientation") == "ry"
+
+
+def test_pose_axes_keep_the_linear_letters_for_the_robot_model():
+    ref = RobotRef.create("panda", task="pose", axes="xz ry")
+    robot = ref.load()
+    assert robot.axes == "xz" and task_of(ref, robot).labels == ("x", "z", "ry")
+    assert RobotRef.create("panda", task="position").task is None  # the default, not stored
+
+
+@pytest.mark.parametrize("kind, axes, words", [
+    ("posture", None, "did you mean"),            # a typo of a task type
+    ("pose", "xyz rq", "x, y, z, rx, ry, rz"),    # a bad token
+    ("pose", "xyz", "no rotation axis"),          # a pose task without rotation
+    ("orientation", "rx ry rz rx", "distinct"),   # repeated
+])
+def test_a_bad_task_or_axes_is_one_line_naming_the_way_out(panda, kind, axes, words):
+    _, robot = panda
+    with pytest.raises(AxesError) as info:
+        build_task(robot, kind, axes)
+    text = str(info.value)
+    assert isinstance(info.value, OcrError) and "\n" not in text and words in text, text
+    assert "--task" in text or "--axes" in text or "choose" in text
+
+
+def test_the_cli_refuses_a_bad_task_with_exit_2(capsys):
+    assert main(["run", "panda", "--task", "posse", "--duration", "0.01", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "pose" in err and "--task" in err, err
+    assert main(["run", "panda", "--task", "pose", "--axes", "xyz rw", "--duration", "0.01",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "--axes" in err, err
+
+
+# -- trajectories ----------------------------------------------------------------------------
+
+
+def test_key_orientation_rates_match_finite_differences_of_their_rotations():
+    rng = np.random.default_rng(3)
+    keys = np.array([pin.exp3(rng.normal(0, 0.6, 3)) for _ in range(3)])
+    path = KeyOrientations(keys, [0.7, 1.1], hold=0.2)
+    h = 1e-5
+    for t in np.linspace(0.0, path.duration + 0.3, 41):
+        tg, before, after = path(t), path(t - h), path(t + h)
+        # ω from the rotations: Ṙ Rᵀ = [ω]×, by a central difference on SO(3) (world axes)
+        omega = pin.log3(after.rotation @ before.rotation.T) / (2 * h)
+        assert np.allclose(tg.angular_velocity, omega, atol=1e-6 * (1 + np.abs(omega).max()))
+        alpha = (after.angular_velocity - before.angular_velocity) / (2 * h)
+        assert np.allclose(tg.angular_acceleration, alpha, atol=1e-4)
+    for i, key in enumerate(keys[1:]):  # at rest on every key
+        at = path(path.starts[i] + path.durations[i])
+        assert np.allclose(at.rotation, key, atol=1e-12) and not at.angular_velocity.any()
+
+
+def test_orientation_tables_hold_fix_or_key_the_start_orientation():
+    start = pin.exp3(np.array([0.3, -0.2, 1.0]))
+    assert np.allclose(make_orientation(None, start)(5.0).rotation, start)
+    turn = make_orientation({"type": "fixed", "turn": [0, 0, 0.5]}, start)(1.0).rotation
+    assert np.allclose(pin.log3(turn @ start.T), [0, 0, 0.5])
+    rpy = make_orientation({"type": "fixed", "rpy": [0.1, 0.2, 0.3]}, start)(0.0).rotation
+    assert np.allclose(rpy, pin.rpy.rpyToMatrix(0.1, 0.2, 0.3))
+    keys = make_orientation({"type": "keys", "turns": [[0, 0, 0], [0.2, 0, 0]],
+                             "duration": 2.0}, start)
+    assert np.allclose(keys(0.0).rotation, start) and np.allclose(
+        pin.log3(keys(2.0).rotation @ start.T), [0.2, 0, 0])
+    for bad, words in [({"type": "keys", "turns": [[0, 0, 0]], "duration": 1.0}, "two"),
+                       ({"type": "fixd"}, "fixed"),
+                       ({"type": "fixed", "turn": [0, 1]}, "3 finite numbers"),
+                       ({"type": "fixed", "turn": [0, 0, 1], "rpy": [0, 0, 1]}, "exactly one")]:
+        with pytest.raises(TrajectoryError, match=words):
+            make_orientation(bad, start)
+
+
+def test_a_pose_target_joins_the_position_path_and_the_orientation(panda):
+    ref, robot = panda
+    task = task_of(ref, robot)
+    start = _start(task, robot.q_home)
+    path = make_task_trajectory({"type": "circle", "radius": 0.05, "plane": [0, 2]}, task, start)
+    target = path(0.3)
+    assert np.allclose(target.rotation, start.rotation) and not target.angular_velocity.any()
+    circle = path.position(0.3)
+    assert np.allclose(target.x, circle.x) and np.allclose(target.xd, circle.xd)
+    with pytest.raises(TrajectoryError, match="task = \"pose\""):
+        make_task_trajectory({"type": "circle", "orientation": {}},
+                             build_task(robot, "position"), start)
+
+
+# -- the experiment file ---------------------------------------------------------------------
+
+
+def test_the_default_pose_experiment_round_trips_through_its_file(panda):
+    ref, _ = panda
+    config = default_config(ref, controllers=("pid",), duration=1.0)
+    assert config.robot["task"] == "pose" and config.robot["axes"] == "x y z rx ry rz"
+    assert config.trajectory["orientation"] == {"type": "hold"}
+    from ocr.experiments.toml_writer import dumps_toml
+    again = parse_config(dumps_toml({"robot": config.robot, "trajectory": config.trajectory,
+                                     "controllers": [{"type": "pid"}]}))
+    assert again.robot == config.robot and again.trajectory == config.trajectory
+    again_ref = RobotRef.from_table(again.robot)
+    assert again_ref == RobotRef.from_table(config.robot)
+    assert task_of(again_ref, again_ref.load()).labels == ("x", "y", "z", "rx", "ry", "rz")
+
+
+def test_an_unknown_task_in_a_file_is_refused_in_one_line():
+    with pytest.raises(OcrError) as info:
+        parse_config(POSE_FILE.format(duration=0.1, task="posse", axes=""), "bad.toml")
+    assert "\n" not in str(info.value) and "'pose'" in str(info.value)
+
+
+# -- the summary -----------------------------------------------------------------------------
+
+
+def test_a_pose_summary_is_per_axis_label_with_the_rotation_angle(panda):
+    from ocr.sim.simulate import SimResult
+
+    k, m, n = 5, 6, 7
+    zeros = np.zeros((k, m))
+    e_true = np.tile([0.001, 0.0, 0.0, 0.0, 0.0, 0.02], (k, 1))
+    res = SimResult("c", np.arange(k) * 0.1, np.zeros((k, 9)), np.zeros((k, n)), zeros, zeros,
+                    zeros, zeros, zeros, np.zeros((k, n)), np.zeros((k, n)), np.zeros((k, n)),
+                    np.zeros((k, n), dtype=bool), np.zeros(k), meta={"task": {"scale": 0.1}},
+                    e_true=e_true, pose_d=np.zeros((k, 12)), angle=np.full(k, 0.02))
+    labels = ("x", "y", "z", "rx", "ry", "rz")
+    s = summarize(res, labels)
+    assert list(s.error) == list(labels) and s.rotation_angle.rms == pytest.approx(0.02)
+    assert s.worst_of("m") == pytest.approx(0.001) and s.worst_of("rad") == pytest.approx(0.02)
+    assert s.worst_rms_second_half == pytest.approx(0.002)  # 0.02 rad weighed as 0.1 m/rad
+    record = s.to_dict()
+    assert record["rotation_angle"]["rms"] == pytest.approx(0.02) and record["scale"] == 0.1
