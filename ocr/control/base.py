@@ -19,10 +19,12 @@ from ocr.control.constants import SAMPLE_TIME
 from ocr.exceptions import DivergenceError, GainError
 
 if TYPE_CHECKING:
+    from ocr.kinematics.tasks import Task
     from ocr.robots.model import RobotModel
 
 __all__ = ["ControlSignals", "Controller", "Target", "check_finite", "check_gain_sizes",
-           "check_posture", "saturate", "torque_bounds"]
+           "check_posture", "saturate", "task_jacobian", "task_on_model",
+           "torque_bounds"]
 
 
 class Target(NamedTuple):
@@ -39,12 +41,10 @@ class Target(NamedTuple):
 class ControlSignals(NamedTuple):
     """Internal signals of the last control step, for logging."""
 
-    x: np.ndarray
-    """Measured task position [m], of shape (m,)."""
     e: np.ndarray
-    """Position error ``x_d - x`` [m], of shape (m,)."""
+    """Task error e [m, rad], of shape (m,) (a position task's ``x_d - x``)."""
     edot: np.ndarray
-    """Velocity error ``xd_d - J v`` [m/s], of shape (m,)."""
+    """Its time derivative ė [m/s, rad/s], of shape (m,) (a position task's ``ẋ_d - J v``)."""
     force: np.ndarray
     """Cartesian force of the feedback law (F_PID) [N], of shape (m,)."""
     tau_task: np.ndarray
@@ -77,7 +77,7 @@ class Controller(abc.ABC):
 
     def __init__(self, robot: RobotModel, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
-                 name: str | None = None) -> None:
+                 name: str | None = None, task: Task | None = None) -> None:
         """Validate the period, keep the task kinematics on the controller's own model
         (default ``robot.model``) and the per-joint torque bound.
 
@@ -88,12 +88,12 @@ class Controller(abc.ABC):
                 limits.
             model: The controller's own Pinocchio model (default ``robot.model``).
             name: Name in logs and tables (default the type's :attr:`name`).
+            task: The task (:mod:`ocr.kinematics.tasks`); default the robot's position task.
+                A task built on another model is rebuilt on the controller's.
 
         Raises:
             GainError: the period is not a positive number or the bound is invalid.
         """
-        from ocr.kinematics import TaskKinematics
-
         if not (sample_time > 0 and np.isfinite(sample_time)):
             raise GainError(f"sample_time must be a positive number of seconds, "
                             f"got {sample_time!r}")
@@ -101,9 +101,10 @@ class Controller(abc.ABC):
             self.name = str(name)
         self.robot = robot
         self.sample_time = float(sample_time)
-        self.n, self.m = robot.nv, robot.m
-        self.kin = TaskKinematics(robot, model)
-        self.model = self.kin.model
+        self.model = robot.model if model is None else model
+        self.task = task_on_model(task, robot, self.model)
+        """The task: its error, Jacobian and second-order terms (a position task by default)."""
+        self.n, self.m = robot.nv, self.task.m
         self.tau_max = torque_bounds(torque_limit, robot.effort_limit)
 
     def _saturate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -133,11 +134,40 @@ class Controller(abc.ABC):
         return self._signals
 
 
-def check_gain_sizes(label: str, gains: Any, robot: RobotModel) -> None:
-    """Raise GainError unless ``gains`` (with ``m`` and ``n``) fit the robot's task and joints."""
-    if gains.m != robot.m or gains.n != robot.nv:
-        raise GainError(f"{label} gains are sized for m = {gains.m}, n = {gains.n}; the arm "
-                        f"has m = {robot.m} ({robot.axes}), n = {robot.nv}")
+def check_gain_sizes(label: str, gains: Any, robot: RobotModel, task: Task | None = None
+                     ) -> None:
+    """Raise GainError unless ``gains`` (with ``m`` and ``n``) fit the task and the joints."""
+    m, axes = (robot.m, robot.axes) if task is None else (task.m, " ".join(task.labels))
+    if gains.m != m or gains.n != robot.nv:
+        raise GainError(f"{label} gains are sized for m = {gains.m}, n = {gains.n}; the task "
+                        f"has m = {m} ({axes}), the arm n = {robot.nv}")
+
+
+def task_jacobian(task: Task, q: np.ndarray) -> np.ndarray:
+    """The task Jacobian J = −∂e/∂q at q, of shape (m, n) (at rest, holding the value at q)."""
+    return task.first_order(q, np.zeros(task.n), task.hold(q))[2]
+
+
+def task_on_model(task: Task | None, robot: RobotModel, model: pin.Model, *,
+                  fresh: bool = False) -> Task:
+    """``task`` (default the robot's position task) evaluated on ``model``; ``fresh``: a new
+    task with its own data even when ``task`` is already on ``model``.
+
+    Raises:
+        GainError: the task is on a model of another size.
+    """
+    from ocr.kinematics.tasks import PositionTask, make_task
+
+    if task is None:
+        return PositionTask(robot, model=model)
+    if task.model is model and not fresh:
+        return task
+    if task.model.nv != model.nv or task.model.nq != model.nq:
+        raise GainError(f"the task is on a model with nq = {task.model.nq}, nv = "
+                        f"{task.model.nv}; the controller's has {model.nq}, {model.nv}")
+    options = {} if task.kind == "position" else {"scale": task.scale}
+    axes = "".join(task.labels) if task.kind == "position" else " ".join(task.labels)
+    return make_task(task.kind, robot, axes, model=model, frame_id=task.frame_id, **options)
 
 
 def check_posture(q_home: np.ndarray | None, robot: RobotModel, model: pin.Model

@@ -18,15 +18,17 @@ from ocr.control.base import Controller
 from ocr.control.constants import SAMPLE_TIME
 from ocr.exceptions import ConfigError
 from ocr.keys import STR, Key, suggest
+from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["COMMON_KEYS", "COMMON_NAMES", "BuildContext", "ControllerType", "bandwidth_scale",
            "plain", "times"]
 
-Defaults = Callable[[RobotModel, np.ndarray, Mapping[str, Any]], dict[str, Any]]
-"""``defaults(robot, q0, given)``: the arm-scaled default of every key that has one, at the
-start posture q0; ``given`` (the user's keys) lets a default depend on a choice (the update
-rule decides whether the PID keeps an integral)."""
+Defaults = Callable[[RobotModel, np.ndarray, Mapping[str, Any], "Task | None"], dict[str, Any]]
+"""``defaults(robot, q0, given, task)``: the arm-scaled default of every key that has one, at
+the start posture q0, for the task's axes (None: the robot's position task); ``given`` (the
+user's keys) lets a default depend on a choice (the update rule decides whether the PID keeps
+an integral)."""
 
 
 @dataclass(frozen=True)
@@ -40,12 +42,15 @@ class BuildContext:
         model: The controller's own Pinocchio model, or None for the robot's.
         q0: The start posture, of shape (nq,), at which arm-scaled defaults are computed, or
             None for the robot's home.
+        task: The task the controller tracks (:mod:`ocr.kinematics.tasks`), or None for the
+            robot's position task.
     """
 
     sample_time: float = SAMPLE_TIME
     torque_limit: float | list[float] | None = None
     model: pin.Model | None = None
     q0: np.ndarray | None = None
+    task: Task | None = None
 
 
 COMMON_KEYS = (
@@ -95,10 +100,10 @@ class ControllerType:
         return tuple(k.name for k in self.keys)
 
     def effective(self, robot: RobotModel, table: Mapping[str, Any],
-                  q0: np.ndarray | None = None) -> dict[str, Any]:
+                  q0: np.ndarray | None = None, task: Task | None = None) -> dict[str, Any]:
         """The complete table a controller of this type runs with on ``robot``: ``table``'s
-        gains over the arm's defaults at the start posture ``q0`` (default home), numbers as
-        plain floats (TOML-ready).
+        gains over the arm's defaults at the start posture ``q0`` (default home) for ``task``
+        (default the robot's position task), numbers as plain floats (TOML-ready).
 
         Raises:
             ConfigError: ``table`` has a key this type does not take.
@@ -109,16 +114,16 @@ class ControllerType:
                               f"{suggest(extra[0], self.key_names, 'its keys')}")
         given = {k: v for k, v in table.items() if k not in COMMON_NAMES}
         start = robot.q_home if q0 is None else np.asarray(q0, dtype=float)
-        out = {k: plain(v) for k, v in self.defaults(robot, start, given).items()}
+        out = {k: plain(v) for k, v in self.defaults(robot, start, given, task).items()}
         out.update(given)
         return out
 
     def scaled(self, robot: RobotModel, table: Mapping[str, Any], s: float,
-               q0: np.ndarray | None = None) -> dict[str, Any]:
+               q0: np.ndarray | None = None, task: Task | None = None) -> dict[str, Any]:
         """The complete table with the main gains scaled by ``s`` > 0 (see :attr:`scale`)."""
         if not (s > 0 and np.isfinite(s)):
             raise ConfigError(f"gain scale {s!r} must be a positive number")
-        out = self.scale(self.effective(robot, table, q0), float(s))
+        out = self.scale(self.effective(robot, table, q0, task), float(s))
         return {k: plain(v) for k, v in out.items()}
 
     def build(self, robot: RobotModel, table: Mapping[str, Any],
@@ -131,7 +136,8 @@ class ControllerType:
         """
         context = context or BuildContext()
         name = str(table.get("name", self.name))
-        return self.make(robot, self.effective(robot, table, context.q0), context, name)
+        return self.make(robot, self.effective(robot, table, context.q0, context.task), context,
+                         name)
 
 
 def times(table: dict[str, Any], factors: Mapping[str, float]) -> dict[str, Any]:

@@ -13,15 +13,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ocr.control.base import task_jacobian
 from ocr.control.constants import LIMIT_BAND, LM_DAMPING, TIME_CONSTANT
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NullSpaceGains
 from ocr.control.updates import GaussNewtonGains
-from ocr.kinematics import TaskKinematics
+from ocr.kinematics.tasks import PositionTask, Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["default_gauss_newton_gains", "default_joint_damping", "default_nullspace_gains",
-           "default_optimal_gains", "default_pid_gains", "joint_inertia", "task_inertia"]
+           "default_optimal_gains", "default_pid_gains", "joint_inertia", "task_inertia",
+           "task_size"]
 
 TASK_REGULARISATION = 1e-2
 """ε_rel of the task-space inertia used for default gains."""
@@ -41,26 +43,46 @@ def _mass(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
                  regularisation: float = TASK_REGULARISATION,
-                 conditioning: float = TASK_CONDITIONING) -> np.ndarray:
-    """Diagonal of the regularised task-space inertia Λ [kg] at q (default home), shape (m,).
+                 conditioning: float = TASK_CONDITIONING, task: Task | None = None
+                 ) -> np.ndarray:
+    """Diagonal of the regularised task-space inertia Λ at q (default home), shape (m,):
+    [kg] on linear axes, [kg m²] on rotational ones.
 
     At a singular posture (an arm stretched straight up, for instance) Λ is unbounded along the
     lost directions, and gains proportional to it would be absurd. ε = ε_rel trace(J M⁻¹ Jᵀ)/m
     is added to J M⁻¹ Jᵀ, and each Λ_ii is capped at ``conditioning`` times the smallest one,
     so default stiffnesses stay within that factor of each other across the task axes.
 
+    Axes of both kinds are made commensurate first: with W = diag(task.weights) (1 on linear
+    axes, the task's length scale L [m] on rotational ones) the weighted Jacobian W J is in
+    metres throughout; Λ_W is regularised and capped as above, and Λ_ii = w_i² Λ_W,ii, so a
+    rotational axis gets the inertia of a point at L from its axis.
+
     Args:
-        robot: The arm and its task.
+        robot: The arm.
         q: Posture, of shape (nq,); default the robot's home.
         regularisation: ε_rel.
-        conditioning: Largest ratio between two axes' Λ_ii.
+        conditioning: Largest ratio between two axes' Λ_W,ii.
+        task: The task (default the robot's position task).
     """
     q = robot.q_home if q is None else np.asarray(q, dtype=float)
-    jac = TaskKinematics(robot).jacobian(q)
+    task = _task(robot, task)
+    weights = task.weights
+    jac = weights[:, None] * task_jacobian(task, q)
+    m = jac.shape[0]
     inv_lambda = jac @ np.linalg.solve(_mass(robot, q), jac.T)
-    eps = regularisation * max(float(np.trace(inv_lambda)) / robot.m, 1e-12)
-    lam = np.clip(np.diag(np.linalg.inv(inv_lambda + eps * np.eye(robot.m))), 1e-3, None)
-    return np.minimum(lam, conditioning * lam.min())
+    eps = regularisation * max(float(np.trace(inv_lambda)) / m, 1e-12)
+    lam = np.clip(np.diag(np.linalg.inv(inv_lambda + eps * np.eye(m))), 1e-3, None)
+    return np.minimum(lam, conditioning * lam.min()) * weights**2
+
+
+def _task(robot: RobotModel, task: Task | None) -> Task:
+    return PositionTask(robot) if task is None else task
+
+
+def task_size(robot: RobotModel, task: Task | None) -> int:
+    """m of ``task``, or of the robot's position task when None."""
+    return robot.m if task is None else task.m
 
 
 def joint_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
@@ -70,22 +92,23 @@ def joint_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
 
 
 def default_pid_gains(robot: RobotModel, bandwidth: float = 25.0, damping: float = 1.0,
-                      integral_time: float | None = 1.0, q: np.ndarray | None = None
-                      ) -> PIDGains:
-    """PID gains giving each task axis a natural frequency ``bandwidth`` [rad/s] at q.
+                      integral_time: float | None = 1.0, q: np.ndarray | None = None,
+                      task: Task | None = None) -> PIDGains:
+    """PID gains giving each task axis a natural frequency ``bandwidth`` [rad/s] at q
+    (N/m on linear axes, N m/rad on rotational ones: :func:`task_inertia`).
 
     The integral gain is K_p / integral_time [1/s], which removes the gravity sag of an arm
     without gravity compensation in about ``integral_time`` seconds; None gives K_i = 0 (when
     the Gauss-Newton optimiser owns the steady state).
     """
-    lam = task_inertia(robot, q)
+    lam = task_inertia(robot, q, task=task)
     kp = lam * bandwidth**2
     ki = 0.0 if integral_time is None else kp / integral_time
-    return PIDGains.create(robot.m, kp, 2.0 * damping * lam * bandwidth, ki)
+    return PIDGains.create(lam.size, kp, 2.0 * damping * lam * bandwidth, ki)
 
 
-def default_optimal_gains(robot: RobotModel, gamma: float = 0.1, q: np.ndarray | None = None
-                          ) -> OptimalGains:
+def default_optimal_gains(robot: RobotModel, gamma: float = 0.1, q: np.ndarray | None = None,
+                          task: Task | None = None) -> OptimalGains:
     """Optimal-part gains in the spirit of Table 4: K_o = α = 10 per axis, γ per joint.
 
     γ_i = gamma · M_ii(q) / (0.05 kg m²): the sensitivities scale like M⁻¹, so scaling
@@ -93,12 +116,12 @@ def default_optimal_gains(robot: RobotModel, gamma: float = 0.1, q: np.ndarray |
     steps (0.05 kg m² is the paper arm's shoulder inertia at its home).
     """
     mass = robot.mass_matrix(None if q is None else np.asarray(q, dtype=float))
-    return OptimalGains.create(robot.m, robot.nv, 10.0, 10.0,
+    return OptimalGains.create(task_size(robot, task), robot.nv, 10.0, 10.0,
                                gamma * np.diag(mass) / 0.05)
 
 
-def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray | None = None
-                          ) -> np.ndarray:
+def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray | None = None,
+                          task: Task | None = None) -> np.ndarray:
     """Joint damping B_i = 2 rate / (M⁻¹(q))_ii [N m s/rad], of shape (n,).
 
     ``1 / (M⁻¹)_ii`` is the inertia joint i feels when the other joints are free, so each
@@ -108,7 +131,7 @@ def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray |
     oscillates.) Zero on arms with as many joints as task axes, where the Cartesian PD damps
     every direction.
     """
-    if robot.nv == robot.m:
+    if robot.nv == task_size(robot, task):
         return np.zeros(robot.nv)
     return 2.0 * rate * joint_inertia(robot, q)
 
@@ -120,8 +143,8 @@ def default_gauss_newton_gains() -> GaussNewtonGains:
 
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
                             bandwidth: float = 10.0, damping: float = 1.0,
-                            limit_ratio: float = 16.0, limit_band: float = LIMIT_BAND
-                            ) -> NullSpaceGains | None:
+                            limit_ratio: float = 16.0, limit_band: float = LIMIT_BAND,
+                            task: Task | None = None) -> NullSpaceGains | None:
     """Null-space gains scaled by the joints' inertia at q, or None when n == m.
 
     K_n = bandwidth² Ĩ_i, B_n = 2 damping bandwidth Ĩ_i, k_l = limit_ratio K_n with
@@ -136,7 +159,7 @@ def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
     wrist got 1.7 N m/rad). The barrier is ``limit_ratio`` times stiffer than the posture
     spring at the edge of its band (``limit_band`` of each range).
     """
-    if robot.nv <= robot.m:
+    if robot.nv <= task_size(robot, task):
         return None
     own = joint_inertia(robot, q)
     inertia = np.sqrt(own * own.max())

@@ -13,14 +13,16 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import Controller, Target, check_posture
+from ocr.control.base import Controller, Target, check_posture, task_jacobian
 from ocr.control.constants import MAX_TAU_O, SAMPLE_TIME
 from ocr.control.gains import OptimalGains, PIDGains, as_vector
 from ocr.control.nullspace import GravityTerm, NullSpaceGains, NullSpaceTerm
 from ocr.control.period import OptimiserParams, OptimiserState, Workspace, optimal_period
+from ocr.control.pid import check_pid_size
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.control.updates import UPDATE_RULES, GaussNewtonGains
 from ocr.exceptions import GainError
+from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["SENSITIVITY_MODELS", "OnlineOptimalController"]
@@ -67,6 +69,8 @@ class OnlineOptimalController(Controller):
         force_o0: Initial F_o [N] of the Gauss-Newton rule, of shape (m,); default zero (with
             ``freeze`` this is the finite-difference check of S = ∂(q, q̇)/∂F_o).
         name: Name in logs and tables (default ``"pid+oc"``).
+        task: The task (default the robot's position task): the errors, J, N and H of the
+            period come from it, so every derivative above holds for any task.
     """
 
     name = "pid+oc"
@@ -81,20 +85,18 @@ class OnlineOptimalController(Controller):
                  gauss_newton: GaussNewtonGains | None = None,
                  gravity_feedforward: bool = False, nullspace: NullSpaceGains | None = None,
                  q_rest: np.ndarray | None = None, force_o0: np.ndarray | None = None,
-                 name: str | None = None) -> None:
-        if optimal.k_o.shape != (robot.m,) or optimal.gamma.shape != (robot.nv,):
-            raise GainError(f"optimal gains are sized for m = {optimal.k_o.size}, "
-                            f"n = {optimal.gamma.size}; the arm has m = {robot.m}, "
-                            f"n = {robot.nv}")
-        if pid.m != robot.m:
-            raise GainError(f"PID gains are for {pid.m} axes but the task has {robot.m} "
-                            f"({robot.axes})")
+                 name: str | None = None, task: Task | None = None) -> None:
         if sensitivity not in SENSITIVITY_MODELS:
             raise GainError(f"sensitivity {sensitivity!r} is not one of "
                             f"{', '.join(SENSITIVITY_MODELS)}")
         if update not in UPDATE_RULES:
             raise GainError(f"update {update!r} is not one of {', '.join(UPDATE_RULES)}")
-        super().__init__(robot, sample_time, torque_limit, model, name)
+        super().__init__(robot, sample_time, torque_limit, model, name, task)
+        check_pid_size(pid, self.task)
+        if optimal.k_o.shape != (self.m,) or optimal.gamma.shape != (robot.nv,):
+            raise GainError(f"optimal gains are sized for m = {optimal.k_o.size}, "
+                            f"n = {optimal.gamma.size}; the task has m = {self.m}, the arm "
+                            f"n = {robot.nv}")
         self.gains = pid
         self.optimal = optimal
         self.update = update
@@ -107,7 +109,8 @@ class OnlineOptimalController(Controller):
                                        sign="nonnegative")
         self.params = OptimiserParams(
             pid, optimal, update, self.gauss_newton, self.sample_time, self.tau_max,
-            self.joint_damping, sensitivity, clamp_tau_o, freeze, float(max_tau_o))
+            self.joint_damping, sensitivity, clamp_tau_o, freeze, float(max_tau_o),
+            None if "rad" not in self.task.units else self.task.weights)
         """The period's fixed parameters."""
         cols = self.params.columns
         start = tau_o0 if update == "gradient" else force_o0
@@ -118,11 +121,11 @@ class OnlineOptimalController(Controller):
         null = None
         if nullspace is not None:
             rest = check_posture(q_rest, robot, self.model)
-            null = NullSpaceTerm(self.model, nullspace, rest, self.kin.jacobian(rest))
+            null = NullSpaceTerm(self.model, nullspace, rest, task_jacobian(self.task, rest))
         self.workspace = Workspace(
-            self.kin, SensitivityPropagator(self.model, scheme, substeps, columns=cols),
+            self.task, SensitivityPropagator(self.model, scheme, substeps, columns=cols),
             GravityTerm(self.model) if gravity_feedforward else None, null)
-        """The evaluators of the period (task kinematics, sensitivities, gravity, null space)."""
+        """The evaluators of the period (the task, sensitivities, gravity, null space)."""
         self._rest_from_start = q_rest is None
         self.state = OptimiserState.initial(self.params, self._start)
         """The optimiser's state at the next sample."""
@@ -139,7 +142,7 @@ class OnlineOptimalController(Controller):
         null = self.workspace.null
         if null is not None and self._rest_from_start and q is not None:
             rest = check_posture(q, self.robot, self.model)
-            null.set_rest(rest, self.kin.jacobian(rest))
+            null.set_rest(rest, task_jacobian(self.task, rest))
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
         self._sample_state = state = self.state

@@ -4,13 +4,15 @@
 hold, the period's signals and the next optimiser state. It is the whole method: the paper's
 (5), (9)-(13) and every option beyond it, in one place for both update rules:
 
-1. task kinematics x, J, N = ∂(J q̇)/∂q and the Hessian H (one kinematics pass);
-2. errors e = x_d − x, ė = ẋ_d − J q̇, the PID force F = K_p e + K_d ė + K_i z and
+1. the task (:mod:`ocr.kinematics.tasks`, one kinematics pass): its error e and ė, J = −∂e/∂q,
+   N = −∂ė/∂q and H = ∂J/∂q (a position task: e = x_d − x, ė = ẋ_d − J q̇, N = ∂(J q̇)/∂q);
+2. the PID force F = K_p e + K_d ė + K_i z and
    τ_c = Jᵀ F − B q̇ [+ g(q)] [+ τ_n(q, q̇)]; τ = sat(τ_c + τ_o) with τ_o = E u, where the
    decision u is τ_o itself (gradient rule, E = I) or a task force F_o (Gauss-Newton rule,
    E = Jᵀ);
-3. w = α e + ė, G = (α J + N) S_q + J S_v (so ∂w/∂u = −G), the cost I = ½ wᵀ K_o w and its
-   gradient ∂I/∂u = −Gᵀ K_o w;
+3. w = α e + ė, G = (α J + N) S_q + J S_v (so ∂w/∂u = −G), the cost I = ½ wᵀ K w and its
+   gradient ∂I/∂u = −Gᵀ K w, K = W K_o W with W the task's metres per unit (I on a position
+   task);
 4. D = ∂τ/∂u at the sample, held over the period: Σ (E + T_q S_q + T_v S_v + Jᵀ K_i S_z),
    T_q = H·(F [+ F_o]) − Jᵀ (K_p J + K_d N) [+ ∂g/∂q] [+ ∂τ_n/∂q],
    T_v = −Jᵀ K_d J − B [+ ∂τ_n/∂q̇], Σ the unsaturated-joint mask (D = Σ E for the reduced
@@ -38,7 +40,7 @@ from ocr.control.pid import advance_integral
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.control.updates import GaussNewtonGains, clamp_task_force, gauss_newton_step
 from ocr.exceptions import DivergenceError
-from ocr.kinematics import TaskKinematics
+from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
 
 __all__ = ["OptimiserParams", "OptimiserState", "Period", "Workspace", "optimal_period"]
@@ -61,6 +63,9 @@ class OptimiserParams:
         clamp: Keep τ_o within the torque bound (Gauss-Newton: F_o scaled so that Jᵀ F_o is).
         freeze: Keep the decision constant while still integrating the sensitivities.
         max_tau_o: Runaway bound on |τ_o| [N m].
+        weights: Metres per unit of each task axis (m,), or None when every axis is linear
+            (:attr:`ocr.kinematics.tasks.Task.weights`): the cost is ½ (W w)ᵀ K_o (W w), so
+            K_o weighs a rotation of θ rad like L θ m.
     """
 
     pid: PIDGains
@@ -74,14 +79,19 @@ class OptimiserParams:
     clamp: bool = True
     freeze: bool = False
     max_tau_o: float = MAX_TAU_O
+    weights: np.ndarray | None = None
     step_scale: np.ndarray = field(init=False, repr=False)
     """Per-sample multiplier of the gradient rule's descent direction, of shape (n,)."""
     damped: bool = field(init=False, repr=False)
     """Whether B has a non-zero entry."""
+    cost_weight: np.ndarray = field(init=False, repr=False)
+    """K = W K_o W of the cost ½ wᵀ K w, of shape (m,)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "step_scale", self.optimal.step_scale(self.sample_time))
         object.__setattr__(self, "damped", bool(np.any(self.joint_damping)))
+        k = self.optimal.k_o if self.weights is None else self.optimal.k_o * self.weights**2
+        object.__setattr__(self, "cost_weight", k)
 
     @property
     def n(self) -> int:
@@ -135,20 +145,20 @@ class Workspace:
     """The evaluators a period calls, each with its own preallocated Pinocchio data.
 
     Attributes:
-        kin: Task kinematics on the controller's model.
+        task: The task on the controller's model (error, J, N, H).
         propagator: Integrates (S_q, S_v) over a period.
         gravity: Gravity feed-forward g(q) with ∂g/∂q, or None.
         null: Null-space posture and limit terms with their derivatives, or None.
     """
 
-    kin: TaskKinematics
+    task: Task
     propagator: SensitivityPropagator
     gravity: GravityTerm | None = None
     null: NullSpaceTerm | None = None
     eye: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self.eye = np.eye(self.kin.model.nv)
+        self.eye = np.eye(self.task.model.nv)
 
 
 class Period(NamedTuple):
@@ -190,11 +200,10 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
     Raises:
         DivergenceError: a non-finite torque or sensitivity, or |τ_o| past ``max_tau_o``.
     """
-    ks = work.kin.compute(q, v)
+    ks = work.task.evaluate(q, v, target)
     J, N = ks.J, ks.N
     JT = J.T
-    e = target.x - ks.x
-    edot = target.xd - ks.xdot
+    e, edot = ks.e, ks.edot
     g = p.pid
     force = g.kp * e + g.kd * edot + g.ki * state.z
     tau_c = JT.dot(force)
@@ -224,10 +233,10 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
 
     o = p.optimal
     w = o.alpha * e + edot
-    kw = o.k_o * w
+    kw = p.cost_weight * w
     dw = (o.alpha[:, None] * J + N).dot(s_q) + J.dot(s_v)  # G = -∂w/∂u, (m, columns)
     gradient = -(dw.T.dot(kw))
-    signals = ControlSignals(ks.x, e, edot, force, tau_c, tau_o.copy(), tau, saturated,
+    signals = ControlSignals(e, edot, force, tau_c, tau_o.copy(), tau, saturated,
                              0.5 * float(w.dot(kw)))
     if p.sensitivity == "closed-loop":
         d = direct + t_q.dot(s_q) + t_v.dot(s_v) + JT.dot(g.ki[:, None] * s_z)
@@ -255,7 +264,7 @@ def _update(p: OptimiserParams, state: OptimiserState, t: float, J: np.ndarray,
         ts = p.sample_time
         eta = p.gauss_newton.rate(state.samples * ts, ts)
         decision = state.decision + gauss_newton_step(dw, w, p.optimal.k_o, eta,
-                                                      p.gauss_newton.damping)
+                                                      p.gauss_newton.damping, p.weights)
         if p.clamp:
             decision = clamp_task_force(decision, J, bound)
         tau_o = J.T.dot(decision)

@@ -9,18 +9,20 @@ from ocr.control.base import Controller, ControlSignals, Target, check_finite
 from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import PIDGains, as_vector
 from ocr.exceptions import GainError
+from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
 from ocr.robots.model import RobotModel
 
-__all__ = ["CartesianPID", "advance_integral", "pid_force"]
+__all__ = ["CartesianPID", "advance_integral", "check_pid_size", "pid_force"]
 
 
 class CartesianPID(Controller):
     """τ = sat(Jᵀ F_PID), F_PID = K_p e + K_d ė + K_i z, ż = e (forward Euler per sample).
 
     Args:
-        robot: The arm and its task; the controller keeps its own kinematics.
-        gains: Cartesian PID gains for the robot's m task axes.
+        robot: The arm.
+        gains: Cartesian PID gains for the task's m axes (N/m on linear axes, N m/rad on
+            rotational ones).
         sample_time: Control period T_s [s].
         torque_limit: Per-joint bound [N m] (scalar or (n,)); default the model's effort limits.
         model: The controller's own Pinocchio model (default ``robot.model``), which may differ
@@ -33,6 +35,7 @@ class CartesianPID(Controller):
             self-motion bounded without any joint reference.
         name: Name in logs and tables (default ``"pid"``, or ``"pid+g"`` with gravity
             compensation).
+        task: The task (default the robot's position task); e, ė and J come from it.
     """
 
     name = "pid"
@@ -40,13 +43,11 @@ class CartesianPID(Controller):
     def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  gravity_compensation: bool = False, joint_damping: float | np.ndarray = 0.0,
-                 name: str | None = None) -> None:
-        if gains.m != robot.m:
-            raise GainError(f"PID gains are for {gains.m} axes but the task has {robot.m} "
-                            f"({robot.axes})")
+                 name: str | None = None, task: Task | None = None) -> None:
         if name is None and gravity_compensation:
             name = "pid+g"
-        super().__init__(robot, sample_time, torque_limit, model, name)
+        super().__init__(robot, sample_time, torque_limit, model, name, task)
+        check_pid_size(gains, self.task)
         self.gains = gains
         self.gravity_compensation = gravity_compensation
         self.joint_damping = as_vector(joint_damping, robot.nv, "joint_damping",
@@ -60,22 +61,27 @@ class CartesianPID(Controller):
         self._signals = None
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
-        x, xdot, J = self.kin.first_order(q, v)  # the PID needs no Hessian
-        e = target.x - x
-        edot = target.xd - xdot
+        e, edot, J = self.task.first_order(q, v, target)  # the PID needs no Hessian
         force = pid_force(self.gains, e, edot, self.z)
         tau_task = J.T.dot(force)
         if self._damped:
             tau_task = tau_task - self.joint_damping * v
         if self.gravity_compensation:
-            tau_task = tau_task + pin.computeGeneralizedGravity(self.model, self.kin.data, q)
+            tau_task = tau_task + pin.computeGeneralizedGravity(self.model, self.task.data, q)
         tau, saturated = self._saturate(tau_task)
         if not all_finite(tau):
             check_finite(t, tau=tau)
-        self._signals = ControlSignals(x, e, edot, force, tau_task, self._zero, tau,
+        self._signals = ControlSignals(e, edot, force, tau_task, self._zero, tau,
                                        saturated, 0.0)
         self.z = advance_integral(self.z, e, self.sample_time, self.gains.integral_limit)[0]
         return tau
+
+
+def check_pid_size(gains: PIDGains, task: Task) -> None:
+    """Raise GainError unless the PID gains have one entry per task axis."""
+    if gains.m != task.m:
+        raise GainError(f"PID gains are for {gains.m} axes but the task has {task.m} "
+                        f"({' '.join(task.labels)})")
 
 
 def pid_force(gains: PIDGains, e: np.ndarray, edot: np.ndarray, z: np.ndarray) -> np.ndarray:

@@ -12,10 +12,11 @@ import numpy as np
 from ocr.control.base import Controller
 from ocr.control.baselines import DifferentialIKPD, IKPDGains, OperationalSpaceController, OSCGains
 from ocr.control.controller_type import BuildContext, ControllerType, bandwidth_scale, times
-from ocr.control.defaults import default_joint_damping, default_pid_gains
+from ocr.control.defaults import default_joint_damping, default_pid_gains, task_size
 from ocr.control.gains import PIDGains
 from ocr.control.pid import CartesianPID
 from ocr.keys import NUMBER, NUMBERS, Key
+from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["BASIC_TYPES", "PID_KEYS", "pid_defaults", "pid_gains", "pid_scale"]
@@ -54,16 +55,18 @@ _OSC_KEYS = (
 )
 
 
-def pid_defaults(robot: RobotModel, q0: np.ndarray, integral: bool = True) -> dict[str, Any]:
-    """The PID's defaults at q0 (``integral``: K_i = K_p / 1 s, else 0)."""
-    gains = default_pid_gains(robot, integral_time=1.0 if integral else None, q=q0)
+def pid_defaults(robot: RobotModel, q0: np.ndarray, integral: bool = True,
+                 task: Task | None = None) -> dict[str, Any]:
+    """The PID's defaults at q0 for the task's axes (``integral``: K_i = K_p / 1 s, else 0)."""
+    gains = default_pid_gains(robot, integral_time=1.0 if integral else None, q=q0, task=task)
     return {"kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
-            "joint_damping": default_joint_damping(robot, q=q0)}
+            "joint_damping": default_joint_damping(robot, q=q0, task=task)}
 
 
-def pid_gains(robot: RobotModel, t: Mapping[str, Any]) -> PIDGains:
-    """The PID gains of a complete table."""
-    return PIDGains.create(robot.m, t["kp"], t["kd"], t["ki"], t.get("integral_limit"))
+def pid_gains(robot: RobotModel, t: Mapping[str, Any], task: Task | None = None) -> PIDGains:
+    """The PID gains of a complete table, for the task's axes (default the robot's)."""
+    return PIDGains.create(task_size(robot, task), t["kp"], t["kd"], t["ki"],
+                           t.get("integral_limit"))
 
 
 def pid_scale(t: dict[str, Any], s: float) -> dict[str, Any]:
@@ -71,46 +74,50 @@ def pid_scale(t: dict[str, Any], s: float) -> dict[str, Any]:
     return times(t, {"kp": s * s, "kd": s, "ki": s * s})
 
 
+def _pid_defaults(robot: RobotModel, q0: np.ndarray, _given, task) -> dict[str, Any]:
+    return pid_defaults(robot, q0, task=task)
+
+
 def _make_pid(gravity: bool):
     def make(robot, t, ctx: BuildContext, name: str) -> Controller:
-        return CartesianPID(robot, pid_gains(robot, t), ctx.sample_time, ctx.torque_limit,
-                            ctx.model, gravity_compensation=gravity,
-                            joint_damping=t["joint_damping"], name=name)
+        return CartesianPID(robot, pid_gains(robot, t, ctx.task), ctx.sample_time,
+                            ctx.torque_limit, ctx.model, gravity_compensation=gravity,
+                            joint_damping=t["joint_damping"], name=name, task=ctx.task)
     return make
 
 
-def _ikpd_defaults(robot: RobotModel, q0: np.ndarray, _given) -> dict[str, Any]:
-    g = IKPDGains.from_bandwidth(robot, q=q0)
+def _ikpd_defaults(robot: RobotModel, q0: np.ndarray, _given, task) -> dict[str, Any]:
+    g = IKPDGains.from_bandwidth(robot, q=q0, task=task)
     return {"joint_kp": g.kp, "joint_kd": g.kd, "ik_gain": g.ik_gain, "damping": g.damping,
             "null_gain": g.null_gain}
 
 
 def _make_ikpd(robot, t, ctx: BuildContext, name: str) -> Controller:
-    gains = IKPDGains.create(robot.m, robot.nv, t["joint_kp"], t["joint_kd"], t["ik_gain"],
-                             t["damping"], t["null_gain"])
+    gains = IKPDGains.create(task_size(robot, ctx.task), robot.nv, t["joint_kp"],
+                             t["joint_kd"], t["ik_gain"], t["damping"], t["null_gain"])
     return DifferentialIKPD(robot, gains, ctx.sample_time, ctx.torque_limit, ctx.model,
-                            name=name)
+                            name=name, task=ctx.task)
 
 
-def _osc_defaults(robot: RobotModel, q0: np.ndarray, _given) -> dict[str, Any]:
-    g = OSCGains.from_bandwidth(robot, q=q0)
+def _osc_defaults(robot: RobotModel, q0: np.ndarray, _given, task) -> dict[str, Any]:
+    g = OSCGains.from_bandwidth(robot, q=q0, task=task)
     return {"kp": g.kp, "kd": g.kd, "null_kp": g.null_kp, "null_kd": g.null_kd,
             "regularisation": g.regularisation}
 
 
 def _make_osc(robot, t, ctx: BuildContext, name: str) -> Controller:
-    gains = OSCGains.create(robot.m, robot.nv, t["kp"], t["kd"], t["null_kp"], t["null_kd"],
-                            t["regularisation"])
+    gains = OSCGains.create(task_size(robot, ctx.task), robot.nv, t["kp"], t["kd"],
+                            t["null_kp"], t["null_kd"], t["regularisation"])
     return OperationalSpaceController(robot, gains, ctx.sample_time, ctx.torque_limit,
-                                      ctx.model, name=name)
+                                      ctx.model, name=name, task=ctx.task)
 
 
 BASIC_TYPES = (
     ControllerType("pid", "Cartesian PID through J^T, no model (the paper's stabilising part "
-                   "alone)", PID_KEYS, ("pid",), lambda r, q, _g: pid_defaults(r, q),
+                   "alone)", PID_KEYS, ("pid",), _pid_defaults,
                    _make_pid(False), pid_scale),
     ControllerType("pid+g", "Cartesian PID through J^T plus the model's gravity compensation "
-                   "g(q)", PID_KEYS, ("pid",), lambda r, q, _g: pid_defaults(r, q),
+                   "g(q)", PID_KEYS, ("pid",), _pid_defaults,
                    _make_pid(True), pid_scale),
     ControllerType("ik+pd", "closed-loop differential IK (damped least squares) then joint "
                    "PD + g(q)", _IKPD_KEYS, (), _ikpd_defaults, _make_ikpd,

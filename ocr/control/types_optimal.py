@@ -23,6 +23,7 @@ from ocr.control.defaults import (
     default_gauss_newton_gains,
     default_nullspace_gains,
     default_optimal_gains,
+    task_size,
 )
 from ocr.control.gains import GAMMA_UNITS, OptimalGains
 from ocr.control.nullspace import NullSpaceGains
@@ -85,18 +86,19 @@ _GRADIENT_KEYS = ("gamma_units",)
 
 
 def _defaults(gravity: bool):
-    def defaults(robot: RobotModel, q0: np.ndarray, given: dict[str, Any]) -> dict[str, Any]:
+    def defaults(robot: RobotModel, q0: np.ndarray, given: dict[str, Any], task=None
+                 ) -> dict[str, Any]:
         update = given.get("update", GN)
         gn = update == GN
-        gains = default_optimal_gains(robot, q=q0)
-        out = {**pid_defaults(robot, q0, integral=not gn), "k_o": gains.k_o,
+        gains = default_optimal_gains(robot, q=q0, task=task)
+        out = {**pid_defaults(robot, q0, integral=not gn, task=task), "k_o": gains.k_o,
                "alpha": gains.alpha, "update": update, "gravity_feedforward": gravity}
         keys = {k.name: k for k in OPTIMAL_KEYS}
         if gn:
             out.update({k: keys[k].default for k in _GN_KEYS})
         else:
             out.update({"gamma": gains.gamma, "gamma_units": keys["gamma_units"].default})
-        null = default_nullspace_gains(robot, q=q0)
+        null = default_nullspace_gains(robot, q=q0, task=task)
         out["nullspace"] = bool(given.get("nullspace", gn and null is not None))
         if out["nullspace"] and null is not None:
             out.update({"null_stiffness": null.stiffness, "null_damping": null.damping,
@@ -121,25 +123,26 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
     if not 1 <= int(t["substeps"]) <= MAX_SENSITIVITY_SUBSTEPS:
         raise GainError(f"sensitivity substeps = {t['substeps']!r} must be in "
                         f"1..{MAX_SENSITIVITY_SUBSTEPS}")
-    optimal = OptimalGains.create(robot.m, robot.nv, t["k_o"], t["alpha"], t.get("gamma", 0.0),
+    m = task_size(robot, ctx.task)
+    optimal = OptimalGains.create(m, robot.nv, t["k_o"], t["alpha"], t.get("gamma", 0.0),
                                   t.get("gamma_units", "flow"))
     gauss_newton = None
     if t["update"] == GN:
         gauss_newton = GaussNewtonGains.create(t["time_constant"], t["lm_damping"], t["ramp"])
     null = None
     if t.get("nullspace"):
-        if robot.nv <= robot.m:
+        if robot.nv <= m:
             raise GainError(f"nullspace needs a redundant arm (n > m); {robot.name} has "
-                            f"n = {robot.nv}, m = {robot.m}: set nullspace = false")
+                            f"n = {robot.nv}, m = {m}: set nullspace = false")
         null = NullSpaceGains.create(robot.nv, t["null_stiffness"], t["null_damping"],
                                      t.get("limit_stiffness", 0.0), t.get("limit_band", LIMIT_BAND),
                                      t.get("null_regularisation", NULL_REGULARISATION))
     return OnlineOptimalController(
-        robot, pid_gains(robot, t), optimal, ctx.sample_time, ctx.torque_limit, ctx.model,
+        robot, pid_gains(robot, t, ctx.task), optimal, ctx.sample_time, ctx.torque_limit, ctx.model,
         sensitivity=t["sensitivity"], scheme=t["scheme"], substeps=int(t["substeps"]),
         clamp_tau_o=t["clamp_tau_o"], joint_damping=t["joint_damping"], update=t["update"],
         gauss_newton=gauss_newton, gravity_feedforward=bool(t["gravity_feedforward"]),
-        nullspace=null, q_rest=_rest(robot, t.get("rest_posture")), name=name)
+        nullspace=null, q_rest=_rest(robot, t.get("rest_posture")), name=name, task=ctx.task)
 
 
 def _scale(t: dict[str, Any], s: float) -> dict[str, Any]:

@@ -73,19 +73,28 @@ class GaussNewtonGains:
 
 
 def gauss_newton_step(g: np.ndarray, w: np.ndarray, k_o: np.ndarray, eta: float,
-                      damping: float) -> np.ndarray:
-    """ΔF = η (Gᵀ K_o G + λ I)⁻¹ Gᵀ K_o w with λ = damping · trace(Gᵀ K_o G) / m.
+                      damping: float, weights: np.ndarray | None = None) -> np.ndarray:
+    """ΔF = η (Gᵀ K G + λ W⁻²)⁻¹ Gᵀ K w, K = W K_o W, λ = damping · trace(W Gᵀ K G W) / m.
+
+    W = diag(weights) makes the axes commensurate (metres per unit: 1 on linear axes, the
+    task's length scale on rotational ones, :attr:`ocr.kinematics.tasks.Task.weights`): the
+    step is the plain one in the weighted coordinates W w [m/s] and W⁻¹ F [N], so K_o and λ
+    mean the same on every axis. Without weights (a position task) W = I.
 
     Args:
-        g: G = −∂w/∂F_o [m/(N s)], of shape (m, m).
-        w: α e + ė [m/s], of shape (m,).
-        k_o: Diagonal of K_o, of shape (m,).
+        g: G = −∂w/∂F_o, of shape (m, m) ([m/(N s)] on linear axes).
+        w: α e + ė, of shape (m,) ([m/s] on linear axes).
+        k_o: Diagonal of K_o (on the weighted w), of shape (m,).
         eta: Fraction of w to remove this period.
-        damping: λ relative to the mean eigenvalue of Gᵀ K_o G.
+        damping: λ relative to the mean eigenvalue of the weighted Gᵀ K_o G.
+        weights: Diagonal of W, of shape (m,), or None for W = I.
 
     Returns:
-        ΔF [N], of shape (m,); zero while G is zero (at the first sample).
+        ΔF [N, N m], of shape (m,); zero while G is zero (at the first sample).
     """
+    if weights is not None:
+        g = weights[:, None] * g * weights[None, :]
+        return weights * gauss_newton_step(g, weights * w, k_o, eta, damping)
     kg = k_o[:, None] * g
     normal = g.T.dot(kg)
     scale = float(np.trace(normal)) / normal.shape[0]

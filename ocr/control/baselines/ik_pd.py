@@ -2,8 +2,9 @@
 
 At each sample k, on the controller's own model:
 
-1. closed-loop IK (damped least squares) at the joint reference q_r:
-   ``q̇_r = J⁺_λ (ẋ_d + K_ik (x_d - x(q_r))) + (I - J⁺ J) k_null (q_home ⊖ q_r)``, with
+1. closed-loop IK (damped least squares) on the task at the joint reference q_r:
+   ``q̇_r = J⁺_λ (∂e/∂t + K_ik e(q_r)) + (I - J⁺ J) k_null (q_home ⊖ q_r)`` (a position task:
+   ``J⁺_λ (ẋ_d + K_ik (x_d - x(q_r)))``), with
    ``J⁺_λ = Jᵀ (J Jᵀ + λ² I)⁻¹`` computed from the SVD of J(q_r), and ``I - J⁺ J`` the exact
    projector on the null space of J (singular values below ``rcond · σ_max`` count as zero);
 2. joint PD with gravity compensation at the measured (q, v):
@@ -29,10 +30,11 @@ from ocr.control.base import (
     check_finite,
     check_gain_sizes,
     check_posture,
+    task_on_model,
 )
 from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import as_vector
-from ocr.kinematics import TaskKinematics
+from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["DifferentialIKPD", "IKPDGains", "dls_and_null_projector"]
@@ -69,8 +71,8 @@ class IKPDGains:
     @classmethod
     def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 30.0, damping_ratio: float = 1.0,
                        ik_gain: ArrayLike = 20.0, damping: float = 0.01,
-                       null_gain: ArrayLike | None = None, q: np.ndarray | None = None
-                       ) -> IKPDGains:
+                       null_gain: ArrayLike | None = None, q: np.ndarray | None = None,
+                       task: Task | None = None) -> IKPDGains:
         """Joint gains scaled by the inertia at home: ``K_p = ω² M_ii``, ``K_d = 2 ζ ω M_ii``.
 
         Args:
@@ -80,13 +82,15 @@ class IKPDGains:
             ik_gain, damping: As in :meth:`create`.
             null_gain: As in :meth:`create`; default 1 on a redundant arm (n > m), else 0.
             q: Posture at which M is taken, of shape (nq,); default home.
+            task: The task whose axes the gains are for (default the robot's position task).
         """
         w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
         zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
         diag = np.diag(robot.mass_matrix(q)).copy()
+        m = robot.m if task is None else task.m
         if null_gain is None:
-            null_gain = 1.0 if robot.nv > robot.m else 0.0
-        return cls.create(robot.m, robot.nv, w * w * diag, 2.0 * zeta * w * diag, ik_gain,
+            null_gain = 1.0 if robot.nv > m else 0.0
+        return cls.create(m, robot.nv, w * w * diag, 2.0 * zeta * w * diag, ik_gain,
                           damping, null_gain)
 
     @property
@@ -142,11 +146,13 @@ class DifferentialIKPD(Controller):
 
     def __init__(self, robot: RobotModel, gains: IKPDGains, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
-                 q_home: np.ndarray | None = None, name: str | None = None) -> None:
-        check_gain_sizes("IK+PD", gains, robot)
-        super().__init__(robot, sample_time, torque_limit, model, name)
+                 q_home: np.ndarray | None = None, name: str | None = None,
+                 task: Task | None = None) -> None:
+        super().__init__(robot, sample_time, torque_limit, model, name, task)
+        check_gain_sizes("IK+PD", gains, robot, self.task)
         self.gains = gains
-        self._ref_kin = TaskKinematics(robot, self.model)  # its own data, for q_r
+        self._ref_task = task_on_model(self.task, robot, self.model, fresh=True)  # for q_r
+        self._rest = np.zeros(self.n)
         self.q_home = check_posture(q_home, robot, self.model)
         self.reset()
 
@@ -172,10 +178,10 @@ class DifferentialIKPD(Controller):
     def reference_velocity(self, q_r: np.ndarray, target: Target) -> np.ndarray:
         """CLIK velocity q̇_r [rad/s] of shape (n,) at the reference q_r for ``target``."""
         g = self.gains
-        x_r = self._ref_kin.position(q_r)
-        jac = self._ref_kin.jacobian(q_r)
+        # At rest at q_r: e(q_r) and ė = ∂e/∂t (a position task's x_d − x(q_r) and ẋ_d).
+        e_r, feed, jac = self._ref_task.first_order(q_r, self._rest, target)
         dls, null = dls_and_null_projector(jac, g.damping)
-        qd = dls @ (target.xd + g.ik_gain * (target.x - x_r))
+        qd = dls @ (feed + g.ik_gain * e_r)
         if np.any(g.null_gain):
             qd = qd + null @ (g.null_gain * pin.difference(self.model, q_r, self.q_home))
         return qd
@@ -186,14 +192,13 @@ class DifferentialIKPD(Controller):
         q_r = self._q_r
         qd_r = self.reference_velocity(q_r, target)
         g = self.gains
-        state = self.kin.compute(q, v)
+        e, edot, _ = self.task.first_order(q, v, target)
         tau_fb = (g.kp * pin.difference(self.model, q, q_r) + g.kd * (qd_r - v)
-                  + pin.computeGeneralizedGravity(self.model, self.kin.data, q))
+                  + pin.computeGeneralizedGravity(self.model, self.task.data, q))
         saturated = np.abs(tau_fb) >= self.tau_max
         tau = np.clip(tau_fb, -self.tau_max, self.tau_max)
         check_finite(t, tau=tau, q_ref=q_r)
-        self._signals = ControlSignals(state.x, target.x - state.x, target.xd - state.xdot,
-                                       np.zeros(self.m), tau_fb, np.zeros(self.n), tau,
+        self._signals = ControlSignals(e, edot, np.zeros(self.m), tau_fb, np.zeros(self.n), tau,
                                        saturated, 0.0)
         self._q_ref, self._qd_ref = q_r, qd_r
         self._q_r = pin.integrate(self.model, q_r, self.sample_time * qd_r)

@@ -33,6 +33,7 @@ from ocr.control.base import (
 from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import as_vector
 from ocr.exceptions import RobotError
+from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["OSCGains", "OperationalSpaceController", "regularised_task_inertia"]
@@ -70,7 +71,8 @@ class OSCGains:
     @classmethod
     def from_bandwidth(cls, robot: RobotModel, bandwidth: float = 25.0,
                        damping_ratio: float = 1.0, null_bandwidth: float = 5.0,
-                       regularisation: float = 1e-3, q: np.ndarray | None = None) -> OSCGains:
+                       regularisation: float = 1e-3, q: np.ndarray | None = None,
+                       task: Task | None = None) -> OSCGains:
         """Task gains ``K_p = ω²``, ``K_d = 2 ζ ω``; null-space gains scaled by the inertia at
         home, ``k_p,null = ω_n² M_ii``, ``k_d,null = 2 ζ ω_n M_ii``.
 
@@ -81,12 +83,14 @@ class OSCGains:
             null_bandwidth: Null-space natural frequency ω_n [rad/s], non-negative.
             regularisation: As in :meth:`create`.
             q: Posture at which M is taken, of shape (nq,); default home.
+            task: The task whose axes the gains are for (default the robot's position task).
         """
         w = float(as_vector(bandwidth, 1, "bandwidth", sign="positive")[0])
         zeta = float(as_vector(damping_ratio, 1, "damping_ratio", sign="nonnegative")[0])
         wn = float(as_vector(null_bandwidth, 1, "null_bandwidth", sign="nonnegative")[0])
         diag = np.diag(robot.mass_matrix(q)).copy()
-        return cls.create(robot.m, robot.nv, w * w, 2.0 * zeta * w, wn * wn * diag,
+        m = robot.m if task is None else task.m
+        return cls.create(m, robot.nv, w * w, 2.0 * zeta * w, wn * wn * diag,
                           2.0 * zeta * wn * diag, regularisation)
 
     @property
@@ -124,9 +128,10 @@ class OperationalSpaceController(Controller):
 
     def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
-                 q_home: np.ndarray | None = None, name: str | None = None) -> None:
-        check_gain_sizes("OSC", gains, robot)
-        super().__init__(robot, sample_time, torque_limit, model, name)
+                 q_home: np.ndarray | None = None, name: str | None = None,
+                 task: Task | None = None) -> None:
+        super().__init__(robot, sample_time, torque_limit, model, name, task)
+        check_gain_sizes("OSC", gains, robot, self.task)
         self.gains = gains
         self.data = self.model.createData()
         self.q_home = check_posture(q_home, robot, self.model)
@@ -142,10 +147,8 @@ class OperationalSpaceController(Controller):
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
         g = self.gains
-        state = self.kin.compute(q, v)
-        J = state.J
-        e = target.x - state.x
-        edot = target.xd - state.xdot
+        state = self.task.evaluate(q, v, target)
+        J, e, edot = state.J, state.e, state.edot
         try:
             chol = np.linalg.cholesky(self.mass_matrix(q))
         except np.linalg.LinAlgError:
@@ -155,8 +158,7 @@ class OperationalSpaceController(Controller):
         y = np.linalg.solve(chol, J.T)  # L⁻¹ Jᵀ, (n, m)
         minv_jt = np.linalg.solve(chol.T, y)  # M⁻¹ Jᵀ, (n, m)
         lam = regularised_task_inertia(y.T @ y, g.regularisation)
-        xdd = np.zeros(self.m) if target.xdd is None else target.xdd
-        force = lam @ (xdd + g.kd * edot + g.kp * e - state.N @ v)
+        force = lam @ (state.bias + g.kd * edot + g.kp * e)  # bias: ẍ_d − N v for position
         tau_fb = J.T @ force + pin.nonLinearEffects(self.model, self.data, q, v)
         if np.any(g.null_kp) or np.any(g.null_kd):
             tau0 = g.null_kp * pin.difference(self.model, q, self.q_home) - g.null_kd * v
@@ -165,6 +167,6 @@ class OperationalSpaceController(Controller):
         saturated = np.abs(tau_fb) >= self.tau_max
         tau = np.clip(tau_fb, -self.tau_max, self.tau_max)
         check_finite(t, tau=tau)
-        self._signals = ControlSignals(state.x, e, edot, force, tau_fb, np.zeros(self.n), tau,
+        self._signals = ControlSignals(e, edot, force, tau_fb, np.zeros(self.n), tau,
                                        saturated, 0.0)
         return tau
