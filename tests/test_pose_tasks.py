@@ -3,8 +3,6 @@ CLI, the orientation paths, the log, the summaries, the one-line errors, and clo
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pinocchio as pin
 import pytest

@@ -7,7 +7,7 @@ import contextlib
 import sys
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -165,11 +165,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     ensure_feasible(robot, trajectory, duration, q0, strict=strict,  # inside the joint limits
                     task=task if tracked else None)
     warn_singular_start(robot, q0)
-    task_option = {"task": task} if "task" in {f.name for f in fields(BuildContext)} else {}
-    if tracked and not task_option:
-        raise ConfigError(f"{config.source}: a {task.kind} task needs controllers that take a "
-                          "task (ocr.control's BuildContext.task); use task = \"position\"")
-    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, **task_option)
+    given = task if tracked else None  # None: the robot's position task, as before
+    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, task=given)
     with _where(config, "plant"):
         encoder = make_encoder(plant_table)
         make_plant(robot, plant_table)  # checked once before any run
@@ -181,7 +178,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         ctype = controller_type(spec["type"])
         try:
             table = {"name": spec["name"], "type": spec["type"],
-                     **ctype.effective(robot, spec, q0)}
+                     **ctype.effective(robot, spec, q0, given)}
             ctrl = ctype.build(robot, table, context)
         except (GainError, ConfigError) as exc:
             raise ConfigError(f"{config.source}: controller {spec['name']!r} ([[controllers]] "
