@@ -3,6 +3,8 @@ CLI, the orientation paths, the log, the summaries, the one-line errors, and clo
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -180,16 +182,39 @@ def test_an_unknown_task_in_a_file_is_refused_in_one_line():
 # -- the summary -----------------------------------------------------------------------------
 
 
-def test_a_pose_summary_is_per_axis_label_with_the_rotation_angle(panda):
+def _pose_result(k: int = 5, labels=("x", "y", "z", "rx", "ry", "rz")):
     from ocr.sim.simulate import SimResult
 
-    k, m, n = 5, 6, 7
+    m, n = len(labels), 7
     zeros = np.zeros((k, m))
-    e_true = np.tile([0.001, 0.0, 0.0, 0.0, 0.0, 0.02], (k, 1))
-    res = SimResult("c", np.arange(k) * 0.1, np.zeros((k, 9)), np.zeros((k, n)), zeros, zeros,
-                    zeros, zeros, zeros, np.zeros((k, n)), np.zeros((k, n)), np.zeros((k, n)),
-                    np.zeros((k, n), dtype=bool), np.zeros(k), meta={"task": {"scale": 0.1}},
-                    e_true=e_true, pose_d=np.zeros((k, 12)), angle=np.full(k, 0.02))
+    e_true = np.tile([0.001, 0.0, 0.0, 0.0, 0.0, 0.02][-m:], (k, 1))
+    return SimResult("c", np.arange(k) * 0.1, np.zeros((k, 9)), np.zeros((k, n)), zeros, zeros,
+                     zeros, zeros, zeros, np.zeros((k, n)), np.zeros((k, n)), np.zeros((k, n)),
+                     np.zeros((k, n), dtype=bool), np.zeros(k), meta={"task": {"scale": 0.1}},
+                     e_true=e_true, pose_d=np.zeros((k, 12)), angle=np.full(k, 0.02))
+
+
+def test_error_figures_have_angle_panels(tmp_path):
+    from matplotlib.figure import Figure
+
+    from ocr.experiments import plots
+
+    shown = []
+    real = plots._save
+    plots._save = lambda fig, path: (shown.append(fig), real(fig, path))[1]
+    try:
+        plots.plot_errors({"c": _pose_result(labels=("z", "rz"))}, ("z", "rz"),
+                          tmp_path / "errors.png")
+    finally:
+        plots._save = real
+    (fig,) = shown
+    assert isinstance(fig, Figure) and (tmp_path / "errors.png").stat().st_size > 0
+    labels = [ax.get_ylabel() for ax in fig.axes[::2]]
+    assert labels == ["e_z = z_d - z [mm]", "e_rz (log R_d Rᵀ) [mrad]", "|log(R_d Rᵀ)| [mrad]"]
+
+
+def test_a_pose_summary_is_per_axis_label_with_the_rotation_angle():
+    res = _pose_result()
     labels = ("x", "y", "z", "rx", "ry", "rz")
     s = summarize(res, labels)
     assert list(s.error) == list(labels) and s.rotation_angle.rms == pytest.approx(0.02)
@@ -197,3 +222,82 @@ def test_a_pose_summary_is_per_axis_label_with_the_rotation_angle(panda):
     assert s.worst_rms_second_half == pytest.approx(0.002)  # 0.02 rad weighed as 0.1 m/rad
     record = s.to_dict()
     assert record["rotation_angle"]["rms"] == pytest.approx(0.02) and record["scale"] == 0.1
+
+
+# -- closed-loop runs ------------------------------------------------------------------------
+
+
+def test_a_pose_run_end_to_end_from_the_cli(tmp_path, capsys):
+    out = tmp_path / "pose"
+    assert main(["run", "panda", "--task", "pose", "--controller", "pid+g", "--duration", "0.2",
+                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+    text = capsys.readouterr().out
+    assert "pose task, axes x y z rx ry rz" in text and "rot rms [mrad]" in text
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["axes"] == ["x", "y", "z", "rx", "ry", "rz"]
+    assert summary["units"]["axes"] == {"x": "m", "y": "m", "z": "m", "rx": "rad", "ry": "rad",
+                                        "rz": "rad"} and summary["units"]["rotation_angle"] == "rad"
+    entry = summary["controllers"]["pid+g"]
+    assert set(entry["error"]) == {"x", "y", "z", "rx", "ry", "rz"} and entry["scale"] == 0.1
+    assert 0 < entry["rotation_angle"]["max"] < 0.05  # [rad]: the start orientation is held
+    from ocr.experiments.results import read_results
+    res = read_results(out)["pid+g"]
+    assert res.e_true.shape == (201, 6) and res.pose_d.shape == (201, 12)
+    assert res.meta["task"]["kind"] == "pose" and res.meta["robot"]["task"] == "pose"
+    # the error the controller saw (exact encoder, same kinematics) is the true one
+    assert np.allclose(res.e, res.e_true, atol=1e-12)
+    # the saved config reruns the same task
+    config = (out / "config.toml").read_text(encoding="utf-8")
+    assert 'task = "pose"' in config and "[trajectory.orientation]" in config
+    again = tmp_path / "again"
+    assert main(["run", str(out / "config.toml"), "--duration", "0.05", "--out", str(again),
+                 "--quiet", "--no-plots"]) == 0
+    rerun = json.loads((again / "summary.json").read_text(encoding="utf-8"))["controllers"]
+    assert rerun["pid+g"]["error"]["rx"]["max"] == pytest.approx(
+        res.e_true[:51, 3].__abs__().max(), rel=1e-9)
+
+
+def test_a_position_run_is_unchanged_by_an_explicit_position_task(tmp_path):
+    args = ["--controller", "pid", "--duration", "0.1", "--quiet", "--no-plots"]
+    assert main(["run", "panda", *args, "--out", str(tmp_path / "a")]) == 0
+    assert main(["run", "panda", "--task", "position", *args, "--out", str(tmp_path / "b")]) == 0
+    a, b = (json.loads((tmp_path / d / "summary.json").read_text(encoding="utf-8"))
+            for d in "ab")
+    for s in (a, b):
+        for entry in s["controllers"].values():
+            entry.pop("wall_time")
+            entry.pop("real_time_factor")
+    assert a["controllers"] == b["controllers"] and a["axes"] == "xyz"
+    assert "rotation_angle" not in a["controllers"]["pid"] and "axes" not in a["units"]
+    import numpy as _np
+    with _np.load(tmp_path / "a" / "pid.npz") as data:
+        assert "e_true" not in data.files and "pose_d" not in data.files
+
+
+def _drift(run) -> float:
+    """Largest rotation of the tool from its start orientation over a run [rad]."""
+    res, robot = next(iter(run.results.values())), run.robot
+    data = robot.model.createData()
+
+    def rotation(q):
+        pin.framesForwardKinematics(robot.model, data, q)
+        return data.oMf[robot.frame_id].rotation.copy()
+
+    start = rotation(res.q[0])
+    return max(float(np.linalg.norm(pin.log3(start @ rotation(q).T))) for q in res.q)
+
+
+def test_a_pose_task_holds_the_orientation_that_a_position_task_lets_drift():
+    """Panda (7 joints), the default circle, pid+g+oc for 1 s: with a position task the tool
+    turns by 83 mrad as the null space drifts; a pose task holding the start orientation keeps
+    it within 7 mrad (measured; the margin asks for 4x), the position error staying below
+    0.1 mm in both."""
+    from ocr.experiments.runner import run_experiment
+
+    runs = {task: run_experiment(default_config(RobotRef.create("panda", task=task),
+                                                controllers=("pid+g+oc",), duration=1.0))
+            for task in (None, "pose")}
+    free, held = _drift(runs[None]), _drift(runs["pose"])
+    assert held * 4 < free, (held, free)
+    for run in runs.values():
+        assert next(iter(run.summaries.values())).worst_of("m") < 1e-4
