@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import argparse
 
-from ocr.cli.common import add_robot_arguments, parse_floats, positive_int, robot_from_args
+from ocr.cli.common import (
+    add_robot_arguments,
+    parse_floats,
+    positive_int,
+    robot_from_args,
+    robot_ref_from_args,
+)
 from ocr.robots import ROBOTS
 from ocr.robots.joints import JOINT_UNITS, joint_kinds
 from ocr.tables import format_table
@@ -30,6 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--q0", metavar="Q1,Q2,...", help="start posture of the closed-loop check "
                    "[rad, or m for a prismatic joint], comma- or space-separated, e.g. --q0 "
                    "-0.1,0.2 (default home)")
+    p.add_argument("--task", metavar="TASK", help="also check a task's derivatives (e, ė, J, "
+                   "N, H, b) against finite differences on the manifold: orientation or pose "
+                   "(with --axes among x y z rx ry rz); the closed-loop rows stay on the "
+                   "position task")
     p.add_argument("--samples", type=positive_int, default=5,
                    help="random states per check (default 5)")
     p.add_argument("--seed", type=int, default=0)
@@ -124,6 +134,14 @@ def cmd_verify(args: argparse.Namespace) -> int:
     print(f"{robot.name}: URDF sane; nq = {robot.nq}, nv = {robot.nv}, frame {robot.frame!r}, "
           f"axes {robot.axes!r}; central finite differences at {args.samples} random states")
     checks = verify_kinematics(robot, samples=args.samples, seed=args.seed)
+    kind = getattr(args, "task", None)
+    if kind and kind.strip().lower() != "position" and not args.robot.endswith(".toml"):
+        from ocr.checks.task_derivatives import verify_task
+        from ocr.sim.task_setup import task_of
+
+        task = task_of(robot_ref_from_args(args), robot)
+        print(f"task: {task.kind}, axes {' '.join(task.labels)}")
+        checks += verify_task(task, robot, samples=args.samples, seed=args.seed)
     second = crosscheck_forward_kinematics(robot, samples=args.samples, seed=args.seed)
     if second is not None:
         checks.append(second)
