@@ -17,7 +17,9 @@ from ocr.experiments.config import ExperimentConfig, parse_config
 from ocr.experiments.schema import default
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.keys import suggest
+from ocr.kinematics.tasks import Task
 from ocr.robots import RobotModel, RobotRef
+from ocr.sim.task_paths import TaskPath
 
 __all__ = ["FITTED", "ORIENTATION_TURN", "PRESET_SUBSTEPS", "TRAJECTORIES", "default_config",
            "fit_circle", "fit_orientation_keys", "fit_path", "paper_config"]
@@ -221,7 +223,7 @@ def _table(robot: RobotModel, kind: str, x_start: np.ndarray, size: float,
 
 
 def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, duration: float,
-             q0: np.ndarray, task=None) -> tuple[dict, str]:
+             q0: np.ndarray, task: Task | None = None) -> tuple[dict, str]:
     """A default path through the start position, fitted to the arm (docs/method.md).
 
     Each candidate must be followed by a bounded IK inside the joint limits (which also shows
@@ -283,7 +285,7 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
                       "start posture with --q0, or a trajectory in a configuration file")
 
 
-def _task_path(table: dict, task, q0: np.ndarray):
+def _task_path(table: dict, task: Task, q0: np.ndarray) -> TaskPath:
     """The desired motion of a task from a ``[trajectory]`` table, from the start q0."""
     from ocr.sim.task_paths import make_task_trajectory
 
@@ -295,7 +297,7 @@ ORIENTATION_TURN = 0.2
 """Largest turn [rad] of the default key orientations of an orientation task (about 11°)."""
 
 
-def fit_orientation_keys(robot: RobotModel, task, duration: float, q0: np.ndarray
+def fit_orientation_keys(robot: RobotModel, task: Task, duration: float, q0: np.ndarray
                          ) -> tuple[dict, str]:
     """The default path of an orientation task: from the start orientation, a turn of
     :data:`ORIENTATION_TURN` about each of its world axes in turn and back (key orientations,

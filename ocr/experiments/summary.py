@@ -11,6 +11,7 @@ in the axis's unit (m or rad); an orientation or pose task adds the rotation ang
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -30,7 +31,8 @@ UNITS = {"error": "m", "torque": "N m", "time": "s", "saturation": "fraction of 
 in mm); :func:`units_of` gives those of a given arm."""
 
 
-def units_of(joints: JointInfo | None, axes=None, axis_units=None) -> dict[str, Any]:
+def units_of(joints: JointInfo | None, axes: Sequence[str] | None = None,
+             axis_units: Sequence[str] | None = None) -> dict[str, Any]:
     """The ``units`` of ``summary.json``: :data:`UNITS` with ``torque`` [N m, or N for a
     prismatic joint] and ``limit`` [rad or m] labelled for the arm's joints, and ``joints``,
     the position, velocity and torque units of each joint by name. With the task's axis
@@ -214,7 +216,7 @@ class RunSummary:
         return out
 
 
-def summarize(result: SimResult, axes, joints: JointInfo | None = None,
+def summarize(result: SimResult, axes: str | Sequence[str], joints: JointInfo | None = None,
               scale: float | None = None) -> RunSummary:
     """Figures of merit of one run.
 

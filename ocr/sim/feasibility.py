@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -123,7 +123,7 @@ class _Solver:
         if task is not None:
             self.weights, self.zero_v = task.weights, np.zeros(self.model.nv)
 
-    def error(self, q: np.ndarray, target) -> tuple[np.ndarray, np.ndarray]:
+    def error(self, q: np.ndarray, target: np.ndarray | Any) -> tuple[np.ndarray, np.ndarray]:
         """Task error [m] (m,) and task Jacobian [m/rad] (m, nv) at q (a task's: both weighed
         into metres)."""
         if self.task is not None:

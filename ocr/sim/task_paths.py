@@ -20,7 +20,7 @@ is an absolute roll, pitch, yaw [rad] (``pinocchio.rpy.rpyToMatrix``).
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -34,7 +34,7 @@ from ocr.sim.trajectories import TaskTrajectory, _number, _vector
 from ocr.sim.trajectory_spec import make_trajectory
 
 __all__ = ["ORIENTATION_TYPES", "FixedOrientation", "KeyOrientations", "OrientationPath",
-           "OrientationTrajectory", "PoseTrajectory", "TaskLog", "make_orientation",
+           "OrientationTrajectory", "PoseTrajectory", "TaskLog", "TaskPath", "make_orientation",
            "make_task_trajectory"]
 
 _KEYS: dict[str, tuple[str, ...]] = {
@@ -82,7 +82,8 @@ class KeyOrientations(OrientationPath):
         duration: ``sum(durations) + k * hold`` [s].
     """
 
-    def __init__(self, rotations: np.ndarray, durations, hold: float = 0.0) -> None:
+    def __init__(self, rotations: np.ndarray, durations: float | Sequence[float],
+                 hold: float = 0.0) -> None:
         rots = np.asarray(rotations, dtype=float)
         if rots.ndim != 3 or rots.shape[1:] != (3, 3) or rots.shape[0] < 2:
             raise TrajectoryError("key orientations need at least two rotations; give e.g. "
@@ -248,7 +249,7 @@ def _parts(task: Task) -> tuple[np.ndarray, np.ndarray]:
             np.zeros(0, dtype=int) if rot is None else np.asarray(rot.axes, dtype=int))
 
 
-def make_task_trajectory(spec: dict, task: Task, placement: pin.SE3):
+def make_task_trajectory(spec: dict, task: Task, placement: pin.SE3) -> TaskPath:
     """The desired motion of any task from a ``[trajectory]`` table.
 
     A position task reads the table as :func:`~ocr.sim.trajectory_spec.make_trajectory` does
@@ -291,6 +292,10 @@ def make_task_trajectory(spec: dict, task: Task, placement: pin.SE3):
     return PoseTrajectory(position, path, lin, start)
 
 
+TaskPath = TaskTrajectory | PoseTrajectory | OrientationTrajectory
+"""The desired motion of any task: ``t [s] → the task's target``."""
+
+
 class TaskLog:
     """What the log records of an orientation or pose task, per sample (m columns each):
 
@@ -312,7 +317,8 @@ class TaskLog:
         self.rest = np.asarray(start.translation, dtype=float).copy()
         self.m = task.m
 
-    def desired(self, target) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def desired(self, target: PoseTarget | OrientationTarget
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x_d, xd_d, pose_d)`` of a target."""
         x_d, xd_d = np.empty(self.m), np.empty(self.m)
         nl = self.lin.size
@@ -334,6 +340,6 @@ class TaskLog:
         return out
 
     @staticmethod
-    def angle(target, placement: pin.SE3) -> float:
+    def angle(target: PoseTarget | OrientationTarget, placement: pin.SE3) -> float:
         """The rotation angle ``|log(R_d Rᵀ)|`` [rad] between target and frame, all axes."""
         return float(np.linalg.norm(pin.log3(target.rotation @ placement.rotation.T)))

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import warnings
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -22,6 +22,9 @@ import pinocchio as pin
 from ocr.exceptions import RobotError, VisualizationError
 from ocr.robots.model import RobotModel
 from ocr.viz.geometry import geometry_without_missing_meshes, material, meshcat_shape
+
+if TYPE_CHECKING:
+    from ocr.sim import SimResult
 
 __all__ = ["ArmScene", "home_position", "require_meshcat", "target_poses", "task_to_world"]
 
@@ -77,7 +80,7 @@ def task_to_world(robot: RobotModel, x_task: np.ndarray, x_home_world: np.ndarra
     return world
 
 
-def target_poses(robot: RobotModel, result) -> tuple[np.ndarray, np.ndarray | None]:
+def target_poses(robot: RobotModel, result: SimResult) -> tuple[np.ndarray, np.ndarray | None]:
     """A run's targets as world points (K, 3) [m] and, for an orientation or pose task, their
     rotations (K, 3, 3) (from ``pose_d``; None for a position task)."""
     pose_d = getattr(result, "pose_d", None)
