@@ -301,3 +301,20 @@ def test_a_pose_task_holds_the_orientation_that_a_position_task_lets_drift():
     assert held * 4 < free, (held, free)
     for run in runs.values():
         assert next(iter(run.summaries.values())).worst_of("m") < 1e-4
+
+
+def test_an_orientation_run_needs_no_position_path(tmp_path, capsys):
+    out = tmp_path / "orientation"
+    assert main(["run", "planar-3dof", "--task", "orientation", "--controller", "pid+g",
+                 "--duration", "0.3", "--out", str(out), "--quiet", "--no-plots"]) == 0
+    assert "orientation task, axes ry" in capsys.readouterr().out
+    config = (out / "config.toml").read_text(encoding="utf-8")
+    assert 'type = "keys"' in config and 'type = "circle"' not in config
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["axes"] == ["ry"] and summary["units"]["axes"] == {"ry": "rad"}
+
+
+def test_a_pose_task_without_room_for_a_rotation_names_the_axes_to_give():
+    robot = RobotRef.create("paper-arm").load()
+    with pytest.raises(AxesError, match="--axes 'x ry'"):
+        build_task(robot, "pose")

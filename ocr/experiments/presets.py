@@ -21,8 +21,8 @@ from ocr.kinematics.tasks import Task
 from ocr.robots import RobotModel, RobotRef
 from ocr.sim.task_paths import TaskPath
 
-__all__ = ["FITTED", "ORIENTATION_TURN", "PRESET_SUBSTEPS", "TRAJECTORIES", "default_config",
-           "fit_circle", "fit_orientation_keys", "fit_path", "paper_config"]
+__all__ = ["FITTED", "KEY_SEGMENT", "ORIENTATION_TURN", "PRESET_SUBSTEPS", "TRAJECTORIES",
+           "default_config", "fit_circle", "fit_orientation_keys", "fit_path", "paper_config"]
 
 PAPER_CONFIG = "configs/paper.toml"
 TRAJECTORIES = ("circle", "figure8", "minjerk", "paper", "hold")
@@ -295,14 +295,16 @@ def _task_path(table: dict, task: Task, q0: np.ndarray) -> TaskPath:
 
 ORIENTATION_TURN = 0.2
 """Largest turn [rad] of the default key orientations of an orientation task (about 11°)."""
+KEY_SEGMENT = 2.0
+"""Time [s] from one default key orientation to the next (minimum jerk)."""
 
 
 def fit_orientation_keys(robot: RobotModel, task: Task, duration: float, q0: np.ndarray
                          ) -> tuple[dict, str]:
     """The default path of an orientation task: from the start orientation, a turn of
     :data:`ORIENTATION_TURN` about each of its world axes in turn and back (key orientations,
-    minimum-jerk geodesics), fitted to the arm by the bounded IK of the task (halved until it
-    is followed inside the joint limits with their margin).
+    minimum-jerk geodesics, :data:`KEY_SEGMENT` apart), fitted to the arm by the bounded IK
+    of the task (halved until it is followed inside the joint limits with their margin).
 
     Raises:
         ConfigError: no turn down to an eighth is feasible.
@@ -315,7 +317,7 @@ def fit_orientation_keys(robot: RobotModel, task: Task, duration: float, q0: np.
         turns = [[0.0, 0.0, 0.0]] + [(turn * np.eye(3)[i]).tolist() for i in axes] + \
             [[0.0, 0.0, 0.0]]
         table = {"orientation": {"type": "keys", "turns": turns,
-                                 "duration": round(0.8 * duration, 6), "hold": 0.0}}
+                                 "duration": KEY_SEGMENT * (len(turns) - 1), "hold": 0.0}}
         found = check_feasible(robot, _task_path(table, task, q0), duration, q0,
                                margin=LIMIT_MARGIN, stop_above=MISS_TOLERANCE, task=task)
         if found.feasible:

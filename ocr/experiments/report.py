@@ -140,8 +140,9 @@ def _pose_comparison(summaries: dict[str, RunSummary], axes,
         row.append(format_ratio(ref, s, "worst_rms_second_half"))
         rows.append(row)
     scale = ref.scale or ROTATION_SCALE
-    note = (f"errors: second half of the run, worst task axis ({' '.join(axes)}), linear [mm] "
-            "and rotational [mrad];\nangle: RMS of |log(R_d R^T)|; "
+    kinds = "linear [mm] and rotational [mrad]" if linear else "[mrad]"
+    note = (f"errors: second half of the run, worst task axis ({' '.join(axes)}), {kinds};\n"
+            "angle: RMS of |log(R_d R^T)|; "
             f"vs {ref_name}: its worst axis over this one's, a rad weighed as {scale:g} m\n"
             "(above 1 is better; only between completed runs)")
     return "\n".join([format_table(header, rows), note, *warning_lines(summaries)])

@@ -159,7 +159,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                  max_samples=max_samples)  # before any work: refuse absurd runs in one line
     strict = bool(plant_table.get("strict", default("plant.strict")) if strict is None
                   else strict)
-    position_part = getattr(trajectory, "position", trajectory)
+    position_part = trajectory.position if tracked else trajectory
     if position_part is not None:  # an orientation task has no position to check for reach
         ensure_reachable(robot, position_part, duration, strict=strict)
     ensure_feasible(robot, trajectory, duration, q0, strict=strict,  # inside the joint limits

@@ -194,7 +194,10 @@ def make_orientation(spec: dict | None, start: np.ndarray) -> OrientationPath:
 
 
 class OrientationTrajectory:
-    """The desired motion of an orientation task: ``t [s] → OrientationTarget``."""
+    """The desired motion of an orientation task: ``t [s] → OrientationTarget``; it has no
+    position part (:attr:`position` is None)."""
+
+    position = None
 
     def __init__(self, orientation: OrientationPath) -> None:
         self.orientation = orientation

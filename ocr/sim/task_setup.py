@@ -44,11 +44,14 @@ def default_task_axes(robot: RobotModel, kind: str) -> str:
     if kind == "position":
         return robot.axes
     room = robot.nv - (robot.m if kind == "pose" else 0)
-    turning = sorted(_turning_axes(robot)[:max(room, 0)])
+    turns = _turning_axes(robot)
+    turning = sorted(turns[:max(room, 0)])
     if not turning:
+        example = " ".join([*robot.axes[:max(robot.nv - 1, 0)],
+                            ROTATION_LABELS[turns[0] if turns else 2]])
         raise AxesError(f"a {kind} task on {robot.name} ({robot.nv} joints, position axes "
                         f"{robot.axes}) leaves no joint for a rotation axis; give --axes "
-                        "(e.g. --axes 'x ry') or use --task position")
+                        f"(e.g. --axes '{example}') or use --task position")
     rotations = " ".join(ROTATION_LABELS[i] for i in turning)
     return rotations if kind == "orientation" else f"{' '.join(robot.axes)} {rotations}"
 
