@@ -37,7 +37,7 @@ class Scripted(Controller):
         tau = self.torques[self.k].copy()
         self.k += 1
         zeros_m, zeros_n = np.zeros(self.m), np.zeros(self.n)
-        self._signals = ControlSignals(zeros_m, zeros_m, zeros_m, zeros_m, zeros_n, zeros_n, tau,
+        self._signals = ControlSignals(zeros_m, zeros_m, zeros_m, zeros_n, zeros_n, tau,
                                        np.zeros(self.n, dtype=bool), 0.0)
         return tau
 
