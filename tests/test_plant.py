@@ -223,3 +223,17 @@ def test_bad_simulate_options_are_refused():
     with pytest.raises(ConfigError, match="duration"):
         simulate(Plant(arm.model), ctrl, hold, float("nan"), arm.q_home,
                  task_position=kin.position)
+
+
+def test_both_plants_satisfy_the_plant_protocol():
+    """simulate() takes a SimulatedPlant: the Pinocchio plant and the MuJoCo plant are both."""
+    from ocr.sim import SimulatedPlant
+
+    arm = robot("paper-arm")
+    assert isinstance(Plant(arm.model), SimulatedPlant)
+    try:
+        from ocr.sim.mujoco_plant import MujocoPlant
+    except ImportError:  # pragma: no cover - mujoco is a dev dependency
+        pytest.fail("mujoco is part of the dev install")
+    assert isinstance(MujocoPlant(arm), SimulatedPlant)
+    assert not isinstance(object(), SimulatedPlant)

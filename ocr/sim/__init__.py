@@ -5,6 +5,7 @@ from ocr.sim.feasibility import FeasibilityWarning, PathFeasibility, check_feasi
 from ocr.sim.mismatch import Mismatch, perturb_model, scale_masses
 from ocr.sim.plant import Encoder, Friction, JointLimits, Plant
 from ocr.sim.posture import SingularStartWarning, start_conditioning, well_conditioned_start
+from ocr.sim.protocol import SimulatedPlant
 from ocr.sim.reach import ReachabilityWarning, check_reachable, ensure_reachable
 from ocr.sim.simulate import SimResult, Trajectory, simulate
 from ocr.sim.trajectories import TaskTrajectory
@@ -21,6 +22,7 @@ __all__ = [
     "Plant",
     "ReachabilityWarning",
     "SimResult",
+    "SimulatedPlant",
     "SingularStartWarning",
     "TaskTrajectory",
     "Trajectory",

@@ -17,7 +17,8 @@ from ocr.control.base import Controller, Target
 from ocr.exceptions import ConfigError, DivergenceError
 from ocr.numerics import all_finite
 from ocr.sim.budget import check_budget
-from ocr.sim.plant import Encoder, Plant
+from ocr.sim.plant import Encoder
+from ocr.sim.protocol import SimulatedPlant
 
 __all__ = ["SimResult", "Trajectory", "simulate"]
 
@@ -102,7 +103,7 @@ def _state_ok(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:
 
 
 def simulate(
-    plant: Plant,
+    plant: SimulatedPlant,
     controller: Controller,
     trajectory: Trajectory,
     duration: float,
@@ -120,7 +121,8 @@ def simulate(
     """Run the closed loop for ``duration`` seconds.
 
     Args:
-        plant: The simulated robot.
+        plant: The simulated robot (:class:`~ocr.sim.protocol.SimulatedPlant`: the
+            Pinocchio or the MuJoCo plant, or a user's own).
         controller: The controller (reset here).
         trajectory: Desired task motion.
         duration: Simulated time [s].
@@ -152,7 +154,7 @@ def simulate(
     n, m, nq = controller.n, controller.m, plant.model.nq
     if duration > 0:
         steps = check_budget(duration, dt, nq=nq, nv=n, m=m,
-                             substeps=int(getattr(plant, "substeps", 1)),
+                             substeps=int(plant.substeps),
                              max_samples=max_samples).samples
     else:
         steps = 1
