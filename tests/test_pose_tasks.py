@@ -318,3 +318,25 @@ def test_a_pose_task_without_room_for_a_rotation_names_the_axes_to_give():
     robot = RobotRef.create("paper-arm").load()
     with pytest.raises(AxesError, match="--axes 'x ry'"):
         build_task(robot, "pose")
+
+
+def test_the_viewer_draws_the_target_and_tool_frames_of_a_pose_run():
+    from ocr.viz.recording import RecordingWindow, record_animation
+    from ocr.viz.scene import ArmScene, require_meshcat
+
+    ref = RobotRef.create("planar-3dof", task="pose")
+    robot = ref.load()
+    task = task_of(ref, robot)
+    path = make_task_trajectory({"type": "circle", "radius": 0.01}, task,
+                                _start(task, robot.q_home))
+    res = _pose_result(k=3, labels=task.labels)
+    res.q = np.tile(robot.q_home, (3, 1))
+    res.v = np.zeros((3, robot.nv))
+    res.pose_d = np.array([np.concatenate([tg.x, tg.rotation.reshape(9)])
+                           for tg in (path(t) for t in res.t)])
+    window = RecordingWindow()
+    scene = ArmScene(robot, require_meshcat().Visualizer(window=window), meshes=False)
+    record_animation(scene, res, fps=10.0)
+    assert scene.frames  # the triads were drawn
+    tool = scene.tool_pose(robot.q_home)
+    assert np.allclose(tool[:3, :3], res.pose_d[0, 3:].reshape(3, 3))  # held: start orientation

@@ -82,12 +82,20 @@ def task_to_world(robot: RobotModel, x_task: np.ndarray, x_home_world: np.ndarra
 
 def target_poses(robot: RobotModel, result: SimResult) -> tuple[np.ndarray, np.ndarray | None]:
     """A run's targets as world points (K, 3) [m] and, for an orientation or pose task, their
-    rotations (K, 3, 3) (from ``pose_d``; None for a position task)."""
+    rotations (K, 3, 3) (from ``pose_d``; None for a position task). An orientation task has
+    no position target: its target frame is drawn at the tool."""
     pose_d = getattr(result, "pose_d", None)
     if pose_d is None:
         return task_to_world(robot, result.x_d, home_position(robot)), None
     pose_d = np.asarray(pose_d, dtype=float)
-    return pose_d[:, :3].copy(), pose_d[:, 3:].reshape(-1, 3, 3).copy()
+    points = pose_d[:, :3].copy()
+    meta = result.meta if isinstance(result.meta, dict) else {}
+    if (meta.get("task") or {}).get("kind") == "orientation":
+        data = robot.model.createData()
+        for k, q in enumerate(np.asarray(result.q, dtype=float)):
+            pin.framesForwardKinematics(robot.model, data, q)
+            points[k] = data.oMf[robot.frame_id].translation
+    return points, pose_d[:, 3:].reshape(-1, 3, 3).copy()
 
 
 class ArmScene:
