@@ -8,6 +8,7 @@ from __future__ import annotations
 
 __all__ = [
     "AxesError",
+    "BackendError",
     "ConfigError",
     "DivergenceError",
     "ExecutorError",
@@ -73,3 +74,7 @@ class ResultsError(OcrError):
 
 class VisualizationError(OcrError):
     """The meshcat visualisation could not be set up."""
+
+
+class BackendError(OcrError):
+    """The compiled backend was asked for and cannot run, or a backend name is unknown."""

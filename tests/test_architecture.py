@@ -24,7 +24,7 @@ from ocr.studies.study_file import parse_study
 # package's face (ocr/__init__.py) hands names on lazily and is not a layer.
 LAYERS = [
     {"exceptions", "keys", "lifecycle", "numerics", "safe_paths", "tables", "_version",
-     "__init__"},
+     "__init__", "backend", "_native", "_native_info"},
     {"robots"},
     {"kinematics"},
     {"control"},

@@ -3,6 +3,11 @@
 The controller's torque is held over each control period (zero-order hold) and the plant takes
 ``substeps`` RK4 steps per period. Friction acts inside the integration; measurement effects
 (encoder quantisation, noise) act on what the controller is shown, never on the true state.
+
+The nominal plant (no friction, no end stops) has a compiled period (:mod:`ocr.backend`): the
+``substeps`` RK4 steps in one C++ call, with the Python RK4's arithmetic, in its order. A plant
+with friction or end stops runs in Python whatever the backend asked for (``backend_note`` says
+so).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ocr.backend import compiled_module, resolve
 from ocr.exceptions import ConfigError
 from ocr.robots.dynamics import RK4, forward_dynamics
 
@@ -140,11 +146,19 @@ class Plant:
         urdf_damping: Add the URDF's ``<dynamics damping>`` (``model.damping``) [N m s/rad]
             as viscous friction, as MuJoCo does (:class:`ocr.sim.mujoco_plant.MujocoPlant`);
             off by default (Pinocchio's ABA ignores it), and results are then unchanged.
+        backend: ``"auto"`` (the compiled period when it is available), ``"python"`` or
+            ``"compiled"`` (a :class:`~ocr.exceptions.BackendError` when it is unavailable);
+            ``OCR_BACKEND`` in the environment overrides it. Friction and end stops are not
+            compiled: such a plant runs in Python.
+
+    Attributes:
+        backend: The backend that runs :meth:`step`, ``"compiled"`` or ``"python"``.
+        backend_note: Why a compiled request runs in Python, or empty.
     """
 
     def __init__(self, model: pin.Model, substeps: int = DEFAULT_SUBSTEPS,
                  friction: Friction | None = None, joint_limits: JointLimits | None = None,
-                 urdf_damping: bool = False) -> None:
+                 urdf_damping: bool = False, backend: str = "auto") -> None:
         if substeps < 1:
             raise ConfigError(f"plant substeps must be >= 1, got {substeps}")
         self.model = model
@@ -160,10 +174,39 @@ class Plant:
         self.friction = friction if friction is not None and friction.active else None
         self._stops = None if joint_limits is None else joint_limits.torque_function(model)
         self._rk4 = RK4(model)
+        self._backend_arg = backend
+        self._attach_backend()
+
+    def _attach_backend(self) -> None:
+        """Choose the backend of :meth:`step` and build the compiled period if it is that."""
+        self.backend, self.backend_note, self._native = resolve(self._backend_arg), "", None
+        if self.backend == "compiled" and (self.friction is not None or self._stops is not None):
+            options = " and ".join(name for name, on in (("friction", self.friction),
+                                                         ("end stops", self._stops))
+                                   if on is not None)
+            self.backend, self.backend_note = "python", f"{options} not compiled: Python plant"
+        if self.backend == "compiled":
+            self._native = compiled_module().PlantRK4(self.model, self.substeps)
+            self._q_out, self._v_out = np.zeros(self.model.nq), np.zeros(self.model.nv)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_native"] = None  # rebuilt on unpickling (it holds a pointer to the model)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if state.get("backend") == "compiled":
+            self._attach_backend()
 
     def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float
              ) -> tuple[np.ndarray, np.ndarray]:
         """State after ``dt`` with τ held [N m]."""
+        native = self._native
+        if native is not None:
+            q_out, v_out = self._q_out, self._v_out
+            native.step(q, v, tau, dt, q_out, v_out)
+            return q_out.copy(), v_out.copy()
         friction, stops = self.friction, self._stops
         if stops is None:
             extra = None if friction is None else (lambda _q, vv: friction.torque(vv))
