@@ -32,13 +32,30 @@ def build_parser() -> argparse.ArgumentParser:
         description="On-line optimal control of robot arms for Cartesian tracking, "
         "without inverse kinematics.",
     )
-    parser.add_argument("--version", action="version", version=f"ocr {__version__}")
+    parser.add_argument("--version", action=_VersionAction, version=f"ocr {__version__}",
+                        help="show the version and whether the compiled backend is available")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for module in (robot_commands, controller_commands, experiment_commands, viz_commands,
                    study_commands):
         module.register(sub)
     return parser
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the version, then one line on the compiled backend (ocr.backend)."""
+
+    def __init__(self, option_strings: Sequence[str], version: str,
+                 dest: str = argparse.SUPPRESS, default: object = argparse.SUPPRESS,
+                 help: str | None = None) -> None:
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+        self.version = version
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        from ocr.backend import describe
+
+        print(f"{self.version}\n{describe()}")
+        parser.exit()
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from ocr.backend import describe
 from ocr.cli.common import add_robot_arguments, parse_floats, positive_int, robot_from_args
 from ocr.robots import ROBOTS
 from ocr.robots.joints import JOINT_UNITS, joint_kinds
@@ -76,6 +77,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
                         "body mass [kg]"), rows))
     frames = [f.name for f in model.frames if f.name != "universe"]
     print(f"frames ({len(frames)}): {', '.join(frames)}")
+    print(describe())
     return 0
 
 
