@@ -16,7 +16,9 @@ replayed sample by sample to time, in the same process and on the same states:
 
 Then the real-time factor of the paper's experiment (``ocr reproduce``: both controllers, 20 s
 at 1 kHz) and of Panda on a 20 s circle (PID + OC, the generated configuration of ``ocr run``),
-and a log-log plot of the cost against the number of joints. Each time is the minimum over
+and a log-log plot of the cost against the number of joints. The tables above use the Python
+plant; the real-time factors run with the plant backend ``auto`` (compiled when built) and again
+with ``OCR_BACKEND=python``. Each time is the minimum over
 repeats (interleaved, medians in the JSON) of the mean over the replayed samples
 (time.perf_counter).
 
@@ -151,7 +153,7 @@ def time_robot(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict
     repeats = max(repeats, -(-samples * repeats // len(rows)))  # same samples on short records
     samples = len(rows)
     pid, oc = controllers(robot)
-    plant = Plant(model, PLANT_SUBSTEPS)
+    plant = Plant(model, PLANT_SUBSTEPS, backend="python")
     data = model.createData()
 
     def replay(ctrl):
@@ -196,6 +198,38 @@ def time_robot(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict
     return out
 
 
+def plant_backends(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict | None:
+    """The plant period [µs] in Python, compiled, and its C++ kernel (16 ``aba`` from C++), on
+    the recorded states; None when the compiled backend is not available."""
+    from ocr.backend import compiled_status
+
+    if not compiled_status()[0]:
+        return None
+    rows = list(zip(rec["q"], rec["v"], rec["tau"], strict=True))
+    repeats = max(repeats, -(-samples * repeats // len(rows)))
+    python = Plant(robot.model, PLANT_SUBSTEPS, backend="python")
+    compiled = Plant(robot.model, PLANT_SUBSTEPS, backend="compiled")
+    native, calls = compiled._native, 4 * PLANT_SUBSTEPS
+
+    def stepping(plant):
+        def run():
+            step = plant.step
+            for q, v, tau in rows:
+                step(q, v, tau, 1e-3)
+        return run
+
+    def cpp_kernel():
+        kernel = native.kernel
+        for q, v, tau in rows:
+            kernel(q, v, tau, calls)
+
+    out = per_sample({"python": stepping(python), "compiled": stepping(compiled),
+                      "kernel_cpp": cpp_kernel}, len(rows), repeats)
+    out["speedup"] = out["python"] / out["compiled"]
+    out["kernel_ratio"] = out["compiled"] / out["kernel_cpp"]
+    return out
+
+
 def sensitivity_schemes(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict:
     """Analytic (rk4) against finite-difference sensitivities: µs per step and agreement."""
     rows = list(zip(rec["t"].tolist(), rec["q"], rec["v"], rec["targets"], strict=True))
@@ -220,9 +254,20 @@ def sensitivity_schemes(robot: RobotModel, rec: dict, samples: int, repeats: int
     return out
 
 
-def real_time_factors(duration: float, repeats: int) -> dict:
+def real_time_factors(duration: float, repeats: int, backend: str | None = None) -> dict:
     """Real-time factors of the paper's experiment and of Panda on a circle (PID + OC): the
-    best of ``repeats`` runs of each (each run's own ``wall_time``, set-up excluded)."""
+    best of ``repeats`` runs of each (each run's own ``wall_time``, set-up excluded), with
+    ``OCR_BACKEND`` set to ``backend`` (None: as it is)."""
+    if backend is not None:
+        saved = os.environ.get("OCR_BACKEND")
+        os.environ["OCR_BACKEND"] = backend
+        try:
+            return real_time_factors(duration, repeats)
+        finally:
+            if saved is None:
+                os.environ.pop("OCR_BACKEND")
+            else:
+                os.environ["OCR_BACKEND"] = saved
     from ocr.experiments.presets import default_config, paper_config
     from ocr.experiments.runner import run_experiment
 
@@ -347,14 +392,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
     print(f"mode: {'quick' if quick else 'full'} ({samples} samples x {repeats} repeats per "
           f"timing; experiments {duration:g} s)\n")
+    from ocr.backend import describe
+
+    print(describe())
     report: dict = {"machine": info, "mode": "quick" if quick else "full", "arms": {},
-                    "sensitivities": {}}
+                    "sensitivities": {}, "plant_backends": {}, "backend": describe()}
     with tempfile.TemporaryDirectory() as tmp:
         arms = [(name, load_robot(name)) for name in BUILTINS]
         arms += [(f"planar-{n}", chain_robot(n, Path(tmp))) for n in CHAINS]
         for name, robot in arms:
             rec = record(robot, samples)
             report["arms"][name] = time_robot(robot, rec, samples, repeats)
+            if name in BUILTINS:
+                backends = plant_backends(robot, rec, samples, repeats)
+                if backends is not None:
+                    report["plant_backends"][name] = backends
             if not (quick and robot.nv > 10):
                 report["sensitivities"][name] = sensitivity_schemes(robot, rec, fd_samples,
                                                                     fd_repeats)
@@ -369,6 +421,18 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{s['finite-difference']:11.1f}{s['speedup']:10.1f}{s['rel_diff_S_q']:11.1e}"
               f"{s['rel_diff_S_v']:11.1e}")
 
+    if report["plant_backends"]:
+        print(f"\nplant period, {PLANT_SUBSTEPS} RK4 substeps: Python against compiled (µs per "
+              f"1 ms period; C++ kernel = the {4 * PLANT_SUBSTEPS} aba calls from C++)")
+        print(f"{'arm':<12}{'n':>3}  {'python':>8}{'compiled':>10}{'speed-up':>10}"
+              f"{'C++ kern':>10}{'x kern':>8}")
+        for name, b in report["plant_backends"].items():
+            print(f"{name:<12}{report['arms'][name]['n']:>3}  {b['python']:8.1f}"
+                  f"{b['compiled']:10.2f}{b['speedup']:10.1f}{b['kernel_cpp']:10.2f}"
+                  f"{b['kernel_ratio']:8.2f}")
+    else:
+        print(f"\nplant period, Python against compiled: skipped ({describe()})")
+
     rtf = report["real_time"] = real_time_factors(duration, 1 if quick else 3)
     print(f"\nreal-time factors ({duration:g} s simulated at 1 kHz, one core, best of "
           f"{rtf['repeats']} runs)")
@@ -378,6 +442,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"{rtf['paper_total_wall']:.2f} s with set-up)")
     print(f"  panda circle (pid+oc, plant {rtf['panda_substeps']} substeps): "
           f"{rtf['panda_rtf']:.1f}x ({rtf['panda_wall']:.2f} s, {rtf['panda_status']})")
+    if report["plant_backends"]:
+        py = report["real_time_python"] = real_time_factors(duration, 1 if quick else 3,
+                                                            backend="python")
+        print("  the same with OCR_BACKEND=python (Python plant): paper both controllers "
+              f"{py['paper_rtf']:.1f}x (compiled plant {rtf['paper_rtf'] / py['paper_rtf']:.2f}"
+              f"x that), panda {py['panda_rtf']:.1f}x ({rtf['panda_rtf'] / py['panda_rtf']:.2f}"
+              "x)")
 
     arms, sens = report["arms"], report["sensitivities"]
     checks = {
