@@ -45,12 +45,15 @@ endif()
 
 find_package(Python 3.10 COMPONENTS Interpreter Development.Module REQUIRED)
 
-# The cmeel prefix of the build environment's pin, cmeel-eigen, cmeel-urdfdom-headers, boost.
-execute_process(COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
-                OUTPUT_VARIABLE OCR_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE
+# The cmeel prefixes of the build environment (pin, cmeel-eigen, cmeel-urdfdom-headers, boost),
+# in the order of its sys.path: every one, since `python -m cmeel cmake` prints only the first,
+# which need not hold Eigen when other site folders are on the path.
+execute_process(COMMAND "${Python_EXECUTABLE}" -c
+                "import os, sys; print(';'.join(os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix'))))"
+                OUTPUT_VARIABLE OCR_CMEEL_PREFIXES OUTPUT_STRIP_TRAILING_WHITESPACE
                 RESULT_VARIABLE OCR_CMEEL_RC ERROR_QUIET)
-if(OCR_CMEEL_RC EQUAL 0 AND OCR_CMEEL_PREFIX)
-  list(PREPEND CMAKE_PREFIX_PATH "${OCR_CMEEL_PREFIX}")
+if(OCR_CMEEL_RC EQUAL 0 AND OCR_CMEEL_PREFIXES)
+  list(PREPEND CMAKE_PREFIX_PATH ${OCR_CMEEL_PREFIXES})
 endif()
 execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                 OUTPUT_VARIABLE OCR_NANOBIND_DIR OUTPUT_STRIP_TRAILING_WHITESPACE
