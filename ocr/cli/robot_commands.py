@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from ocr.backend import describe
 from ocr.cli.common import (
     add_robot_arguments,
     parse_floats,
@@ -86,6 +87,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
                         "body mass [kg]"), rows))
     frames = [f.name for f in model.frames if f.name != "universe"]
     print(f"frames ({len(frames)}): {', '.join(frames)}")
+    print(describe())
     return 0
 
 
