@@ -50,8 +50,9 @@ def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
 
     At a singular posture (an arm stretched straight up, for instance) Λ is unbounded along the
     lost directions, and gains proportional to it would be absurd. ε = ε_rel trace(J M⁻¹ Jᵀ)/m
-    is added to J M⁻¹ Jᵀ, and each Λ_ii is capped at ``conditioning`` times the smallest one,
-    so default stiffnesses stay within that factor of each other across the task axes.
+    is added to J M⁻¹ Jᵀ, and each Λ_ii is capped at ``conditioning`` times the smallest one of
+    its kind (linear or rotational), so default stiffnesses stay within that factor of each
+    other across the task axes.
 
     Axes of both kinds are made commensurate first: with W = diag(task.weights) (1 on linear
     axes, the task's length scale L [m] on rotational ones) the weighted Jacobian W J is in
@@ -73,7 +74,10 @@ def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
     inv_lambda = jac @ np.linalg.solve(_mass(robot, q), jac.T)
     eps = regularisation * max(float(np.trace(inv_lambda)) / m, 1e-12)
     lam = np.clip(np.diag(np.linalg.inv(inv_lambda + eps * np.eye(m))), 1e-3, None)
-    return np.minimum(lam, conditioning * lam.min()) * weights**2
+    for kind in set(task.units):  # the cap within each kind of axis: a light wrist's roll
+        rows = np.array([u == kind for u in task.units])  # must not soften the position
+        lam[rows] = np.minimum(lam[rows], conditioning * lam[rows].min())
+    return lam * weights**2
 
 
 def _task(robot: RobotModel, task: Task | None) -> Task:
