@@ -47,12 +47,14 @@ def test_every_controller_pulls_the_tool_back_on_a_rotational_task(ctype, kind, 
     assert np.linalg.norm(end) < 0.3 * np.linalg.norm(start), (start, end)
 
 
-def test_rotational_default_gains_are_arm_scaled_in_n_m_per_rad():
+@pytest.mark.parametrize("name", ["panda", "ur10"])
+def test_rotational_default_gains_are_arm_scaled_in_n_m_per_rad(name):
     """K_p,rot = L² Λ_W ω² [N m/rad]; a pose task's linear rows are at least the position
     task's (holding the orientation makes the frame heavier to move: the inverse of the full
     J M⁻¹ Jᵀ bounds the inverse of its linear block from above), the rotational ones of the
-    order of L² times them."""
-    arm = robot("panda")
+    order of L² times them. The conditioning cap acts within each kind: on ur10 a cap over all
+    six axes tied the position gains to the light wrist roll's (347 against 4339 N/m)."""
+    arm = robot(name)
     pose, position = PoseTask(arm), PositionTask(arm, axes="xyz")
     kp_pose = default_pid_gains(arm, task=pose).kp
     kp_pos = default_pid_gains(arm, task=position).kp
@@ -60,7 +62,7 @@ def test_rotational_default_gains_are_arm_scaled_in_n_m_per_rad():
     np.testing.assert_allclose(kp_pose, lam * 25.0**2)
     assert np.all(kp_pose[:3] >= 0.99 * kp_pos)
     ratio = kp_pose[3:] / kp_pose[:3].mean()
-    assert np.all((ratio > 0.1 * 0.1**2) & (ratio < 10 * 0.1**2)), ratio
+    assert np.all((ratio > 5e-3 * 0.1**2) & (ratio < 10 * 0.1**2)), ratio  # light wrists: low
 
 
 def test_a_task_on_another_model_is_rebuilt_on_the_controllers():
