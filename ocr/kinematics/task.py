@@ -28,11 +28,12 @@ import pinocchio as pin
 
 from ocr.robots.model import RobotModel
 
-__all__ = ["TaskKinematics", "TaskState"]
+__all__ = ["TaskKinematics", "PositionState"]
 
 
-class TaskState(NamedTuple):
-    """Task kinematics at one state (q, v)."""
+class PositionState(NamedTuple):
+    """The frame's position kinematics at one state (q, v) (what :class:`TaskKinematics` gives;
+    a :class:`~ocr.kinematics.tasks.PositionTask` gives the same numbers as a task)."""
 
     x: np.ndarray
     """Frame position on the task axes [m], of shape (m,)."""
@@ -135,7 +136,7 @@ class TaskKinematics:
         J = J[rows].copy()
         return x, J.dot(v), J
 
-    def compute(self, q: np.ndarray, v: np.ndarray) -> TaskState:
+    def compute(self, q: np.ndarray, v: np.ndarray) -> PositionState:
         """All task quantities at (q, v) from one kinematics pass."""
         model, data, frame, rows = self.model, self.data, self.frame_id, self._rows
         pin.computeJointJacobians(model, data, q)
@@ -148,4 +149,4 @@ class TaskKinematics:
         hess = hess.transpose(1, 2, 0) if self._nm[1] > 1 else hess.reshape(self._nm[0], -1, 1)
         J = jac6[rows].copy()
         N = np.dot(v.reshape(1, -1), hess.reshape(self._flat)).reshape(self._nm).T
-        return TaskState(x, J.dot(v), J, N, hess)
+        return PositionState(x, J.dot(v), J, N, hess)

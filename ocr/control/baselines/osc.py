@@ -7,7 +7,7 @@ At each sample, from the measured (q, v), on the controller's own model:
 - the task inertia ``Λ = U diag(μ / (μ² + ε²)) Uᵀ`` from the eigen-decomposition
   ``Λ⁻¹ = U diag(μ) Uᵀ``: equal to ``(Λ⁻¹)⁻¹`` when every μ ≫ ε, and bounded by ``1/(2ε)``
   (going to zero along the lost direction) at a singular configuration;
-- ``F = Λ (ẍ_d + K_d ė + K_p e - J̇ q̇)`` with ``J̇ q̇ = N q̇`` (:class:`TaskState`);
+- ``F = Λ (ẍ_d + K_d ė + K_p e - J̇ q̇)`` with ``J̇ q̇ = N q̇`` (the task's bias b);
 - ``τ = sat(Jᵀ F + C q̇ + g + (I - Jᵀ J̄ᵀ)(k_p,null (q_home ⊖ q) - k_d,null q̇))`` with the
   dynamically consistent inverse ``J̄ = M⁻¹ Jᵀ Λ``.
 
