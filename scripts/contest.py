@@ -63,8 +63,15 @@ PLANTS = {
                     "plant.friction": {"viscous": 0.01, "coulomb": 0.02},
                     "plant.encoder": {"counts_per_rev": 318000,
                                       "velocity_from_positions": True}},
+    "realistic-1f": {"plant.mismatch": {"mass": 0.2, "inertia": 0.2, "seed": 1},
+                     "plant.friction": {"viscous": 0.01, "coulomb": 0.02, "effort_share": 0.02},
+                     "plant.encoder": {"counts_per_rev": 318000,
+                                       "velocity_from_positions": True}},
     "mujoco": {"plant.engine": "mujoco"},
 }
+"""Plants by label. ``realistic-1f`` is ``realistic-1`` with each joint's friction capped at 2 %
+of its effort (per rad/s for the viscous part): the same plant on an arm whose joints are all
+stronger than 1 N m (every bundled arm's), and a movable weak wrist on a random arm."""
 SCALES = [0.25, 0.5, 2.0, 4.0]
 """Tuning factors besides 1 (the defaults): the same budget of five runs per arm and controller."""
 

@@ -32,8 +32,8 @@ from ocr.robots import ROBOTS
 from ocr.robots.random_arm import random_arm, random_family
 from ocr.studies import parse_study, run_study
 
-CONTROLLERS = ["pid", "pid+g", "pid+g+oc", "osc"]
-FAMILY_PLANTS = ["nominal", "realistic-1", "mujoco"]
+CONTROLLERS = ["pid+g+oc", "pid", "pid+g", "osc"]
+FAMILY_PLANTS = ["nominal", "realistic-1", "realistic-1f", "mujoco"]
 GROUPS = {
     "random, bent home": lambda a: a.startswith("random-") and not a.endswith("-zero"),
     "random, from q = 0 (straight)": lambda a: a.startswith("random-") and a.endswith("-zero"),

@@ -19,9 +19,9 @@ def _rel(value, reference):
     return float(np.max(np.abs(value - reference)) / np.max(np.abs(reference)))
 
 
-def _term(arm, limit_stiffness=50.0, band=0.45):
+def _term(arm, limit_stiffness=50.0, band=0.45, metric="identity"):
     """A term whose barrier is active at a random posture (a wide band), rest = home."""
-    gains = NullSpaceGains.create(arm.nv, 30.0, 4.0, limit_stiffness, band)
+    gains = NullSpaceGains.create(arm.nv, 30.0, 4.0, limit_stiffness, band, metric=metric)
     jac = TaskKinematics(arm).jacobian(arm.q_home)
     return NullSpaceTerm(arm.model, gains, arm.q_home, jac)
 
@@ -41,10 +41,11 @@ def _fd_q(fn, model, q, h=1e-6):
     return np.stack(cols, axis=1)
 
 
+@pytest.mark.parametrize("metric", ["identity", "inertia"])
 @pytest.mark.parametrize("name", ARMS)
-def test_null_space_torque_derivatives_match_finite_differences(name):
+def test_null_space_torque_derivatives_match_finite_differences(name, metric):
     arm = robot(name)
-    term, kin = _term(arm), TaskKinematics(arm)
+    term, kin = _term(arm, metric=metric), TaskKinematics(arm)
     q, v = _sample(arm)
     state = kin.compute(q, v)
     tau, t_q, t_v = term.evaluate(q, v, state.J, state.H)
@@ -85,6 +86,33 @@ def test_projector_maps_into_the_null_space(name):
     np.testing.assert_allclose(proj, proj.T, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", ["panda", "kinova", "random-18"])
+def test_inertia_metric_gives_the_tool_no_acceleration_at_rest(name):
+    """W = M⁻¹(q_rest): J M⁻¹ τ_n ≈ 0 at the rest posture (dynamically consistent), where the
+    kinematic projector's torque accelerates the tool (the reason for the metric)."""
+    arm = robot(name)
+    kin = TaskKinematics(arm)
+    jac = kin.jacobian(arm.q_home)
+    minv = np.linalg.inv(arm.mass_matrix(arm.q_home))
+    u = np.random.default_rng(0).normal(0.0, 1.0, arm.nv)
+    accel = {}
+    for metric in ("identity", "inertia"):
+        term = _term(arm, metric=metric)
+        proj, _ = term.projector(jac)
+        accel[metric] = np.linalg.norm(jac @ minv @ proj @ u)
+    scale = np.linalg.norm(jac @ minv @ u)
+    assert accel["inertia"] < 1e-2 * scale
+    assert accel["identity"] > 10 * accel["inertia"]
+
+
+def test_inertia_metric_is_m_inverse_with_unit_mean_diagonal():
+    arm = robot("kinova")
+    term = _term(arm, metric="inertia")
+    minv = np.linalg.inv(arm.mass_matrix(arm.q_home))
+    np.testing.assert_allclose(term.metric, minv / np.mean(np.diag(minv)), rtol=1e-9,
+                               atol=1e-12)
+
+
 def test_barrier_pushes_away_from_limits_and_only_near_them():
     arm = robot("panda")
     term = _term(arm, limit_stiffness=100.0, band=0.1)
@@ -120,7 +148,7 @@ def test_gravity_derivative_matches_finite_differences(name):
 
 @pytest.mark.parametrize("kwargs", [{"stiffness": -1.0}, {"damping": [1.0, 2.0]},
                                     {"limit_band": 0.5}, {"regularisation": 0.0},
-                                    {"limit_stiffness": float("nan")}])
+                                    {"limit_stiffness": float("nan")}, {"metric": "mass"}])
 def test_bad_null_space_gains_are_refused(kwargs):
     args = {"stiffness": 1.0, "damping": 1.0} | kwargs
     with pytest.raises(GainError):

@@ -63,7 +63,8 @@ def verify_kinematics(
         ns = default_nullspace_gains(robot)
         assert ns is not None
         ns = NullSpaceGains.create(robot.nv, ns.stiffness, ns.damping,
-                                   np.maximum(ns.limit_stiffness, 1.0), 0.45)
+                                   np.maximum(ns.limit_stiffness, 1.0), 0.45,
+                                   metric=ns.metric)
         null = NullSpaceTerm(robot.model, ns, robot.q_home, kin.jacobian(robot.q_home))
     worst: dict[str, tuple[float, float]] = {}
     for _ in range(samples):

@@ -119,8 +119,8 @@ def default_gauss_newton_gains() -> GaussNewtonGains:
 
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
                             bandwidth: float = 10.0, damping: float = 1.0,
-                            limit_ratio: float = 16.0, limit_band: float = 0.1
-                            ) -> NullSpaceGains | None:
+                            limit_ratio: float = 16.0, limit_band: float = 0.1,
+                            metric: str = "inertia") -> NullSpaceGains | None:
     """Null-space gains scaled by the joints' inertia at q, or None when n == m.
 
     K_n = bandwidth² Ĩ_i, B_n = 2 damping bandwidth Ĩ_i, k_l = limit_ratio K_n with
@@ -133,7 +133,9 @@ def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
     of 3600/s, which a 1 kHz loop cannot hold), and its spring and damper use at most
     :data:`NULL_EFFORT_SHARE` of its effort limit at 1 rad and 1 rad/s from rest (a 0.05 N m
     wrist got 1.7 N m/rad). The barrier is ``limit_ratio`` times stiffer than the posture
-    spring at the edge of its band (``limit_band`` of each range).
+    spring at the edge of its band (``limit_band`` of each range). The projector's metric is
+    M⁻¹ at the rest posture (``metric``, :mod:`ocr.control.nullspace`): the kinematic projector
+    lets the posture torque accelerate the tool, by far the most on light joints.
     """
     if robot.nv <= robot.m:
         return None
@@ -144,4 +146,4 @@ def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
                             NULL_EFFORT_SHARE * effort])
     bn = np.minimum.reduce([2.0 * damping * bandwidth * inertia,
                             2.0 * damping * NULL_MAX_RATE * own, NULL_EFFORT_SHARE * effort])
-    return NullSpaceGains.create(robot.nv, kn, bn, limit_ratio * kn, limit_band)
+    return NullSpaceGains.create(robot.nv, kn, bn, limit_ratio * kn, limit_band, metric=metric)

@@ -5,20 +5,28 @@ Every term added to τ_c(q, q̇) (the torque before τ_o) changes the closed-loo
 through T_q = ∂τ_c/∂q and T_v = ∂τ_c/∂q̇ (docs/method.md). Each term here returns its torque
 together with those two derivatives, from analytical algorithms only.
 
-Null space (n > m): with A = J Jᵀ + ε I and P = I − Jᵀ A⁻¹ J (ε fixed at construction, relative
-to the arm's scale trace(J Jᵀ)/m at the rest posture),
+Null space (n > m): with a constant symmetric metric W, A = J W Jᵀ + ε I and P = I − Jᵀ A⁻¹ J W
+(ε fixed at construction, relative to the arm's scale trace(J W Jᵀ)/m at the rest posture),
 
     τ_n = P u,   u = K_n (q_rest ⊖ q) − B_n q̇ + u_l(q),
     u_l,i = k_l,i (δ_i²/s_i − δ_i) (away from the limit) for a margin s_i < δ_i,
+
+W is the identity (``metric = "identity"``, the kinematic projector) or M⁻¹ at the rest posture
+scaled to a unit mean diagonal (``metric = "inertia"``, the default of :mod:`ocr.control.defaults`).
+With W = M⁻¹(q) the projected torque gives the task no acceleration (J M⁻¹ τ_n = 0, the
+dynamically consistent projector); the kinematic one only removes the static task force, so on an
+arm with light joints, whose M⁻¹ is far from a multiple of I, P u accelerates the tool and the
+optimiser spends its force fighting the posture (random arms with 0.05 N m wrists tracked 7-170x
+worse). W is frozen at the rest posture, so it is a constant and the derivatives below stay exact.
 
 u_l the negative gradient of a barrier acting in a band δ_i = β (hi_i − lo_i) inside each bounded
 joint's range, s_i = q_i − lo_i or hi_i − q_i the margin to the nearer limit: zero at the band's
 edge and growing like 1/s_i towards the limit (its stiffness k_l δ²/s² grows without bound); it is
 held constant for s_i < δ_i / 100 (beyond the limit too), so it stays finite. Its derivatives,
-with dJ_k = ∂J/∂q_k taken from the task Hessian H and y = A⁻¹ J u:
+with dJ_k = ∂J/∂q_k taken from the task Hessian H and y = A⁻¹ J W u:
 
     T_q = P (K_n ∂(q_rest ⊖ q)/∂q + ∂u_l/∂q) + [(∂P/∂q_k) u]_k,
-    (∂P/∂q_k) u = −dJ_kᵀ y − Jᵀ A⁻¹ (dJ_k τ_n − J dJ_kᵀ y),
+    (∂P/∂q_k) u = −dJ_kᵀ y − Jᵀ A⁻¹ (dJ_k W τ_n − J W dJ_kᵀ y),
     T_v = −P B_n.
 
 The projector is differentiated, not frozen, so the sensitivities stay exact.
@@ -35,7 +43,10 @@ from numpy.typing import ArrayLike
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
-__all__ = ["GravityTerm", "NullSpaceGains", "NullSpaceTerm", "bounded_joints"]
+__all__ = ["NULL_METRICS", "GravityTerm", "NullSpaceGains", "NullSpaceTerm", "bounded_joints"]
+
+NULL_METRICS = ("identity", "inertia")
+"""Metrics W of the null-space projector: the kinematic one, or M⁻¹ at the rest posture."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +60,9 @@ class NullSpaceGains:
         limit_stiffness: Barrier stiffness k_l [N m/rad], of shape (n,), non-negative; acts
             only within ``limit_band`` of a bounded joint's limits.
         limit_band: Band β as a fraction of each joint's range, in (0, 0.5).
-        regularisation: ε / (trace(J Jᵀ)/m) of the projector's A = J Jᵀ + ε I, positive.
+        regularisation: ε / (trace(J W Jᵀ)/m) of the projector's A = J W Jᵀ + ε I, positive.
+        metric: The projector's metric W: ``"identity"`` (kinematic, P = I − Jᵀ A⁻¹ J) or
+            ``"inertia"`` (M⁻¹ at the rest posture: dynamically consistent there).
     """
 
     stiffness: np.ndarray
@@ -57,16 +70,21 @@ class NullSpaceGains:
     limit_stiffness: np.ndarray
     limit_band: float = 0.1
     regularisation: float = 1e-3
+    metric: str = "identity"
 
     @classmethod
     def create(cls, n: int, stiffness: ArrayLike, damping: ArrayLike,
                limit_stiffness: ArrayLike = 0.0, limit_band: float = 0.1,
-               regularisation: float = 1e-3) -> NullSpaceGains:
+               regularisation: float = 1e-3, metric: str = "identity") -> NullSpaceGains:
         """Validated gains for an n-joint arm (scalars broadcast to every joint).
 
         Raises:
-            GainError: wrong sizes, negative gains, a band outside (0, 0.5) or ε <= 0.
+            GainError: wrong sizes, negative gains, a band outside (0, 0.5), ε <= 0 or an
+                unknown metric.
         """
+        if metric not in NULL_METRICS:
+            raise GainError(f"null-space metric {metric!r} is not one of "
+                            f"{', '.join(NULL_METRICS)}")
         band = float(as_vector(limit_band, 1, "limit_band", sign="positive")[0])
         if not band < 0.5:
             raise GainError(f"limit_band must be in (0, 0.5), got {band}")
@@ -74,7 +92,7 @@ class NullSpaceGains:
         return cls(as_vector(stiffness, n, "null_stiffness", sign="nonnegative"),
                    as_vector(damping, n, "null_damping", sign="nonnegative"),
                    as_vector(limit_stiffness, n, "limit_stiffness", sign="nonnegative"),
-                   band, reg)
+                   band, reg, metric)
 
     @property
     def n(self) -> int:
@@ -99,6 +117,13 @@ def bounded_joints(model: pin.Model) -> tuple[np.ndarray, np.ndarray, np.ndarray
             iv.append(joint.idx_v)
     iq_a, iv_a = np.array(iq, dtype=int), np.array(iv, dtype=int)
     return iq_a, iv_a, model.lowerPositionLimit[iq_a].copy(), model.upperPositionLimit[iq_a].copy()
+
+
+def inertia_metric(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """M⁻¹(q) scaled to a unit mean diagonal (dimensionless), symmetric, of shape (n, n)."""
+    minv = pin.computeMinverse(model, model.createData(), q)
+    minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle
+    return minv / (float(np.trace(minv)) / minv.shape[0])
 
 
 class GravityTerm:
@@ -143,16 +168,21 @@ class NullSpaceTerm:
         self._kl = gains.limit_stiffness[iv][keep]
 
     def set_rest(self, q_rest: np.ndarray, jacobian_rest: np.ndarray) -> None:
-        """Set the rest posture (nq,) and ε from the task Jacobian there (m, n)."""
+        """Set the rest posture (nq,), the metric W there and ε from the task Jacobian there
+        (m, n)."""
         self.q_rest = np.asarray(q_rest, dtype=float).copy()
+        self.metric = None if self.gains.metric == "identity" else inertia_metric(
+            self.model, self.q_rest)
         m = jacobian_rest.shape[0]
-        scale = float(np.trace(jacobian_rest @ jacobian_rest.T)) / m
+        jw = jacobian_rest if self.metric is None else jacobian_rest @ self.metric
+        scale = float(np.trace(jw @ jacobian_rest.T)) / m
         self.eps = self.gains.regularisation * max(scale, 1e-12)
 
     def projector(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(P, A⁻¹ J): the regularised null-space projector (n, n) and A⁻¹ J (m, n)."""
-        a_inv_j = np.linalg.solve(J.dot(J.T) + self.eps * self._eye_m, J)
-        return self._eye_n - J.T.dot(a_inv_j), a_inv_j
+        jw = J if self.metric is None else J.dot(self.metric)
+        a_inv_j = np.linalg.solve(jw.dot(J.T) + self.eps * self._eye_m, J)
+        return self._eye_n - a_inv_j.T.dot(jw), a_inv_j
 
     def limit_torque(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Barrier torque u_l [N m] of shape (n,) and the diagonal of ∂u_l/∂q, of shape (n,)."""
@@ -181,7 +211,7 @@ class NullSpaceTerm:
             J: Task Jacobian at q [m/rad], of shape (m, n).
             H: Task Hessian ``H[c, k, i] = ∂J[i, c]/∂q_k`` at q, of shape (n, n, m).
         """
-        g = self.gains
+        g, metric = self.gains, self.metric
         proj, a_inv_j = self.projector(J)
         if self._flat:
             d = self.q_rest - q
@@ -192,10 +222,14 @@ class NullSpaceTerm:
         u_l, du_l = self.limit_torque(q)
         u = g.stiffness * d - g.damping * v + u_l
         tau_n = proj.dot(u)
-        y = a_inv_j.dot(u)  # A⁻¹ J u, (m,)
+        if metric is None:
+            wu, w_tau, jw = u, tau_n, J
+        else:
+            wu, w_tau, jw = metric.dot(u), metric.dot(tau_n), J.dot(metric)
+        y = a_inv_j.dot(wu)  # A⁻¹ J W u, (m,)
         hy = H @ y  # column k: dJ_kᵀ y, (n, n)
-        h_tau = np.tensordot(tau_n, H, axes=(0, 0)).T  # [i, k] = (dJ_k τ_n)_i, (m, n)
-        dpu = -hy - a_inv_j.T.dot(h_tau - J.dot(hy))  # A⁻¹ symmetric: Jᵀ A⁻¹ = (A⁻¹ J)ᵀ
+        h_tau = np.tensordot(w_tau, H, axes=(0, 0)).T  # [i, k] = (dJ_k W τ_n)_i, (m, n)
+        dpu = -hy - a_inv_j.T.dot(h_tau - jw.dot(hy))  # A⁻¹ symmetric: Jᵀ A⁻¹ = (A⁻¹ J)ᵀ
         t_q = proj.dot(g.stiffness[:, None] * dd + np.diag(du_l)) + dpu
         t_v = -proj * g.damping[None, :]
         return tau_n, t_q, t_v

@@ -24,7 +24,7 @@ from ocr.control.defaults import (
     default_optimal_gains,
 )
 from ocr.control.gains import GAMMA_UNITS, OptimalGains
-from ocr.control.nullspace import NullSpaceGains
+from ocr.control.nullspace import NULL_METRICS, NullSpaceGains
 from ocr.control.optimal import SENSITIVITY_MODELS, OnlineOptimalController
 from ocr.control.sensitivity import SCHEMES
 from ocr.control.types_basic import PID_KEYS, pid_defaults, pid_gains
@@ -68,6 +68,9 @@ OPTIMAL_KEYS = (
     Key("limit_band", NUMBER, "", 0.1, "band of each joint's range where the barrier acts"),
     Key("null_regularisation", NUMBER, "", 1e-3, "ε of the projector, relative to "
         "trace(J Jᵀ)/m at the rest posture"),
+    Key("null_metric", STR, "", None, "metric W of the null-space projector: identity "
+        "(kinematic) or inertia (M⁻¹ at the rest posture, dynamically consistent there)",
+        "inertia", choices=NULL_METRICS),
     Key("rest_posture", NUMBERS, "rad", None, "rest posture of the null-space term, one value "
         "per joint", "the start posture"),
     Key("sensitivity", STR, "", "closed-loop", "sensitivity model (reduced: an ablation)",
@@ -101,7 +104,8 @@ def _defaults(gravity: bool):
             out.update({"null_stiffness": null.stiffness, "null_damping": null.damping,
                         "limit_stiffness": null.limit_stiffness,
                         "limit_band": null.limit_band,
-                        "null_regularisation": null.regularisation})
+                        "null_regularisation": null.regularisation,
+                        "null_metric": null.metric})
         out.update({k: keys[k].default for k in _FIXED})
         return out
     return defaults
@@ -132,7 +136,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
                             f"n = {robot.nv}, m = {robot.m}: set nullspace = false")
         null = NullSpaceGains.create(robot.nv, t["null_stiffness"], t["null_damping"],
                                      t.get("limit_stiffness", 0.0), t.get("limit_band", 0.1),
-                                     t.get("null_regularisation", 1e-3))
+                                     t.get("null_regularisation", 1e-3),
+                                     t.get("null_metric", "inertia"))
     return OnlineOptimalController(
         robot, pid_gains(robot, t), optimal, ctx.sample_time, ctx.torque_limit, ctx.model,
         sensitivity=t["sensitivity"], scheme=t["scheme"], substeps=int(t["substeps"]),

@@ -27,7 +27,8 @@ def make_plant(robot: RobotModel, table: dict[str, Any]) -> Plant | MujocoPlant:
     """
     mismatch = Mismatch(**table.get("mismatch", {}))
     friction_table = table.get("friction")
-    friction = Friction(**friction_table) if friction_table else None
+    friction = Friction(**friction_table).for_efforts(robot.effort_limit) if friction_table \
+        else None
     substeps = int(table.get("substeps", default("plant.substeps")))
     damping = bool(table.get("urdf_damping", default("plant.urdf_damping")))
     stops = table.get("joint_limits")

@@ -90,6 +90,8 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
         Key("viscous", NUMBERS, "N m s/rad", 0.0, "viscous coefficient per joint"),
         Key("coulomb", NUMBERS, "N m", 0.0, "Coulomb level per joint"),
         Key("v_eps", NUMBER, "rad/s", 1e-3, "smoothing velocity of the Coulomb term"),
+        Key("effort_share", NUMBER, "", 0.0, "if > 0, each joint's Coulomb level at most this "
+            "share of its effort limit (viscous: per rad/s)"),
     ),
     "plant.encoder": (
         Key("counts_per_rev", NUMBER, "", 0.0, "counts per joint turn (the paper's: 318000; "

@@ -30,17 +30,36 @@ class Friction:
         viscous: Viscous coefficient [N m s/rad], scalar or (n,).
         coulomb: Coulomb level [N m], scalar or (n,); smoothed by tanh below ``v_eps``.
         v_eps: Smoothing velocity of the Coulomb term [rad/s].
+        effort_share: If positive, each joint's Coulomb level is at most this share of its
+            effort limit [N m per N m] and its viscous coefficient at most this share per rad/s
+            [N m s/rad per N m] (:meth:`for_efforts`). One absolute level does not fit arms
+            whose efforts span 0.007-60 N m: 0.02 N m of Coulomb friction is 0.03 % of a panda
+            shoulder's effort and three times a 0.007 N m wrist's, which then cannot move.
     """
 
     viscous: float | tuple[float, ...] = 0.0
     coulomb: float | tuple[float, ...] = 0.0
     v_eps: float = 1e-3
+    effort_share: float = 0.0
 
     def __post_init__(self) -> None:
         if np.any(np.asarray(self.viscous) < 0) or np.any(np.asarray(self.coulomb) < 0):
             raise ConfigError("friction coefficients must be >= 0")
         if not self.v_eps > 0:
             raise ConfigError("friction v_eps must be > 0")
+        if not (np.isfinite(self.effort_share) and self.effort_share >= 0):
+            raise ConfigError(f"friction effort_share must be >= 0, got {self.effort_share}")
+
+    def for_efforts(self, effort: np.ndarray) -> Friction:
+        """The friction with ``effort_share`` applied to the joints' effort limits [N m], of
+        shape (n,) (itself when the share is zero)."""
+        if not self.effort_share > 0:
+            return self
+        cap = self.effort_share * np.asarray(effort, dtype=float)
+        n = cap.shape[0]
+        viscous = np.minimum(np.broadcast_to(np.asarray(self.viscous, float), (n,)), cap)
+        coulomb = np.minimum(np.broadcast_to(np.asarray(self.coulomb, float), (n,)), cap)
+        return Friction(tuple(viscous.tolist()), tuple(coulomb.tolist()), self.v_eps)
 
     @property
     def active(self) -> bool:
