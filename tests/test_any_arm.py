@@ -142,3 +142,25 @@ def test_baxters_arm_starts_where_it_can_carry_itself_and_tracks():
     ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
     assert run.summaries["pid+g+oc"].completed and ours * 10 <= pid
     assert _excess(run, "pid+g+oc") <= LIMIT_TOLERANCE
+
+
+def _tracking(arm: str, metric: str, duration: float = 3.0):
+    """pid and pid+g+oc (null-space metric ``metric``) on ``arm``'s default path."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(arm, controllers=("pid", "pid+g+oc"), duration=duration)
+        config.controllers[1]["null_metric"] = metric
+        run = run_experiment(config)
+    return run, *(run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
+
+
+def test_the_inertia_metric_keeps_the_posture_off_the_tool_of_a_light_wrist():
+    """random-44's last joint has a 0.007 N m limit and is light: with the kinematic projector
+    the posture and barrier torques accelerate the tool, F_o fights them until |Jᵀ F_o| reaches
+    the wrist's bound, and the clamp then scales all of F_o down (23 mm at 4 s, 2.7x pid). With
+    W = M⁻¹(q_rest) (the default) the same arm tracks at 0.14 mm, inside its limits."""
+    run, ours, pid = _tracking("random-44", "inertia")
+    assert run.summaries["pid+g+oc"].completed and ours * 10 <= pid
+    assert _excess(run, "pid+g+oc") <= LIMIT_TOLERANCE
+    _, kinematic, _ = _tracking("random-44", "identity")
+    assert kinematic > 5 * ours, f"identity {kinematic:.3g} m, inertia {ours:.3g} m"

@@ -223,3 +223,23 @@ def test_bad_simulate_options_are_refused():
     with pytest.raises(ConfigError, match="duration"):
         simulate(Plant(arm.model), ctrl, hold, float("nan"), arm.q_home,
                  task_position=kin.position)
+
+
+def test_friction_effort_share_caps_each_joint_at_its_share_of_the_effort():
+    """A weak joint's friction is capped at effort_share of its effort (random-44's 0.007 N m
+    wrist would otherwise get 0.02 N m, three times its limit); strong joints keep the level."""
+    from ocr.experiments.factory import make_plant
+    from ocr.exceptions import ConfigError
+
+    arm = robot("random-44")
+    effort = np.asarray(arm.effort_limit, dtype=float)
+    plant = make_plant(arm, {"friction": {"viscous": 0.01, "coulomb": 0.02,
+                                          "effort_share": 0.02}})
+    coulomb = np.asarray(plant.friction.coulomb)
+    np.testing.assert_allclose(coulomb, np.minimum(0.02, 0.02 * effort))
+    np.testing.assert_allclose(plant.friction.viscous, np.minimum(0.01, 0.02 * effort))
+    assert coulomb[-1] < 0.02 and coulomb[0] == 0.02
+    same = make_plant(arm, {"friction": {"viscous": 0.01, "coulomb": 0.02}})
+    assert same.friction.coulomb == 0.02  # without the share: unchanged
+    with pytest.raises(ConfigError):
+        Friction(coulomb=0.02, effort_share=-1.0)
