@@ -164,3 +164,16 @@ def test_the_inertia_metric_keeps_the_posture_off_the_tool_of_a_light_wrist():
     assert _excess(run, "pid+g+oc") <= LIMIT_TOLERANCE
     _, kinematic, _ = _tracking("random-44", "identity")
     assert kinematic > 5 * ours, f"identity {kinematic:.3g} m, inertia {ours:.3g} m"
+
+
+@pytest.mark.slow
+def test_verify_checks_the_closed_loop_from_the_start_ocr_run_uses(capsys):
+    """bravo7_no_ee's home q = 0 has three joints at their lower limit, where `ocr run` never
+    starts and where the barrier is flat (held below 1 % of its band): the closed-loop rows
+    failed there (S_q off by 8e-2 relative). They now start where `ocr run` does, and say so."""
+    from ocr.cli import main
+
+    assert main(["verify", _erd_urdf("bravo7_description/urdf/bravo7_no_ee.urdf"),
+                 "--samples", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "closed-loop check from the start of `ocr run`: moved from q = 0" in out

@@ -123,6 +123,14 @@ def cmd_verify(args: argparse.Namespace) -> int:
     robot, q0, pid = _verify_subject(args)  # loading runs the URDF sanity checks
     print(f"{robot.name}: URDF sane; nq = {robot.nq}, nv = {robot.nv}, frame {robot.frame!r}, "
           f"axes {robot.axes!r}; central finite differences at {args.samples} random states")
+    if q0 is None and not args.no_closed_loop:
+        # The closed-loop check starts where `ocr run` would: a home at a limit or a
+        # singularity is not where the controllers run, and it makes the check non-smooth.
+        from ocr.experiments.presets import default_start
+
+        q0, note = default_start(robot)
+        if note is not None:
+            print(f"closed-loop check from the start of `ocr run`: {note}")
     checks = verify_kinematics(robot, samples=args.samples, seed=args.seed)
     second = crosscheck_forward_kinematics(robot, samples=args.samples, seed=args.seed)
     if second is not None:

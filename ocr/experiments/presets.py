@@ -19,8 +19,8 @@ from ocr.experiments.toml_writer import dumps_toml
 from ocr.keys import suggest
 from ocr.robots import RobotModel, RobotRef
 
-__all__ = ["FITTED", "PRESET_SUBSTEPS", "TRAJECTORIES", "default_config", "fit_circle", "fit_path",
-           "paper_config"]
+__all__ = ["FITTED", "PRESET_SUBSTEPS", "TRAJECTORIES", "default_config", "default_start",
+           "fit_circle", "fit_path", "paper_config"]
 
 PAPER_CONFIG = "configs/paper.toml"
 TRAJECTORIES = ("circle", "figure8", "minjerk", "paper", "hold")
@@ -114,6 +114,13 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
 
 START_INSIDE = 0.25
 """Share of its range a joint at a limit of the default start is moved inside it."""
+
+
+def default_start(arm: RobotModel) -> tuple[np.ndarray, str | None]:
+    """The start posture of ``ocr run ARM`` without ``--q0`` (home, or the posture it moves to
+    when home is singular, at a limit or too heavily loaded), and the one-line note of the
+    move, or None."""
+    return _fit_start(arm, {})
 
 
 def _fit_start(arm: RobotModel, robot_table: dict) -> tuple[np.ndarray, str | None]:
