@@ -228,8 +228,8 @@ def test_bad_simulate_options_are_refused():
 def test_friction_effort_share_caps_each_joint_at_its_share_of_the_effort():
     """A weak joint's friction is capped at effort_share of its effort (random-44's 0.007 N m
     wrist would otherwise get 0.02 N m, three times its limit); strong joints keep the level."""
-    from ocr.experiments.factory import make_plant
     from ocr.exceptions import ConfigError
+    from ocr.experiments.factory import make_plant
 
     arm = robot("random-44")
     effort = np.asarray(arm.effort_limit, dtype=float)

@@ -136,7 +136,7 @@ def test_gauss_newton_is_scale_free_and_the_gradient_is_not(name):
     limit = arm.effort_limit
     ns = default_nullspace_gains(arm)
     ns10 = NullSpaceGains.create(arm.nv, 10 * ns.stiffness, 10 * ns.damping,
-                                 10 * ns.limit_stiffness, ns.limit_band)
+                                 10 * ns.limit_stiffness, ns.limit_band, metric=ns.metric)
     for update, same in (("gauss-newton", True), ("gradient", False)):
         a = _circle_run(arm, arm.model, base, update=update, torque_limit=limit,
                         gravity=True, null=ns)
