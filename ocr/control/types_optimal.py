@@ -26,7 +26,7 @@ from ocr.control.defaults import (
     task_size,
 )
 from ocr.control.gains import GAMMA_UNITS, OptimalGains
-from ocr.control.nullspace import NullSpaceGains
+from ocr.control.nullspace import NULL_METRICS, NullSpaceGains
 from ocr.control.optimal import SENSITIVITY_MODELS, OnlineOptimalController
 from ocr.control.sensitivity import SCHEMES
 from ocr.control.types_basic import PID_KEYS, pid_defaults, pid_gains
@@ -70,6 +70,9 @@ OPTIMAL_KEYS = (
     Key("limit_band", NUMBER, "", LIMIT_BAND, "band of each joint's range where the barrier acts"),
     Key("null_regularisation", NUMBER, "", NULL_REGULARISATION, "ε of the projector, relative to "
         "trace(J Jᵀ)/m at the rest posture"),
+    Key("null_metric", STR, "", None, "metric W of the null-space projector: identity "
+        "(kinematic) or inertia (M⁻¹ at the rest posture, dynamically consistent there)",
+        "inertia", choices=NULL_METRICS),
     Key("rest_posture", NUMBERS, "rad", None, "rest posture of the null-space term, one value "
         "per joint", "the start posture"),
     Key("sensitivity", STR, "", "closed-loop", "sensitivity model (reduced: an ablation)",
@@ -104,7 +107,8 @@ def _defaults(gravity: bool):
             out.update({"null_stiffness": null.stiffness, "null_damping": null.damping,
                         "limit_stiffness": null.limit_stiffness,
                         "limit_band": null.limit_band,
-                        "null_regularisation": null.regularisation})
+                        "null_regularisation": null.regularisation,
+                        "null_metric": null.metric})
         out.update({k: keys[k].default for k in _FIXED})
         return out
     return defaults
@@ -135,8 +139,10 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
             raise GainError(f"nullspace needs a redundant arm (n > m); {robot.name} has "
                             f"n = {robot.nv}, m = {m}: set nullspace = false")
         null = NullSpaceGains.create(robot.nv, t["null_stiffness"], t["null_damping"],
-                                     t.get("limit_stiffness", 0.0), t.get("limit_band", LIMIT_BAND),
-                                     t.get("null_regularisation", NULL_REGULARISATION))
+                                     t.get("limit_stiffness", 0.0),
+                                     t.get("limit_band", LIMIT_BAND),
+                                     t.get("null_regularisation", NULL_REGULARISATION),
+                                     t.get("null_metric", "inertia"))
     return OnlineOptimalController(
         robot, pid_gains(robot, t, ctx.task), optimal, ctx.sample_time, ctx.torque_limit, ctx.model,
         sensitivity=t["sensitivity"], scheme=t["scheme"], substeps=int(t["substeps"]),

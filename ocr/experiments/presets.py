@@ -22,7 +22,8 @@ from ocr.robots import RobotModel, RobotRef
 from ocr.sim.task_paths import TaskPath
 
 __all__ = ["FITTED", "KEY_SEGMENT", "ORIENTATION_TURN", "PRESET_SUBSTEPS", "TRAJECTORIES",
-           "default_config", "fit_circle", "fit_orientation_keys", "fit_path", "paper_config"]
+           "default_config", "default_start", "fit_circle", "fit_orientation_keys", "fit_path",
+           "paper_config"]
 
 PAPER_CONFIG = "configs/paper.toml"
 TRAJECTORIES = ("circle", "figure8", "minjerk", "paper", "hold")
@@ -126,6 +127,13 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
 
 START_INSIDE = 0.25
 """Share of its range a joint at a limit of the default start is moved inside it."""
+
+
+def default_start(arm: RobotModel) -> tuple[np.ndarray, str | None]:
+    """The start posture of ``ocr run ARM`` without ``--q0`` (home, or the posture it moves to
+    when home is singular, at a limit or too heavily loaded), and the one-line note of the
+    move, or None."""
+    return _fit_start(arm, {})
 
 
 def _fit_start(arm: RobotModel, robot_table: dict) -> tuple[np.ndarray, str | None]:
