@@ -47,10 +47,10 @@ SLOW = pytest.mark.slow
                                  pytest.param("random-5", marks=SLOW), "random-11",
                                  pytest.param("random-38", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
-                                 pytest.param("random-22-zero", marks=pytest.mark.xfail(
+                                 pytest.param("random-22-zero", marks=[SLOW, pytest.mark.xfail(
                                      strict=True, reason="known regression of the inertia "
                                      "metric: 1.84 mm against pid 7.07 (3.8x) at 3 s; 0.38 mm "
-                                     "with the kinematic projector (docs/comparison.md)"))])
+                                     "with the kinematic projector (docs/comparison.md)")])])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm)
     s = run.summaries
@@ -158,6 +158,7 @@ def _tracking(arm: str, metric: str, duration: float = 3.0):
     return run, *(run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
 
 
+@pytest.mark.slow
 def test_the_inertia_metric_keeps_the_posture_off_the_tool_of_a_light_wrist():
     """random-44's last joint has a 0.007 N m limit and is light: with the kinematic projector
     the posture and barrier torques accelerate the tool, F_o fights them until |Jᵀ F_o| reaches

@@ -152,6 +152,7 @@ def test_experiment_names_with_dot_dot_or_nul_fail_before_the_simulation(tmp_pat
 
 # -- 6. --html never overwrites the results ------------------------------------------------------
 
+@pytest.mark.slow
 def test_html_inside_the_results_folder_is_refused(tmp_path):
     res = tmp_path / "res"
     proc = ocr("run", "paper-arm", *QUICK, "--out", str(res), "--html", str(res / "summary.json"))
