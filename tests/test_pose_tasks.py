@@ -340,3 +340,26 @@ def test_the_viewer_draws_the_target_and_tool_frames_of_a_pose_run():
     assert scene.frames  # the triads were drawn
     tool = scene.tool_pose(robot.q_home)
     assert np.allclose(tool[:3, :3], res.pose_d[0, 3:].reshape(3, 3))  # held: start orientation
+
+
+@pytest.mark.slow
+def test_verify_closed_loop_on_a_pose_task_passes_and_names_it():
+    """The closed-loop rows of ``ocr verify --task``: S and the gradient of both update rules
+    with the pose task's errors, J, N and H, against differences of the simulated loop."""
+    from ocr.checks import verify_closed_loop
+    from ocr.kinematics.tasks import PoseTask
+    from ocr.robots import load_robot
+
+    arm = load_robot("planar-3dof")
+    rows = verify_closed_loop(arm, task=PoseTask(arm, "xz ry"))
+    assert len(rows) == 6 and all(r.ok for r in rows), [(r.quantity, r.rel_error) for r in rows]
+    assert all("on the pose task" in r.quantity for r in rows)
+
+
+@pytest.mark.slow
+def test_ocr_verify_kinova_task_pose_passes_every_row(capsys):
+    """The issue's check on an arm with continuous joints (nq = 9, nv = 6)."""
+    assert main(["verify", "kinova", "--task", "pose"]) == 0
+    out = capsys.readouterr().out
+    assert "closed-loop (gauss-newton, g) on the pose task S_q" in out
+    assert "all checks passed" in out

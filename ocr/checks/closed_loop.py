@@ -27,6 +27,7 @@ from ocr.control.defaults import (
 from ocr.control.nullspace import NullSpaceGains
 from ocr.exceptions import DivergenceError
 from ocr.kinematics import TaskKinematics
+from ocr.kinematics.tasks import OrientationTarget, PoseTarget, Task
 from ocr.robots.model import RobotModel
 from ocr.sim.plant import Plant
 from ocr.sim.simulate import simulate
@@ -73,6 +74,29 @@ def _wiggle(robot: RobotModel, amplitude: float, q0: np.ndarray | None = None,
     return trajectory
 
 
+def _task_wiggle(task: Task, amplitude: float, q0: np.ndarray, omega: float = 2.0):
+    """A target of the task's type from its value at q0: the position along a diagonal by
+    ``amplitude`` sin(ω t), the orientation turned by 3 ``amplitude`` sin(ω t) rad about a fixed
+    oblique axis (world angular velocity exactly that rate times the axis)."""
+    held = task.hold(q0)
+    axis = np.array([1.0, -2.0, 3.0]) / np.sqrt(14.0)
+    diagonal = np.ones(3) / np.sqrt(3.0)
+
+    def rotation(t: float) -> tuple[np.ndarray, np.ndarray]:
+        angle, rate = 3 * amplitude * np.sin(omega * t), 3 * amplitude * omega * np.cos(omega * t)
+        return pin.exp3(axis * angle) @ held.rotation, axis * rate
+
+    if task.kind == "orientation":
+        return lambda t: OrientationTarget(*rotation(t))
+
+    def pose(t: float) -> PoseTarget:
+        rot, rate = rotation(t)
+        return PoseTarget(held.x + amplitude * np.sin(omega * t) * diagonal,
+                          amplitude * omega * np.cos(omega * t) * diagonal, None, rot, rate)
+
+    return pose
+
+
 def compare_sensitivities(
     robot: RobotModel, *, pid: PIDGains | None = None, optimal: OptimalGains | None = None,
     duration: float = 0.5, torque_limit: ArrayLike | None = None, q0: np.ndarray | None = None,
@@ -80,6 +104,7 @@ def compare_sensitivities(
     scheme: str = "rk4", substeps: int = 1, plant_substeps: int = 1,
     joint_damping: ArrayLike | None = None, update: str = "gradient",
     gravity_feedforward: bool = False, nullspace: NullSpaceGains | None = None,
+    task: Task | None = None,
 ) -> SensitivityComparison:
     """Run the frozen closed loop nominally and with its optimiser state at ±h e_j; compare
     the controller's sensitivities and gradient with the central differences at the last
@@ -98,15 +123,20 @@ def compare_sensitivities(
         joint_damping: Joint damping (default the arm's).
         update: ``"gradient"`` (state τ_o) or ``"gauss-newton"`` (state F_o).
         gravity_feedforward, nullspace: The extra terms of the controller.
+        task: The task (default the robot's position task); an orientation or pose task
+            follows a wiggle of its position and a turn about a fixed oblique axis.
     """
     q0 = robot.q_home if q0 is None else np.asarray(q0, dtype=float)
-    pid = pid or default_pid_gains(robot, q=q0)
-    optimal = optimal or OptimalGains.create(robot.m, robot.nv, 1.0, 5.0, 0.0)
+    m = robot.m if task is None else task.m
+    pid = pid or default_pid_gains(robot, q=q0, task=task)
+    optimal = optimal or OptimalGains.create(m, robot.nv, 1.0, 5.0, 0.0)
     kin = TaskKinematics(robot)
-    trajectory = _wiggle(robot, amplitude, q0)
-    damping = default_joint_damping(robot, q=q0) if joint_damping is None else joint_damping
+    trajectory = _wiggle(robot, amplitude, q0) if task is None else \
+        _task_wiggle(task, amplitude, q0)
+    damping = (default_joint_damping(robot, q=q0, task=task) if joint_damping is None
+               else joint_damping)
     gauss_newton = update == "gauss-newton"
-    cols = robot.m if gauss_newton else robot.nv
+    cols = m if gauss_newton else robot.nv
 
     def run(state0):
         start = {"force_o0": state0} if gauss_newton else {"tau_o0": state0}
@@ -114,9 +144,10 @@ def compare_sensitivities(
                                        sensitivity=sensitivity, scheme=scheme,
                                        substeps=substeps, freeze=True, joint_damping=damping,
                                        update=update, gravity_feedforward=gravity_feedforward,
-                                       nullspace=nullspace, **start)
+                                       nullspace=nullspace, task=task, **start)
         res = simulate(Plant(robot.model, substeps=plant_substeps), ctrl, trajectory,
-                       duration, q0, task_position=kin.position)
+                       duration, q0, task_position=kin.position if task is None else None,
+                       task=task)
         return res, ctrl
 
     nominal, ctrl = run(np.zeros(cols))
@@ -148,8 +179,8 @@ def _rows(cmp: SensitivityComparison, what: str, state: str, tolerance: float) -
 
 
 def verify_closed_loop(robot: RobotModel, seed: int = 0, tolerance: float = 1e-5,
-                       q0: np.ndarray | None = None, pid: PIDGains | None = None
-                       ) -> list[Check]:
+                       q0: np.ndarray | None = None, pid: PIDGains | None = None,
+                       task: Task | None = None) -> list[Check]:
     """``ocr verify`` rows: the closed-loop sensitivities and gradient against finite
     differences of the simulated loop, for the paper's gradient update (state τ_o) and for the
     scale-free update with every extra term the defaults use (state F_o: gravity feed-forward,
@@ -164,11 +195,14 @@ def verify_closed_loop(robot: RobotModel, seed: int = 0, tolerance: float = 1e-5
         tolerance: Largest relative error that passes.
         q0: Start posture, of shape (nq,); default home.
         pid: PID gains (e.g. from a configuration); default the arm's at q0.
+        task: The task (default the robot's position task); the rows name a task of another
+            kind.
     """
     del seed
     q0 = robot.q_home if q0 is None else np.asarray(q0, dtype=float)
-    base = pid or default_pid_gains(robot, q=q0)
-    null = default_nullspace_gains(robot, q=q0)
+    base = pid or default_pid_gains(robot, q=q0, task=task)
+    null = default_nullspace_gains(robot, q=q0, task=task)
+    label = "" if task is None or task.kind == "position" else f" on the {task.kind} task"
     cases = (("closed-loop", "tau_o", {"update": "gradient"}),
              ("closed-loop (gauss-newton, g" + (", null space)" if null else ")"), "F_o",
               {"update": "gauss-newton", "gravity_feedforward": True, "nullspace": null}))
@@ -177,13 +211,14 @@ def verify_closed_loop(robot: RobotModel, seed: int = 0, tolerance: float = 1e-5
         gains = base
         for _ in range(5):
             try:
-                cmp = compare_sensitivities(robot, pid=gains, q0=q0, **options)
+                cmp = compare_sensitivities(robot, pid=gains, q0=q0, task=task, **options)
                 break
             except DivergenceError:
-                gains = PIDGains.create(robot.m, gains.kp / 4.0, gains.kd / 2.0,
+                gains = PIDGains.create(gains.m, gains.kp / 4.0, gains.kd / 2.0,
                                         gains.ki / 4.0, gains.integral_limit)
         else:
-            rows.append(Check(f"{what}: the check run diverged", np.inf, np.inf, tolerance))
+            rows.append(Check(f"{what}{label}: the check run diverged", np.inf, np.inf,
+                              tolerance))
             continue
-        rows += _rows(cmp, what, state, tolerance)
+        rows += _rows(cmp, what + label, state, tolerance)
     return rows

@@ -145,6 +145,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
             print(f"closed-loop check from the start of `ocr run`: {note}")
     checks = verify_kinematics(robot, samples=args.samples, seed=args.seed)
     kind = getattr(args, "task", None)
+    task = None
     if kind and kind.strip().lower() != "position" and not args.robot.endswith(".toml"):
         from ocr.checks.task_derivatives import verify_task
         from ocr.sim.task_setup import task_of
@@ -156,7 +157,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if second is not None:
         checks.append(second)
     if not args.no_closed_loop:
-        checks += verify_closed_loop(robot, seed=args.seed, q0=q0, pid=pid)
+        checks += verify_closed_loop(robot, seed=args.seed, q0=q0, pid=pid, task=task)
     if mujoco_available():  # the optional second engine: M, bias and forward dynamics
         checks += verify_engines(robot, seed=args.seed)
     rows = [(c.quantity, f"{c.abs_error:.2e}", f"{c.rel_error:.2e}", f"{c.tolerance:.0e}",
