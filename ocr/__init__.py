@@ -67,7 +67,15 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from ocr.experiments.summary import summarize
     from ocr.kinematics import TaskKinematics
     from ocr.robots import RobotModel, RobotRef, load_robot
-    from ocr.sim import Encoder, Friction, Mismatch, Plant, SimResult, make_trajectory, simulate
+    from ocr.sim import (  # type: ignore[no-redef]  # (the function, not ocr.sim.simulate)
+        Encoder,
+        Friction,
+        Mismatch,
+        Plant,
+        SimResult,
+        make_trajectory,
+        simulate,
+    )
 
 
 def __getattr__(name: str):

@@ -109,7 +109,8 @@ def compare_engines(robot: RobotModel, *, states: int = 10, seed: int = 0,
         for row, (mine, ref) in enumerate(pairs):
             worst[row] = np.maximum(worst[row], _errors(mine, ref))
     return EngineComparison(robot.name, int(states), float(worst[0, 1]), float(worst[1, 1]),
-                            float(worst[2, 1]), tuple(float(a) for a in worst[:, 0]),
+                            float(worst[2, 1]), (float(worst[0, 0]), float(worst[1, 0]),
+                                                    float(worst[2, 0])),
                             float(tolerance))
 
 

@@ -36,8 +36,8 @@ def _shown(value: object) -> str:
 
 def cmd_controllers(args: argparse.Namespace) -> int:
     if args.type is None:
-        rows = [(c.name, c.description) for c in CONTROLLERS.values()]
-        print(format_table(("type", "description"), rows))
+        types = [(c.name, c.description) for c in CONTROLLERS.values()]
+        print(format_table(("type", "description"), types))
         print("`ocr controllers TYPE` shows a type's keys, units and defaults")
         return 0
     ctype = controller_type(args.type)
@@ -52,7 +52,7 @@ def cmd_controllers(args: argparse.Namespace) -> int:
         joints = JointInfo.of(arm)
         prismatic = [n for n, k in zip(joints.names, joints.kinds, strict=True)
                      if k == "prismatic"]
-    rows = []
+    rows: list[list[str]] = []
     for key in ctype.keys:
         row = [key.name, key.unit or "-", key.describe_default(), key.doc]
         if args.robot:

@@ -173,7 +173,7 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
     run = run_experiment(config, duration=args.duration, progress=not args.quiet,
                          strict=args.strict or None, max_samples=args.max_samples)
     labels = run.labels
-    what = (f"axes {labels}" if isinstance(labels, str)
+    what = (f"axes {labels}" if isinstance(labels, str) or run.task is None
             else f"{run.task.kind} task, axes {' '.join(labels)}")
     print(f"{config.name}: {run.robot.name}, {what}, frame {run.robot.frame}, "
           f"{run.results[next(iter(run.results))].t[-1]:.2f} s simulated")

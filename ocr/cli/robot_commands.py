@@ -50,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
-    rows = [(s.name, s.dof, s.frame, s.axes, s.source, s.description) for s in ROBOTS.values()]
+    rows = [(s.name, str(s.dof), s.frame, s.axes, s.source, s.description)
+            for s in ROBOTS.values()]
     rows.append(("planar-N", "N", "tip", "xz", "generated",
                  "N uniform links of the paper arm's length and mass, e.g. planar-7"))
     rows.append(("random-SEED", "3-8", "tool", "xyz", "random",
@@ -117,9 +118,9 @@ def _verify_subject(args: argparse.Namespace):
                 break
         return robot, q0, pid
     robot = robot_from_args(args)
-    q0 = None
-    if args.q0:
-        q0 = initial_configuration(robot, {"q0": parse_floats(args.q0, "--q0", robot.nv)})
+    if not args.q0:
+        return robot, None, None
+    q0 = initial_configuration(robot, {"q0": parse_floats(args.q0, "--q0", robot.nv)})
     return robot, q0, None
 
 

@@ -17,13 +17,14 @@ import pinocchio as pin
 
 from ocr.control.constants import SAMPLE_TIME
 from ocr.exceptions import DivergenceError, GainError
+from ocr.kinematics.tasks.targets import OrientationTarget, PoseTarget, PositionTarget
 
 if TYPE_CHECKING:
     from ocr.kinematics.tasks import Task
     from ocr.robots.model import RobotModel
 
-__all__ = ["ControlSignals", "Controller", "Target", "check_finite", "check_gain_sizes",
-           "check_posture", "saturate", "task_jacobian", "task_on_model",
+__all__ = ["AnyTarget", "ControlSignals", "Controller", "Target", "check_finite",
+           "check_gain_sizes", "check_posture", "saturate", "task_jacobian", "task_on_model",
            "torque_bounds"]
 
 
@@ -36,6 +37,13 @@ class Target(NamedTuple):
     """Desired velocity [m/s], of shape (m,)."""
     xdd: np.ndarray | None = None
     """Desired acceleration [m/s^2], of shape (m,), for baselines that use it."""
+
+
+AnyTarget = Target | PositionTarget | OrientationTarget | PoseTarget
+"""A target of any task type: a position task reads :class:`Target` (or the kinematics layer's
+:class:`~ocr.kinematics.tasks.PositionTarget`), an orientation task an
+:class:`~ocr.kinematics.tasks.OrientationTarget`, a pose task a
+:class:`~ocr.kinematics.tasks.PoseTarget`."""
 
 
 class ControlSignals(NamedTuple):
@@ -116,7 +124,7 @@ class Controller(abc.ABC):
         """Zero the internal states; some controllers use the initial state (q, v)."""
 
     @abc.abstractmethod
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: AnyTarget) -> np.ndarray:
         """Torque [N m] of shape (n,) to hold over [t, t + sample_time), then advance.
 
         Args:

@@ -94,7 +94,7 @@ def _zoom_limits(ax, arrays: Sequence[np.ndarray], axis_xy: str) -> None:
     (ax.set_xlim if axis_xy == "x" else ax.set_ylim)(lo - pad, hi + pad)
 
 
-def plot_path(results: dict[str, SimResult], axes: str, path: str | os.PathLike) -> Path:
+def plot_path(results: dict[str, SimResult], axes: Sequence[str], path: str | os.PathLike) -> Path:
     """End-effector path against the desired one, and a zoom on the second half (Figs. 2, 5).
 
     The path is drawn in the plane of the first two task axes [m]; a one-axis task is drawn as
@@ -161,7 +161,8 @@ def plot_path(results: dict[str, SimResult], axes: str, path: str | os.PathLike)
     return _save(fig, path)
 
 
-def plot_errors(results: dict[str, SimResult], axes: str, path: str | os.PathLike) -> Path:
+def plot_errors(results: dict[str, SimResult], axes: Sequence[str], path: str | os.PathLike
+                ) -> Path:
     """True task errors per axis against time, with a zoom (Figs. 3, 6): ``x_d - x`` [mm] on
     linear axes; on rotational axes ``log(R_d Rᵀ)`` [mrad], then the rotation angle
     ``|log(R_d Rᵀ)|`` [mrad] (orientation and pose tasks).
@@ -185,7 +186,8 @@ def plot_errors(results: dict[str, SimResult], axes: str, path: str | os.PathLik
         for j, ax in enumerate(axs[i]):
             for name, res in results.items():
                 m = res.t >= t0 if j else slice(None)
-                series = res.angle[m] if a == "angle" else res.true_error[m, i]
+                series = (res.true_error[m, i] if a != "angle" or res.angle is None
+                          else res.angle[m])
                 ax.plot(res.t[m], 1e3 * series, color=colours[name], linewidth=1.1, label=name)
             ax.axhline(0.0, color="black", linewidth=0.6)
             if a == "angle":
@@ -304,7 +306,7 @@ def plot_torque_composition(result: SimResult, joint_names: Sequence[str],
     return _save(fig, path)
 
 
-def plot_all(results: dict[str, SimResult], axes: str, joint_names: Sequence[str],
+def plot_all(results: dict[str, SimResult], axes: Sequence[str], joint_names: Sequence[str],
              out_dir: str | os.PathLike,
              bound: float | Sequence[float] | np.ndarray | None = None,
              torque_units: Sequence[str] | None = None) -> list[Path]:

@@ -4,6 +4,7 @@ per-axis and per-joint detail, and the warnings (limits, saturation) under them.
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Sequence
 
 from ocr.exceptions import ResultsError
 from ocr.experiments.flags import status_text
@@ -42,7 +43,7 @@ def format_ratio(reference: RunSummary, run: RunSummary, value: str) -> str:
                                                  else f"{ratio:.1e}x")
 
 
-def _check(summaries: dict[str, RunSummary], axes: str) -> None:
+def _check(summaries: dict[str, RunSummary], axes: Sequence[str]) -> None:
     if not summaries:
         raise ResultsError("no results to compare; run at least one controller")
     for name, summary in summaries.items():
@@ -52,7 +53,7 @@ def _check(summaries: dict[str, RunSummary], axes: str) -> None:
                                f"pass the axes of the run (it has {''.join(summary.error)!r})")
 
 
-def comparison_table(summaries: dict[str, RunSummary], axes: str,
+def comparison_table(summaries: dict[str, RunSummary], axes: Sequence[str],
                      margins: dict[str, float | None] | None = None,
                      joints: JointInfo | None = None) -> str:
     """A table comparing controllers, one row each, for a 100-column terminal, then the
@@ -156,7 +157,7 @@ def warning_lines(summaries: dict[str, RunSummary], width: int = 100) -> list[st
             for name, s in summaries.items() for text in s.warnings]
 
 
-def detail_table(summaries: dict[str, RunSummary], axes: str,
+def detail_table(summaries: dict[str, RunSummary], axes: Sequence[str],
                  joints: JointInfo | None = None) -> str:
     """Per-axis and per-joint detail: RMS over the run and its second half, and the max over the
     second half of the true error on each axis [mm], one row per controller and axis; then the
@@ -192,7 +193,7 @@ def detail_table(summaries: dict[str, RunSummary], axes: str,
             row = [name, j + 1 if joints is None else joints.names[j],
                    "-" if rms is None else f"{rms:.3f}", "-" if peak is None else f"{peak:.3f}",
                    "-" if sat is None else f"{100 * sat:.1f}"]
-            if mixed:
+            if mixed and units is not None:
                 row.insert(4, units[j])
             table.append(row)
     header = ["controller", "joint", f"tau_rms{label}", f"tau_peak{label}", "saturated [%]"]

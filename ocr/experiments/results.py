@@ -30,6 +30,7 @@ import os
 import re
 import shutil
 import zipfile
+from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path, PurePosixPath
 
@@ -96,7 +97,7 @@ def _json_default(value: object) -> object:
     raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
 
 
-def _check(results: dict[str, SimResult], axes: str, joint_names: list[str]) -> None:
+def _check(results: dict[str, SimResult], axes: Sequence[str], joint_names: list[str]) -> None:
     if not results:
         raise ResultsError("no results to write; run at least one controller")
     for name, res in results.items():
@@ -123,12 +124,13 @@ def _write_npz(path: Path, res: SimResult) -> None:
     arrays = {key: np.asarray(getattr(res, key)) for key in _SERIES}
     arrays.update({key: np.asarray(getattr(res, key)) for key in _OPTIONAL
                    if getattr(res, key) is not None})
-    np.savez(str(path), **arrays, controller=np.array(str(res.controller)),
+    np.savez(str(path), **arrays, controller=np.array(str(res.controller)),  # type: ignore[arg-type]
              status=np.array(str(res.status)), message=np.array(str(res.message)),
              wall_time=np.array(float(res.wall_time)), meta=np.array(meta))
 
 
-def _csv_columns(res: SimResult, axes: str, joints: list[str]) -> tuple[list[str], np.ndarray]:
+def _csv_columns(res: SimResult, axes: Sequence[str], joints: list[str]
+                 ) -> tuple[list[str], np.ndarray]:
     nq = res.q.shape[1] if res.q.ndim == 2 else 0
     q_names = joints if nq == len(joints) else [str(i) for i in range(nq)]
     header = ["t"] + [f"q_{j}" for j in q_names] + [f"v_{j}" for j in joints]
@@ -138,14 +140,14 @@ def _csv_columns(res: SimResult, axes: str, joints: list[str]) -> tuple[list[str
     k = len(res.t)
     cols = [res.t, res.q, res.v, res.x, res.x_d, res.e,
             res.tau, res.tau_task, res.tau_o, res.saturated, res.cost]
-    if res.e_true is not None:  # orientation and pose tasks: the true error and angle
+    if res.e_true is not None and res.angle is not None:  # orientation and pose tasks
         header += [f"e_true_{a}" for a in axes] + ["angle"]
         cols += [res.e_true, res.angle]
     cols = [np.asarray(c, dtype=float) for c in cols]
     return header, np.hstack([c.reshape(k, c.shape[1] if c.ndim == 2 else 1) for c in cols])
 
 
-def _write_csv(path: Path, res: SimResult, axes: str, joints: list[str]) -> None:
+def _write_csv(path: Path, res: SimResult, axes: Sequence[str], joints: list[str]) -> None:
     header, data = _csv_columns(res, axes, joints)
     with open(path, "w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
@@ -164,7 +166,7 @@ def _extra_path(stage: Path, rel: str, taken: set[str]) -> Path:
     return stage.joinpath(*parts)
 
 
-def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[str],
+def _fill(stage: Path, results: dict[str, SimResult], axes: Sequence[str], joints: list[str],
           config_text: str | None, extra_files: dict[str, bytes],
           joint_info: JointInfo | None) -> None:
     stems = safe_names(list(results))
@@ -194,7 +196,7 @@ def _fill(stage: Path, results: dict[str, SimResult], axes: str, joints: list[st
                                         encoding="utf-8")
 
 
-def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, axes: str,
+def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, axes: Sequence[str],
                   joint_names: list[str], config_text: str | None = None,
                   extra_files: dict[str, bytes] | None = None, overwrite: bool = False,
                   joint_info: JointInfo | None = None) -> Path:
@@ -232,7 +234,7 @@ def write_results(out_dir: str | os.PathLike, results: dict[str, SimResult], *, 
         return _write(out, results, axes, joints, config_text, extra_files, joint_info)
 
 
-def _write(out: Path, results: dict[str, SimResult], axes: str, joints: list[str],
+def _write(out: Path, results: dict[str, SimResult], axes: Sequence[str], joints: list[str],
            config_text: str | None, extra_files: dict[str, bytes] | None,
            joint_info: JointInfo | None = None) -> Path:
     try:

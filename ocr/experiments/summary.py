@@ -38,7 +38,7 @@ def units_of(joints: JointInfo | None, axes: Sequence[str] | None = None,
     the position, velocity and torque units of each joint by name. With the task's axis
     labels and units (an orientation or pose task): ``error`` is ``"m or rad"``, ``axes`` maps
     each label to its unit and ``rotation_angle`` is ``"rad"``."""
-    out = dict(UNITS) if joints is None else {
+    out: dict[str, Any] = dict(UNITS) if joints is None else {
         **UNITS, "torque": joints.unit("torque"), "limit": joints.unit("position"),
         "joints": joints.to_dict()}
     if axes is not None and axis_units is not None and "rad" in axis_units:
@@ -65,7 +65,7 @@ def second_half(t: np.ndarray) -> np.ndarray:
     return t >= t[-1] / 2.0
 
 
-def _num(value: float) -> float | None:
+def _num(value: float | np.ndarray) -> float | None:
     """A plain float, or ``None`` for a value that does not exist (no samples, NaN)."""
     value = float(value)
     return value if math.isfinite(value) else None
@@ -181,7 +181,8 @@ class RunSummary:
         else:
             values = [getattr(e, field_name) for a, e in self.error.items()
                       if axis_unit(a) == unit]
-        return None if not values or None in values else max(values)
+        numbers = [v for v in values if v is not None]
+        return None if not numbers or len(numbers) < len(values) else max(numbers)
 
     @property
     def worst_rms_second_half(self) -> float | None:

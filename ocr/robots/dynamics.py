@@ -71,6 +71,7 @@ class RK4:
             self._q0[:] = q
         self._v[0][:] = v
         if self.extra:
+            assert x_extra is not None and v_extra is not None, "the extra blocks are needed"
             self._xe[0][:] = np.reshape(x_extra, -1)
             self._ve[0][:] = np.reshape(v_extra, -1)
 

@@ -227,20 +227,20 @@ def load_robot(
         name = spec.name
         path, package_dirs = (None, ()) if spec.source in ("generated", "random") else \
             resolve_urdf_path(spec)
-    if path is None and spec.source == "random":
+    if path is not None:
+        check_urdf_file(path)
+        urdf_text = decode_urdf(path.read_bytes(), str(path))  # per BOM / XML declaration
+    elif spec is not None and spec.source == "random":
         from ocr.robots.random_arm import random_arm_urdf
 
         urdf_text = random_arm_urdf(int(spec.urdf))
         check_urdf_text(urdf_text, name)
-    elif path is None:
+    elif spec is not None:  # a generated planar arm (a registry name without a file)
         from ocr.robots.planar import planar_arm_urdf, uniform_planar_links
 
         urdf_text = planar_arm_urdf(uniform_planar_links(int(spec.urdf)), name=name)
         check_urdf_text(urdf_text, name)
-    else:
-        check_urdf_file(path)
-        urdf_text = decode_urdf(path.read_bytes(), str(path))  # per BOM / XML declaration
-    source = path.name if spec is None else spec.name
+    source = spec.name if spec is not None else path.name if path is not None else name
 
     if lock is None:
         locks = dict(spec.lock) if spec else {}

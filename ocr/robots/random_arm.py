@@ -111,7 +111,8 @@ def _bounds(arm: ArmGeometry, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """Tangent-space box: the limits less ``margin`` of each range; continuous: +-pi."""
     lo, hi = [], []
     for j in arm.joints:
-        a, b = (-math.pi, math.pi) if j.lower is None else (j.lower, j.upper)
+        a, b = ((-math.pi, math.pi) if j.lower is None or j.upper is None
+                else (j.lower, j.upper))
         lo.append(a + margin * (b - a))
         hi.append(b - margin * (b - a))
     return np.array(lo), np.array(hi)
@@ -239,7 +240,7 @@ def _cached(seed: int, family: RandomArmFamily) -> RandomArm:
     sigma_zero = _sigma(model, model.createData(), model.getFrameId("tool"),
                         pin.neutral(model))[0]
     return RandomArm(
-        seed=seed, name=name, urdf=geometry_urdf(arm, effort, name, comment),
+        seed=seed, name=name, urdf=geometry_urdf(arm, effort.tolist(), name, comment),
         kinds=tuple(j.kind for j in arm.joints), straight=arm.straight,
         singular_at_zero=sigma_zero < 1e-9 * max(arm.reach, 1.0), home=tuple(home.tolist()),
         sigma_home=sigma_home, sigma_zero=sigma_zero, reach=arm.reach,

@@ -191,6 +191,8 @@ def _draw_once(rng: np.random.Generator, family: RandomArmFamily, n: int,
             axis = _unit(rng.normal(size=3))
         else:
             axis = np.eye(3)[rng.integers(3)] * rng.choice([-1.0, 1.0])
+        lower: float | None
+        upper: float | None
         if kind == "revolute":
             lower = rnd(-math.pi * rng.uniform(*family.revolute_range))
             upper = rnd(math.pi * rng.uniform(*family.revolute_range))

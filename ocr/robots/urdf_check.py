@@ -190,7 +190,8 @@ def _joint(el: ET.Element, i: int, seen: set[str], links: dict, src: str) -> Urd
                                                     "limit; make them >= 0")
     _require(not bounded or (lo or 0.0) <= (hi or 0.0), src, f"{owner} has lower limit "
              f"{lo or 0.0:g} > upper limit {hi or 0.0:g}; fix the <limit lower upper>")
-    return UrdfJoint(name, jtype, *ends, axis, lo, hi, eff, vel)  # type: ignore[arg-type]
+    parent, child = (str(end) for end in ends)  # (both exist: checked above)
+    return UrdfJoint(name, jtype, parent, child, axis, lo, hi, eff, vel)  # type: ignore[arg-type]
 
 
 def _tree(links: list[str], joints: tuple[UrdfJoint, ...], origins: dict, src: str) -> tuple:
@@ -204,6 +205,7 @@ def _tree(links: list[str], joints: tuple[UrdfJoint, ...], origins: dict, src: s
                  f"{parent_of.get(j.child, j).name!r} and {j.name!r}; remove one or re-parent it")
         parent_of[j.child] = j
     roots = [name for name in links if name not in parent_of]
+    place: dict[str, tuple[str | None, np.ndarray, np.ndarray]]
     place, stack = {root: (None, np.eye(3), np.zeros(3)) for root in roots}, list(roots)
     while stack:
         body, rot, pos = place[here := stack.pop()]
@@ -268,7 +270,8 @@ def check_urdf_text(text: str | bytes, source: str = "<string>") -> UrdfSummary:
     """
     root = _parse(text, source)
     check_size(root, source)  # before any per-link work (and before Pinocchio)
-    links, seen, elements = _links(root, source), set(), root.findall("joint")
+    seen: set[str] = set()
+    links, elements = _links(root, source), root.findall("joint")
     joints = tuple(_joint(el, i, seen, links, source) for i, el in enumerate(elements, 1))
     movable = tuple(j.name for j in joints if j.type in MOVABLE_TYPES)
     _require(movable, source, "has no movable joint (revolute, continuous or prismatic); an arm "

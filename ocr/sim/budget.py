@@ -49,7 +49,7 @@ def check_duration(value: object, what: str = "duration") -> float:
         ConfigError: not a number, or not finite and > 0.
     """
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if number and math.isfinite(value) and value > 0:
+    if isinstance(value, (int, float)) and number and math.isfinite(value) and value > 0:
         return float(value)
     shown = format(value, "g") if number else repr(value)
     raise ConfigError(f"{what} must be a positive number of seconds (e.g. 2), got {shown}")

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import Controller, Target
+from ocr.control.base import AnyTarget, Controller
 from ocr.exceptions import ConfigError, DivergenceError
 from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
@@ -23,8 +23,8 @@ from ocr.sim.protocol import SimulatedPlant
 
 __all__ = ["SimResult", "Trajectory", "simulate"]
 
-Trajectory = Callable[[float], Target]
-"""A desired task motion: time [s] → :class:`~ocr.control.base.Target`."""
+Trajectory = Callable[[float], AnyTarget]
+"""A desired task motion: time [s] → the task's target (:data:`~ocr.control.base.AnyTarget`)."""
 
 
 @dataclass

@@ -61,8 +61,9 @@ class TaskTrajectory(abc.ABC):
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities and accelerations at K times [s], each of shape (K, m)."""
         targets = [self(float(t)) for t in np.asarray(times, dtype=float).reshape(-1)]
-        return tuple(np.array([getattr(tg, f) for tg in targets]).reshape(-1, self.m)
-                     for f in ("x", "xd", "xdd"))
+        x, xd, xdd = (np.array([getattr(tg, f) for tg in targets]).reshape(-1, self.m)
+                      for f in ("x", "xd", "xdd"))
+        return x, xd, xdd
 
     def __repr__(self) -> str:
         fields = ", ".join(f"{k}={v.tolist() if isinstance(v, np.ndarray) else v!r}"

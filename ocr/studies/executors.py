@@ -166,6 +166,7 @@ class DaskExecutor(Executor):
             raise ExecutorError(f"--scheduler needs Dask distributed; install it with "
                                 f"{DASK_HINT}") from None
         self.no_worker_timeout = _no_worker_timeout()
+        self._client: Any
         try:
             self._client = Client(address, timeout=f"{timeout}s", set_as_default=False)
         except (OSError, ValueError, TypeError) as exc:

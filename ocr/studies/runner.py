@@ -80,8 +80,9 @@ def _metrics(summary: RunSummary, result, robot) -> dict[str, Any]:
         rms = [None if e is None or getattr(e, stat_names[0]) is None else
                getattr(e, stat_names[0]) * (1.0 if axis_unit(a) == "m" else summary.scale)
                for a, e in summary.error.items()]
-        row[f"rms_error{half}"] = (math.sqrt(sum(r * r for r in rms))
-                                   if all(r is not None for r in rms) else None)
+        known = [r for r in rms if r is not None]
+        row[f"rms_error{half}"] = (math.sqrt(sum(r * r for r in known))
+                                   if len(known) == len(rms) else None)
         for a, stats in summary.error.items():
             for stat, attr in zip(("rms", "max"), stat_names, strict=True):
                 row[f"{stat}_{a}{half}"] = getattr(stats, attr)
@@ -256,7 +257,7 @@ def run_study(study: Study, out_dir: str | Path | None = None, *, workers: int =
         raise ResultsError(f"the study stopped on a system error: {exc.strerror or exc}{where}; "
                            f"the rows already in {out / RESULTS_FILE} are kept: free disk space "
                            "or fix the folder, then run the same command to resume") from None
-    by_id = {}
+    by_id: dict[str, dict] = {}
     for row in store.rows:
         by_id.setdefault(row["run_id"], row)
     rows = [by_id[run.run_id] for run in runs if run.run_id in by_id]
@@ -290,8 +291,8 @@ def _run_in_folder(study: Study, out: Path, runs: list[RunSpec], identity: Study
         if todo:
             _preflight(todo)
             owned = isinstance(executor, tuple)
-            _execute(todo, store, make_executor(*executor) if owned else executor,
-                     close=owned, progress=progress, name=study.name)
+            runner = make_executor(*executor) if isinstance(executor, tuple) else executor
+            _execute(todo, store, runner, close=owned, progress=progress, name=study.name)
     finally:
         store.close()
         lock.release()

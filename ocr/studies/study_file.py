@@ -8,7 +8,7 @@ from __future__ import annotations
 import copy
 from importlib.resources import files
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from ocr.exceptions import ConfigError
 from ocr.experiments.config import loads_toml, parse_config, read_text
@@ -37,7 +37,7 @@ def _load_base(value: Any, study_dir: Path | None, source: str) -> tuple[dict, P
         raise ConfigError(f"{source}: base must be a table, a bundled experiment name such as "
                           "'paper', or a path to an experiment file")
     if not value.endswith(".toml"):
-        resource = files("ocr.experiments").joinpath("configs", f"{value}.toml")
+        resource = files("ocr.experiments") / "configs" / f"{value}.toml"
         if not resource.is_file():
             raise ConfigError(f"{source}: no bundled experiment {value!r}; use 'paper' or a "
                               "path to an experiment .toml file")
@@ -109,7 +109,7 @@ def _monte_carlo(table: Any, source: str) -> MonteCarlo:
             if kind == "loguniform" and not min(args) > 0:
                 raise ConfigError(f"{where} {key!r}: loguniform bounds must be > 0")
         dists.append((key, spec))
-    return MonteCarlo(samples, seed, tuple(dists))
+    return MonteCarlo(cast(int, samples), cast(int, seed), tuple(dists))  # (checked above)
 
 
 def parse_study(text: str, source: str = "<study>", base_dir: Path | None = None) -> Study:
@@ -200,5 +200,5 @@ def resolve_study(ref: str | Path) -> Study:
     if str(ref) not in names:
         raise ConfigError(f"unknown study {str(ref)!r}: not a file nor a bundled study; "
                           f"{suggest(str(ref), names)} (see `ocr sweep --list`)")
-    text = files("ocr.studies").joinpath("configs", f"{ref}.toml").read_text(encoding="utf-8")
+    text = (files("ocr.studies") / "configs" / f"{ref}.toml").read_text(encoding="utf-8")
     return parse_study(text, source=f"{ref}.toml")

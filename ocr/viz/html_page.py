@@ -72,7 +72,7 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 def build_html(window: RecordingWindow, title: str = "ocr") -> str:
     """A self-contained HTML page replaying a recorded scene with meshcat's viewer bundle."""
     mc = require_meshcat()
-    bundle_path = Path(mc.__file__).parent / "viewer" / "dist" / "main.min.js"
+    bundle_path = Path(str(mc.__file__)).parent / "viewer" / "dist" / "main.min.js"
     try:
         bundle = bundle_path.read_text(encoding="utf-8")
     except OSError as exc:

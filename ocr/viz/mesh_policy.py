@@ -95,7 +95,7 @@ def confine_meshes(robot: RobotModel, allow_any: bool = False) -> RobotModel:
             if mesh is None:
                 continue
             path, ok = mesh_is_shareable(mesh.get("filename", ""), urdf_dir, robot.package_dirs)
-            if not ok:
+            if not ok and path is not None:  # (a missing file is always ok)
                 link.remove(visual)
                 skipped.append(path)
     if not skipped:

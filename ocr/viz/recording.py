@@ -80,6 +80,7 @@ class RecordingWindow:
                 parent.children.pop(names[-1], None)
         else:
             node = self._node(path)
+            assert node is not None  # (created on the way)
             if kind == "set_object":
                 node.object, node.properties = packed, []
             elif kind == "set_transform":
@@ -173,7 +174,8 @@ def record_animation(scene: ArmScene, result: SimResult, fps: float = 30.0, spee
                 base["tool_frame"].set_transform(scene.tool_pose(result.q[k]))
     # The trail grows in chunks, each revealed when the end-effector has drawn it.
     chunks = min(_MAX_TRAIL_CHUNKS, len(index) - 1)
-    bounds = np.linspace(0, len(index) - 1, chunks + 1).round().astype(int) if chunks else []
+    bounds: np.ndarray | list[int] = (np.linspace(0, len(index) - 1, chunks + 1).round()
+                                      .astype(int) if chunks else [])
     for c in range(chunks):
         a, b = bounds[c], bounds[c + 1]
         node = f"trail_rec/{c:03d}"

@@ -131,7 +131,7 @@ class ArmScene:
         lengths = [np.linalg.norm(model.jointPlacements[j].translation)
                    for j in range(1, model.njoints)]
         tip = model.frames[robot.frame_id].placement.translation
-        self.size = float(max(sum(lengths) + np.linalg.norm(tip), 0.1))
+        self.size = max(float(sum(lengths) + np.linalg.norm(tip)), 0.1)
         self.fallback = ""
         self._geom, self._geom_data = None, None
         self._geom_nodes: list[tuple[int, str]] = []  # (geometry index, node)

@@ -53,7 +53,8 @@ def _server_main(argv: list[str] | None = None) -> None:
 
     def refuse_foreign_host(handler: tornado.web.RequestHandler) -> None:
         if not host_allowed(handler.request.headers.get("Host", ""),
-                            handler.request.connection.stream.socket.getsockname()[1]):
+                            handler.request.connection.stream.socket.getsockname()[1]  # type: ignore[union-attr]
+                            ):
             raise tornado.web.HTTPError(403, "Host not allowed")  # DNS rebinding
 
     class StaticHandler(zmqserver.StaticFileHandlerNoCache):
@@ -73,7 +74,7 @@ def _server_main(argv: list[str] | None = None) -> None:
     class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
         def __init__(self, port: int) -> None:  # replaces the base one, which binds 0.0.0.0
             self.host = HOST
-            self.websocket_pool = set()
+            self.websocket_pool: set = set()
             self.app = self.make_app()
             self.ioloop = tornado.ioloop.IOLoop.current()
             self.zmq_socket, self.zmq_stream, _ = self.setup_zmq(f"tcp://{HOST}:*")
@@ -132,13 +133,15 @@ def _read_urls(proc: subprocess.Popen, timeout: float) -> dict[str, str]:
     buffer = b""
     deadline = time.monotonic() + timeout
     with selectors.DefaultSelector() as sel:
-        sel.register(proc.stdout, selectors.EVENT_READ)
+        stdout = proc.stdout
+        assert stdout is not None  # started with stdout=PIPE
+        sel.register(stdout, selectors.EVENT_READ)
         while len(urls) < 2 and time.monotonic() < deadline:
             if not sel.select(timeout=0.1):
                 if proc.poll() is not None:
                     break
                 continue
-            chunk = os.read(proc.stdout.fileno(), 4096)
+            chunk = os.read(stdout.fileno(), 4096)
             if not chunk:
                 break
             buffer += chunk
@@ -174,7 +177,7 @@ class LiveWindow:
 
         self._zmq, self._pack = zmq, umsgpack.packb
         self.web_url, self.zmq_url = web_url, zmq_url
-        self._context = zmq.Context.instance()
+        self._context: Any = zmq.Context.instance()
         self._socket = self._context.socket(zmq.REQ)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.connect(zmq_url)
