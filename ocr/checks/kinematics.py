@@ -78,8 +78,11 @@ def verify_kinematics(
         ref["dg_dq"] = fd_derivative(robot.model, q, lambda qq: gravity.evaluate(qq)[0])
         if null is not None:
             mine["dtaun_dq"] = null.evaluate(q, v, state.J, state.H)[1]
-            ref["dtaun_dq"] = fd_derivative(robot.model, q, lambda qq, v=v: null.evaluate(
-                qq, v, kin.jacobian(qq), kin.compute(qq, v).H)[0])
+            def tau_n(qq: np.ndarray, v: np.ndarray = v, null: NullSpaceTerm = null
+                      ) -> np.ndarray:
+                return null.evaluate(qq, v, kin.jacobian(qq), kin.compute(qq, v).H)[0]
+
+            ref["dtaun_dq"] = fd_derivative(robot.model, q, tau_n)
         for key, value in mine.items():
             err = relative_error(value, ref[key])
             old = worst.get(key, (0.0, 0.0))

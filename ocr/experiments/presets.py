@@ -102,7 +102,7 @@ def default_config(robot: RobotRef | str, *, controllers: Sequence[str] = ("pid"
     path = _trajectory(trajectory, list(x_start), size, arm.m)
     description = f"{trajectory} through the start position"
     linear = task is None or any(u == "m" for u in task.units)
-    if not linear:  # an orientation task: key orientations, no position path
+    if task is not None and not linear:  # an orientation task: key orientations, no position
         path, description = fit_orientation_keys(arm, task, float(duration), q_start)
     elif trajectory in FITTED and radius is None and (arm.m >= 2 or trajectory == "minjerk"):
         path, description = fit_path(arm, trajectory, x_start, size, float(duration), q_start,

@@ -32,7 +32,7 @@ from ocr.sim.feasibility import ensure_feasible
 from ocr.sim.posture import warn_singular_start
 from ocr.sim.reach import ensure_reachable
 from ocr.sim.simulate import SimResult, simulate
-from ocr.sim.task_paths import make_task_trajectory
+from ocr.sim.task_paths import OrientationTrajectory, PoseTrajectory, make_task_trajectory
 from ocr.sim.task_setup import task_axes_text, task_of, task_record
 from ocr.sim.trajectory_spec import make_trajectory
 
@@ -159,7 +159,9 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                  max_samples=max_samples)  # before any work: refuse absurd runs in one line
     strict = bool(plant_table.get("strict", default("plant.strict")) if strict is None
                   else strict)
-    position_part = trajectory.position if tracked else trajectory
+    position_part = (trajectory.position
+                     if isinstance(trajectory, (PoseTrajectory, OrientationTrajectory))
+                     else trajectory)  # (a pose or orientation path exactly when tracked)
     if position_part is not None:  # an orientation task has no position to check for reach
         ensure_reachable(robot, position_part, duration, strict=strict)
     ensure_feasible(robot, trajectory, duration, q0, strict=strict,  # inside the joint limits
@@ -185,6 +187,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                               f"or the shared [{'], ['.join(ctype.shared_tables) or 'pid'}]): "
                               f"{exc}") from None
         controllers.append(table)
+        logged: dict[str, Any]
         if tracked:  # the true error: the task on the plant's own kinematics
             logged = {"task": task_of(RobotRef.from_table(config.robot), robot, plant.model)}
         else:

@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import Target
+from ocr.control.base import AnyTarget
 from ocr.control.nullspace import bounded_joints
 from ocr.exceptions import TrajectoryError
 from ocr.kinematics.tasks import Task
@@ -178,7 +178,7 @@ class _Solver:
         return np.where(qi <= self.clo + tol, -1, np.where(qi >= self.chi - tol, 1, 0))
 
 
-def check_feasible(robot: RobotModel, trajectory: Callable[[float], Target], duration: float,
+def check_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], duration: float,
                    q0: np.ndarray, *, margin: float = 0.0, samples: int = _SAMPLES,
                    stop_above: float | None = None, task: Task | None = None
                    ) -> PathFeasibility:
@@ -267,7 +267,7 @@ def joint_unit(robot: RobotModel, name: str | None) -> str:
     return "m" if kind.startswith("JointModelP") else "rad"
 
 
-def ensure_feasible(robot: RobotModel, trajectory: Callable[[float], Target], duration: float,
+def ensure_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], duration: float,
                     q0: np.ndarray, strict: bool = False, task: Task | None = None
                     ) -> PathFeasibility:
     """Warn (:class:`FeasibilityWarning`) when the path cannot be followed inside the joint

@@ -208,9 +208,11 @@ def simulate(
     sat_log, cost_log = log["saturated"], log["cost"]
     exact, model = encoder.exact, plant.model
     ctrl_step, plant_step = controller.step, plant.step
-    if tracked:
+    logged_task = task if tracked else None  # (the true error of an orientation or pose task)
+    if logged_task is not None:
         from ocr.sim.task_paths import TaskLog
 
+        task = logged_task
         task.measure(np.asarray(q0, dtype=float))
         tlog = TaskLog(task, task.data.oMf[task.frame_id].copy())
         true_log, pose_log, angle_log = log["e_true"], log["pose_d"], log["angle"]
@@ -231,15 +233,15 @@ def simulate(
             sig = controller.signals
             t_log[k] = t
             q_log[k], v_log[k] = q, v
-            if tracked:
-                true_log[k] = task.error(q, target)
+            if logged_task is not None:
+                true_log[k] = logged_task.error(q, target)
                 placement = task_data.oMf[fid]  # the pass of task.error, at q
                 x_log[k] = tlog.actual(placement)
-                xd_log[k], xdd_log[k], pose_log[k] = tlog.desired(target)
-                angle_log[k] = tlog.angle(target, placement)
-            else:
+                xd_log[k], xdd_log[k], pose_log[k] = tlog.desired(target)  # type: ignore[arg-type]
+                angle_log[k] = tlog.angle(target, placement)  # type: ignore[arg-type]
+            elif task_position is not None:  # (always, on a position task: checked above)
                 x_log[k] = task_position(q)
-                xd_log[k], xdd_log[k] = target.x, target.xd
+                xd_log[k], xdd_log[k] = target.x, target.xd  # type: ignore[union-attr]
             e_log[k], edot_log[k] = sig.e, sig.edot
             tau_log[k], task_log[k], tau_o_log[k] = tau, sig.tau_task, sig.tau_o
             sat_log[k], cost_log[k] = sig.saturated, sig.cost
@@ -263,4 +265,4 @@ def simulate(
         floating.__exit__(None, None, None)
     wall = time.perf_counter() - start
     return SimResult(controller=controller.name, wall_time=wall, status=status, message=message,
-                     **{key: value[:done] for key, value in log.items()})
+                     **{key: value[:done] for key, value in log.items()})  # type: ignore[arg-type]

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Callable, Sequence
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -189,8 +190,8 @@ def make_orientation(spec: dict | None, start: np.ndarray) -> OrientationPath:
     if ("durations" in params) == ("duration" in params):
         raise TrajectoryError("key orientations need exactly one of durations (one per segment) "
                               "or duration (total, split by angle) [s]")
-    return KeyOrientations(rots, params.get("durations", params.get("duration")),
-                           params.get("hold", 0.0))
+    timing = params["durations"] if "durations" in params else params["duration"]  # one of them
+    return KeyOrientations(rots, timing, params.get("hold", 0.0))
 
 
 class OrientationTrajectory:
@@ -228,6 +229,8 @@ class PoseTrajectory:
 
     def position_part(self, t: float) -> Target:
         """The position part alone, on the linear axes (for the workspace check)."""
+        if self.position is None:
+            raise TrajectoryError("this pose path has no position part (no linear axes)")
         return self.position(t)
 
     def __call__(self, t: float) -> PoseTarget:
@@ -325,9 +328,10 @@ class TaskLog:
         """``(x_d, xd_d, pose_d)`` of a target."""
         x_d, xd_d = np.empty(self.m), np.empty(self.m)
         nl = self.lin.size
-        pos = getattr(target, "x", None)
-        if nl:
-            x_d[:nl], xd_d[:nl] = pos[self.lin], target.xd[self.lin]
+        pos: np.ndarray | None = getattr(target, "x", None)  # (an orientation target: none)
+        if nl:  # a task with linear axes reads a pose target
+            pose = cast(PoseTarget, target)
+            x_d[:nl], xd_d[:nl] = pose.x[self.lin], pose.xd[self.lin]
         x_d[nl:] = pin.log3(target.rotation @ self.start_t)[self.rot]
         xd_d[nl:] = np.asarray(target.angular_velocity)[self.rot]
         pose_d = np.concatenate([self.rest if pos is None else pos,

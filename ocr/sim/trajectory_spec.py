@@ -79,7 +79,7 @@ def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
             if m != 3:
                 raise TrajectoryError(f"a circle with a normal needs 3 task axes (xyz), the "
                                       f"task has {m}; give plane = [a, b] instead")
-            return TiltedCircle(center, get("radius", 0.05), get("omega", 1.0), get("normal"),
+            return TiltedCircle(center, get("radius", 0.05), get("omega", 1.0), params["normal"],
                                 get("phase", 0.0))
         if kind == "circle":
             return Circle(center, get("radius", 0.05), get("omega", 1.0), get("plane", (0, 1)),
@@ -106,4 +106,5 @@ def make_trajectory(spec: dict, m: int, x_home: np.ndarray) -> TaskTrajectory:
     if points.ndim != 2 or points.shape[1] != m:
         raise TrajectoryError(f"minjerk waypoints must be rows of {m} numbers, one per task "
                               f"axis; got {get('waypoints')!r}")
-    return MinimumJerk(points + offset, get("durations", get("duration")), get("hold", 0.0))
+    timing = params["durations"] if "durations" in params else params["duration"]  # one of them
+    return MinimumJerk(points + offset, timing, get("hold", 0.0))
