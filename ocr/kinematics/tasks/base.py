@@ -19,10 +19,13 @@ Derivatives in q are in the tangent space (n = nv): columns are directions of
 from __future__ import annotations
 
 import abc
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
+
+if TYPE_CHECKING:
+    from ocr.robots.model import RobotModel
 
 __all__ = ["ROTATION_SCALE", "Task", "TaskState"]
 
@@ -95,6 +98,13 @@ class Task(abc.ABC):
         """Metres per unit of each axis (m,): 1 on linear axes, :attr:`scale` on rotational ones;
         ``weights * e`` is in metres."""
         return np.array([1.0 if u == "m" else self.scale for u in self.units])
+
+    def _bind(self, robot: RobotModel, model: pin.Model | None, frame_id: int | None) -> None:
+        """Set :attr:`model` (``robot.model`` unless given), its own :attr:`data` and
+        :attr:`frame_id` (``robot.frame_id`` unless given): the start of every constructor."""
+        self.model = robot.model if model is None else model
+        self.data = self.model.createData()
+        self.frame_id = robot.frame_id if frame_id is None else int(frame_id)
 
     def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, pin.SE3]:
         """One pass: the frame's (6, n) Jacobian in world-aligned axes and its placement."""

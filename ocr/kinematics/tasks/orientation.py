@@ -137,9 +137,7 @@ class OrientationTask(Task):
     def __init__(self, robot: RobotModel, axes: str | None = None,
                  model: pin.Model | None = None, frame_id: int | None = None,
                  scale: float = ROTATION_SCALE) -> None:
-        self.model = robot.model if model is None else model
-        self.data = self.model.createData()
-        self.frame_id = robot.frame_id if frame_id is None else int(frame_id)
+        self._bind(robot, model, frame_id)
         _, rot = split_axes("xyz" if axes is None else axes, self.model.nv, rotation_only=True)
         self.angular = AngularPart(self.model.nv, rot)
         self.labels = tuple(ROTATION_LABELS[i] for i in rot)

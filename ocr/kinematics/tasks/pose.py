@@ -41,9 +41,7 @@ class PoseTask(Task):
     def __init__(self, robot: RobotModel, axes: str | None = None,
                  model: pin.Model | None = None, frame_id: int | None = None,
                  scale: float = ROTATION_SCALE) -> None:
-        self.model = robot.model if model is None else model
-        self.data = self.model.createData()
-        self.frame_id = robot.frame_id if frame_id is None else int(frame_id)
+        self._bind(robot, model, frame_id)
         lin, rot = split_axes("xyz rxryrz" if axes is None else axes, self.model.nv)
         self.linear = LinearPart(self.model.nv, lin) if lin.size else None
         self.angular = AngularPart(self.model.nv, rot) if rot.size else None

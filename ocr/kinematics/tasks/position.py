@@ -71,9 +71,7 @@ class PositionTask(Task):
 
     def __init__(self, robot: RobotModel, axes: str | None = None,
                  model: pin.Model | None = None, frame_id: int | None = None) -> None:
-        self.model = robot.model if model is None else model
-        self.data = self.model.createData()
-        self.frame_id = robot.frame_id if frame_id is None else int(frame_id)
+        self._bind(robot, model, frame_id)
         names, index = (robot.axes, robot.axis_index) if axes is None else \
             parse_axes(axes, self.model.nv)
         self.axes = names
