@@ -83,7 +83,7 @@ endif()
 
 # Only the signatures libpinocchio_default instantiates are called (see src/native/): no
 # Pinocchio template is instantiated here, so the file compiles in seconds.
-nanobind_add_module(_native NB_STATIC src/native/ocr_native.cpp)
+nanobind_add_module(_native NB_STATIC src/native/ocr_native.cpp src/native/period.cpp)
 target_link_libraries(_native PRIVATE pinocchio::pinocchio_default Boost::${OCR_BOOST_PYTHON})
 # Bit-for-bit the arithmetic of the Python RK4: no fused multiply-add contraction.
 target_compile_options(_native PRIVATE -ffp-contract=off)

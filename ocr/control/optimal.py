@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ocr.backend import compiled_module, requested, resolve
 from ocr.control.base import Controller, Target, check_posture, task_jacobian
 from ocr.control.constants import MAX_TAU_O, SAMPLE_TIME
 from ocr.control.gains import OptimalGains, PIDGains, as_vector
@@ -21,7 +22,7 @@ from ocr.control.period import OptimiserParams, OptimiserState, Workspace, optim
 from ocr.control.pid import check_pid_size
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.control.updates import UPDATE_RULES, GaussNewtonGains
-from ocr.exceptions import GainError
+from ocr.exceptions import BackendError, GainError
 from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
@@ -71,6 +72,15 @@ class OnlineOptimalController(Controller):
         name: Name in logs and tables (default ``"pid+oc"``).
         task: The task (default the robot's position task): the errors, J, N and H of the
             period come from it, so every derivative above holds for any task.
+        backend: ``"auto"`` (the compiled period when the extension is available and supports
+            the configuration, :mod:`ocr.control.compiled`), ``"python"`` or ``"compiled"`` (a
+            :class:`~ocr.exceptions.BackendError` when it is unavailable or the configuration
+            is not compiled); ``OCR_BACKEND`` in the environment overrides it.
+
+    Attributes:
+        backend: The backend that runs :meth:`step`, ``"compiled"`` or ``"python"``.
+        backend_note: Why ``"auto"`` runs the Python period although the extension is there
+            (the configuration is not compiled), or empty.
     """
 
     name = "pid+oc"
@@ -85,7 +95,8 @@ class OnlineOptimalController(Controller):
                  gauss_newton: GaussNewtonGains | None = None,
                  gravity_feedforward: bool = False, nullspace: NullSpaceGains | None = None,
                  q_rest: np.ndarray | None = None, force_o0: np.ndarray | None = None,
-                 name: str | None = None, task: Task | None = None) -> None:
+                 name: str | None = None, task: Task | None = None,
+                 backend: str = "auto") -> None:
         if sensitivity not in SENSITIVITY_MODELS:
             raise GainError(f"sensitivity {sensitivity!r} is not one of "
                             f"{', '.join(SENSITIVITY_MODELS)}")
@@ -131,6 +142,34 @@ class OnlineOptimalController(Controller):
         """The optimiser's state at the next sample."""
         self._gradient = np.zeros(cols)
         self._sample_state = self.state
+        self._backend_arg = backend
+        self._attach_backend()
+
+    def _attach_backend(self) -> None:
+        """Choose the backend of :meth:`step` and build the compiled period if it is that."""
+        from ocr.control.compiled import CompiledPeriod, unsupported
+
+        self.backend, self.backend_note, self._compiled = resolve(self._backend_arg), "", None
+        self._packed = self._packed_for = None
+        if self.backend == "compiled":
+            why = unsupported(self.params, self.workspace)
+            if why is not None:
+                if requested(self._backend_arg) == "compiled":
+                    raise BackendError(f"the compiled control period does not support {why}; "
+                                       "use backend 'auto' or 'python'")
+                self.backend, self.backend_note = "python", f"{why} not compiled: Python period"
+            else:
+                self._compiled = CompiledPeriod(compiled_module(), self.params, self.workspace)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_compiled"] = state["_packed"] = state["_packed_for"] = None  # rebuilt
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if state.get("backend") == "compiled":
+            self._attach_backend()
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         """Start a run: the optimiser's initial state, and the rest posture moved to ``q`` when
@@ -146,7 +185,13 @@ class OnlineOptimalController(Controller):
 
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
         self._sample_state = state = self.state
-        period = optimal_period(self.params, self.workspace, state, t, q, v, target)
+        compiled = self._compiled
+        if compiled is not None:
+            packed = self._packed if self._packed_for is state else None
+            period, self._packed = compiled(state, t, q, v, target, packed)
+            self._packed_for = period.state
+        else:
+            period = optimal_period(self.params, self.workspace, state, t, q, v, target)
         self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
         return period.tau
 

@@ -15,6 +15,8 @@
 // that pinocchio's own bindings registered (boost::python::extract<pinocchio::Model&>); the
 // extension keeps a reference to the Python object so the model outlives it.
 
+#include "common.hpp"
+
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 
@@ -176,7 +178,8 @@ private:
 }  // namespace
 
 NB_MODULE(_native, m) {
-  m.doc() = "ocr's compiled backend (see ocr.backend): the plant's RK4 period in one call.";
+  m.doc() = "ocr's compiled backend (see ocr.backend): the plant's RK4 period and the optimal "
+            "controller's period, each in one call.";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   nb::class_<PlantRK4>(m, "PlantRK4")
       .def(nb::init<nb::object, int>(), nb::arg("model"), nb::arg("substeps"))
@@ -188,4 +191,5 @@ NB_MODULE(_native, m) {
       .def_prop_ro("nq", &PlantRK4::nq)
       .def_prop_ro("nv", &PlantRK4::nv)
       .def_prop_ro("substeps", &PlantRK4::substeps);
+  ocr_native::register_period(m);
 }

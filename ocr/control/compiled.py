@@ -1,0 +1,159 @@
+"""The compiled control period: :func:`ocr.control.period.optimal_period` in one C++ call.
+
+``ocr._native.OptimalPeriod`` (src/native/period.cpp) is the C++ image of the Python period for
+the configurations listed here, and only those: :func:`unsupported` checks an explicit whitelist
+of the fields of :class:`~ocr.control.period.OptimiserParams`, its gains and
+:class:`~ocr.control.period.Workspace` (a field added later, by anyone, is not in it, so such a
+configuration runs the Python period until the C++ learns it), the task's type and the
+evaluators' types and options. Today that is:
+
+- a :class:`~ocr.kinematics.tasks.PositionTask` (any subset of x, y, z), without weights;
+- either update rule (``"gradient"`` or ``"gauss-newton"``, ramp or not), with or without the
+  clamp, ``freeze``, ``max_tau_o``;
+- ``sensitivity = "closed-loop"`` or ``"reduced"``, the analytic RK4 scheme with any number of
+  substeps;
+- PID gains with or without the integral limit, joint damping, gravity feed-forward;
+- no null-space term.
+
+:class:`CompiledPeriod` keeps the interface of the Python period: the same
+:class:`~ocr.control.period.Period`, fresh arrays each period (views of one buffer). When the
+C++ period finds a non-finite torque or sensitivity, or a runaway τ_o, it says so and the Python
+period reruns the same sample, which raises the library's own error with its advice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from types import ModuleType
+
+import numpy as np
+
+from ocr.control.base import ControlSignals, Target
+from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.nullspace import GravityTerm
+from ocr.control.period import OptimiserParams, OptimiserState, Period, Workspace, optimal_period
+from ocr.control.sensitivity import SensitivityPropagator
+from ocr.control.updates import GaussNewtonGains
+from ocr.kinematics.tasks.position import PositionTask
+
+__all__ = ["CompiledPeriod", "unsupported"]
+
+_FIELDS = {
+    OptimiserParams: {"pid", "optimal", "rule", "gauss_newton", "sample_time", "tau_max",
+                      "joint_damping", "sensitivity", "clamp", "freeze", "max_tau_o", "weights",
+                      "step_scale", "damped", "cost_weight"},
+    PIDGains: {"kp", "kd", "ki", "integral_limit"},
+    OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
+    GaussNewtonGains: {"time_constant", "damping", "ramp"},
+    Workspace: {"task", "propagator", "gravity", "null", "eye"},
+}
+"""The fields the compiled period knows, per class: any other field means Python."""
+
+
+def _unknown_fields(obj: object) -> str | None:
+    cls = type(obj)
+    known = _FIELDS.get(cls)
+    if known is None:
+        return f"a {cls.__name__}"
+    extra = sorted({f.name for f in dataclasses.fields(obj)} - known)
+    return f"{cls.__name__} field(s) {', '.join(extra)}" if extra else None
+
+
+def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
+    """Why the compiled period cannot run this configuration, or None when it can."""
+    for obj in (params, params.pid, params.optimal, params.gauss_newton, work):
+        why = _unknown_fields(obj)
+        if why is not None:
+            return why
+    task, prop = work.task, work.propagator
+    if type(task) is not PositionTask:
+        return f"a {type(task).__name__} (only the position task is compiled)"
+    if params.weights is not None:
+        return "task weights"
+    if params.rule not in ("gradient", "gauss-newton"):
+        return f"the update rule {params.rule!r}"
+    if params.sensitivity not in ("closed-loop", "reduced"):
+        return f"sensitivity {params.sensitivity!r}"
+    if type(prop) is not SensitivityPropagator or prop.scheme != "rk4":
+        return "a sensitivity scheme other than the analytic RK4"
+    if prop.columns != params.columns or prop.model is not task.model:
+        return "a propagator of another size or model"
+    if work.gravity is not None and (type(work.gravity) is not GravityTerm
+                                     or work.gravity.model is not task.model):
+        return "a gravity term of another type or model"
+    if work.null is not None:
+        return "the null-space term"
+    return None
+
+
+def _vector(x: np.ndarray | None) -> list[float]:
+    return [] if x is None else [float(v) for v in np.asarray(x, dtype=float).reshape(-1)]
+
+
+class CompiledPeriod:
+    """The C++ period for one controller's parameters and evaluators (checked by
+    :func:`unsupported` first).
+
+    Args:
+        module: The extension (:func:`ocr.backend.compiled_module`).
+        params: The period's fixed parameters.
+        work: The Python evaluators (the fallback for errors; their models are the C++'s).
+    """
+
+    def __init__(self, module: ModuleType, params: OptimiserParams, work: Workspace) -> None:
+        self.params, self.work = params, work
+        task, p, g = work.task, params, params.pid
+        vectors = [_vector(g.kp), _vector(g.kd), _vector(g.ki), _vector(g.integral_limit),
+                   _vector(p.optimal.alpha), _vector(p.cost_weight), _vector(p.optimal.k_o),
+                   _vector(p.step_scale), _vector(p.tau_max), _vector(p.joint_damping)]
+        scalars = [float(p.sample_time), float(p.max_tau_o),
+                   float(p.gauss_newton.time_constant), float(p.gauss_newton.damping)]
+        self.native = module.OptimalPeriod(
+            task.model, int(task.frame_id), [int(a) for a in task.linear.axes], p.task_force,
+            vectors, scalars, bool(p.clamp), bool(p.freeze), p.sensitivity == "closed-loop",
+            bool(p.gauss_newton.ramp), work.gravity is not None, int(work.propagator.substeps))
+        n, m, c = p.n, p.m, p.columns
+        nc = n * c
+        self._sizes = (self.native.state_size, self.native.signal_size)
+        o = np.cumsum([0, c, nc, nc, m * c, m])
+        self._state = (slice(o[0], o[1]), slice(o[1], o[2]), slice(o[2], o[3]),
+                       slice(o[3], o[4]), slice(o[4], o[5]))
+        s = np.cumsum([0, m, m, m, n, n, n, 1, c])
+        self._signals = tuple(slice(s[i], s[i + 1]) for i in range(8))
+        self._shapes = ((n, c), (m, c))
+
+    def pack(self, state: OptimiserState) -> np.ndarray:
+        """The state as the C++ reads it (one flat array)."""
+        return np.concatenate([state.decision.reshape(-1), state.s_q.reshape(-1),
+                               state.s_v.reshape(-1), state.s_z.reshape(-1), state.z])
+
+    def __call__(self, state: OptimiserState, t: float, q: np.ndarray, v: np.ndarray,
+                 target: Target, packed: np.ndarray | None = None) -> tuple[Period, np.ndarray]:
+        """One period (as :func:`~ocr.control.period.optimal_period`) and the next state packed.
+
+        Args:
+            state: The optimiser's state at the sample.
+            t, q, v, target: As for :func:`~ocr.control.period.optimal_period`.
+            packed: ``state`` packed (the second value of the previous call), or None.
+        """
+        if packed is None:
+            packed = self.pack(state)
+        nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
+        saturated = np.empty(self.params.n, dtype=bool)
+        status = self.native.step(q, v, target.x, target.xd, packed, state.samples, nxt, sig,
+                                  saturated)
+        if status:  # the Python period raises the library's error for this sample
+            return optimal_period(self.params, self.work, state, t, q, v, target), None
+        a, b, c, d, z = self._state
+        nc_shape, mc_shape = self._shapes
+        new = OptimiserState(nxt[a], nxt[b].reshape(nc_shape), nxt[c].reshape(nc_shape),
+                             nxt[d].reshape(mc_shape), nxt[z], state.samples + 1)
+        e, edot, force, tau_c, tau_o, tau, cost, gradient = self._signals
+        tau_arr = sig[tau]
+        signals = ControlSignals(sig[e], sig[edot], sig[force], sig[tau_c], sig[tau_o], tau_arr,
+                                 saturated, float(sig[cost.start]))
+        return Period(tau_arr, signals, new, sig[gradient]), nxt
+
+    def kernel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, repeats: int = 1) -> None:
+        """Only the period's Pinocchio calls, from C++, ``repeats`` times (benchmarks)."""
+        self.native.kernel(q, v, tau, int(repeats))

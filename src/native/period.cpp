@@ -1,0 +1,429 @@
+// OptimalPeriod: the C++ image of ocr.control.period.optimal_period for the configurations that
+// ocr.control.compiled lists (a position task on any subset of x y z, both update rules with
+// their clamp, gravity feed-forward, the closed-loop or reduced sensitivity, the RK4 scheme):
+// one call per control period, writing into preallocated arrays.
+//
+// The operations follow the Python period's: the task kinematics of
+// ocr.kinematics.tasks.position (J, N = d(J v)/dq and H[c, k, i] = dJ[i, c]/dq_k = (w_a x J_b)
+// [axes[i]], a = min(c, k), b = max(c, k), from the world-aligned frame Jacobian), the PID force,
+// saturation, the cost gradient, D, the update (ocr.control.updates), and the sensitivity RK4
+// of ocr.control.sensitivity (4 computeABADerivatives per substep, the stages of
+// ocr.robots.dynamics.RK4). Products are Eigen's, not BLAS's: the results agree with Python's
+// to rounding (the tests hold them to 1e-12 relative), not to the bit.
+//
+// Only signatures that libpinocchio_default instantiates are called (Eigen::Ref arguments):
+// computeJointJacobians, updateFramePlacement, getFrameJacobian (Matrix6x), computeABADerivatives,
+// computeGeneralizedGravity(Derivatives), integrate.
+//
+// Layout of the flat arrays (row-major matrices, as numpy's C order), with c the decision's size:
+//   state:   decision (c) | S_q (n, c) | S_v (n, c) | S_z (m, c) | z (m)
+//   signals: e (m) | edot (m) | F (m) | tau_c (n) | tau_o (n) | tau (n) | cost (1) | dI/du (c)
+// step() returns 0, or 1 (a non-finite torque or sensitivity at the sample) or 2 (|tau_o| past
+// max_tau_o after the update): the Python side then reruns the Python period, which raises the
+// library's own error.
+
+#include "common.hpp"
+
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/vector.h>
+
+#include <pinocchio/algorithm/aba-derivatives.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/rnea-derivatives.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace ocr_native {
+
+namespace {
+
+using Vector = Eigen::VectorXd;
+using Matrix = Eigen::MatrixXd;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using CRef = Eigen::Ref<const Vector>;
+using MRef = Eigen::Ref<Matrix, 0, Eigen::OuterStride<>>;
+using In = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Out = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using BoolOut = nb::ndarray<bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Map = Eigen::Map<Vector>;
+using CMap = Eigen::Map<const Vector>;
+using RMap = Eigen::Map<RowMatrix>;
+using CRMap = Eigen::Map<const RowMatrix>;
+
+Vector as_vector(const std::vector<double> &x, long size, const char *name) {
+  check_size(name, x.size(), size);
+  return Eigen::Map<const Vector>(x.data(), size);
+}
+
+bool finite(const double *x, long size) {
+  for (long i = 0; i < size; ++i)
+    if (!std::isfinite(x[i])) return false;
+  return true;
+}
+
+}  // namespace
+
+class OptimalPeriod {
+public:
+  // vectors: kp, kd, ki, integral_limit (empty: none), alpha, cost_weight (K), k_o, step_scale,
+  // tau_max, joint_damping; scalars: sample_time, max_tau_o, time_constant, lm_damping.
+  OptimalPeriod(nb::object model, long frame_id, std::vector<int> axes, bool task_force,
+                std::vector<std::vector<double>> vectors, std::vector<double> scalars,
+                bool clamp, bool freeze, bool closed_loop, bool ramp, bool gravity, int substeps)
+      : owner_(model), model_(model_from_python(model)), data_(model_), sens_(model_),
+        grav_(model_), frame_(static_cast<pinocchio::FrameIndex>(frame_id)), axes_(axes),
+        task_force_(task_force), clamp_(clamp), freeze_(freeze), closed_loop_(closed_loop),
+        ramp_(ramp), gravity_(gravity), substeps_(substeps) {
+    n_ = model_.nv;
+    nq_ = model_.nq;
+    m_ = static_cast<long>(axes_.size());
+    c_ = task_force_ ? m_ : n_;
+    flat_ = nq_ == n_;
+    if (frame_id < 0 || frame_id >= static_cast<long>(model_.nframes))
+      throw nb::value_error("frame_id out of range");
+    if (m_ < 1 || m_ > 3) throw nb::value_error("a position task has 1 to 3 axes");
+    for (int a : axes_)
+      if (a < 0 || a > 2) throw nb::value_error("axes are world axes 0, 1, 2");
+    if (substeps < 1) throw nb::value_error("substeps must be >= 1");
+    check_size("vectors", vectors.size(), 10);
+    check_size("scalars", scalars.size(), 4);
+    kp_ = as_vector(vectors[0], m_, "kp");
+    kd_ = as_vector(vectors[1], m_, "kd");
+    ki_ = as_vector(vectors[2], m_, "ki");
+    limited_ = !vectors[3].empty();
+    if (limited_) limit_ = as_vector(vectors[3], m_, "integral_limit");
+    alpha_ = as_vector(vectors[4], m_, "alpha");
+    cost_ = as_vector(vectors[5], m_, "cost_weight");
+    k_o_ = as_vector(vectors[6], m_, "k_o");
+    step_scale_ = as_vector(vectors[7], n_, "step_scale");
+    bound_ = as_vector(vectors[8], n_, "tau_max");
+    damping_ = as_vector(vectors[9], n_, "joint_damping");
+    damped_ = (damping_.array() != 0.0).any();
+    ts_ = scalars[0];
+    max_tau_o_ = scalars[1];
+    tc_ = scalars[2];
+    lm_ = scalars[3];
+    state_size_ = c_ + 2 * n_ * c_ + m_ * c_ + m_;
+    signal_size_ = 3 * m_ + 3 * n_ + 1 + c_;
+    jac6_ = Matrix::Zero(6, n_);
+    J_ = Matrix::Zero(m_, n_);
+    N_ = Matrix::Zero(m_, n_);
+    H_.assign(static_cast<std::size_t>(n_ * n_ * m_), 0.0);
+    tq_ = Matrix::Zero(n_, n_);
+    tv_ = Matrix::Zero(n_, n_);
+    dg_ = Matrix::Zero(n_, n_);
+    d_ = RowMatrix::Zero(n_, c_);
+    for (int i = 0; i < 4; ++i) {
+      x_[i] = Vector::Zero(n_);
+      v_[i] = Vector::Zero(n_);
+      a_[i] = Vector::Zero(n_);
+      xe_[i] = RowMatrix::Zero(n_, c_);
+      ve_[i] = RowMatrix::Zero(n_, c_);
+      ae_[i] = RowMatrix::Zero(n_, c_);
+    }
+    q0_ = Vector::Zero(nq_);
+    qs_ = Vector::Zero(nq_);
+    tau_ = Vector::Zero(n_);
+    minv_ = Matrix::Zero(n_, n_);
+  }
+
+  long state_size() const { return state_size_; }
+  long signal_size() const { return signal_size_; }
+  long columns() const { return c_; }
+
+  int step(In q, In v, In x_d, In xd_d, In state, long samples, Out next, Out signals,
+           BoolOut saturated) {
+    check_size("q", q.shape(0), nq_);
+    check_size("v", v.shape(0), n_);
+    check_size("target x", x_d.shape(0), m_);
+    check_size("target xd", xd_d.shape(0), m_);
+    check_size("state", state.shape(0), state_size_);
+    check_size("next", next.shape(0), state_size_);
+    check_size("signals", signals.shape(0), signal_size_);
+    check_size("saturated", saturated.shape(0), n_);
+    const long n = n_, m = m_, c = c_;
+    const CMap qm(q.data(), nq_), vm(v.data(), n), xd(x_d.data(), m), xdd(xd_d.data(), m);
+    const double *st = state.data();
+    const CMap u(st, c);
+    const CRMap s_q(st + c, n, c), s_v(st + c + n * c, n, c), s_z(st + c + 2 * n * c, m, c);
+    const CMap z(st + c + 2 * n * c + m * c, m);
+    double *sg = signals.data();
+    Map e(sg, m), edot(sg + m, m), force(sg + 2 * m, m), tau_c(sg + 3 * m, n),
+        tau_o(sg + 3 * m + n, n), tau(sg + 3 * m + 2 * n, n), gradient(sg + 3 * m + 3 * n + 1, c);
+    double &cost = sg[3 * m + 3 * n];
+    bool *sat = saturated.data();
+
+    kinematics(qm, vm, xd, xdd, e, edot);
+    const Matrix &J = J_, &N = N_;
+    force = (kp_.cwiseProduct(e) + kd_.cwiseProduct(edot)) + ki_.cwiseProduct(z);
+    tau_c.noalias() = J.transpose() * force;
+    tq_.noalias() = -(J.transpose() * (kp_.asDiagonal() * J + kd_.asDiagonal() * N));
+    tv_.noalias() = -(J.transpose() * (kd_.asDiagonal() * J));
+    if (damped_) {
+      tau_c -= damping_.cwiseProduct(vm);
+      tv_.diagonal() -= damping_;
+    }
+    if (gravity_) {
+      dg_.setZero();  // the derivatives are accumulated
+      pinocchio::computeGeneralizedGravityDerivatives(model_, grav_, CRef(qm), MRef(dg_));
+      const Vector &g = pinocchio::computeGeneralizedGravity(model_, grav_, CRef(qm));
+      tau_c += g;
+      tq_ += dg_;
+    }
+    if (task_force_) {
+      tau_o.noalias() = J.transpose() * u;
+      add_hessian_product(force + u, tq_);
+    } else {
+      tau_o = u;
+      add_hessian_product(force, tq_);
+    }
+    for (long j = 0; j < n; ++j) {
+      const double pre = tau_c[j] + tau_o[j];
+      sat[j] = std::abs(pre) >= bound_[j];
+      tau[j] = std::min(std::max(pre, -bound_[j]), bound_[j]);
+    }
+    if (!finite(tau.data(), n) || !finite(tau_o.data(), n) || !finite(st + c, 2 * n * c))
+      return 1;
+
+    const Vector w = alpha_.cwiseProduct(e) + edot;
+    const Vector kw = cost_.cwiseProduct(w);
+    RowMatrix dw = (alpha_.asDiagonal() * J + N) * s_q;  // G = -dw/du, (m, c)
+    dw.noalias() += J * s_v;
+    gradient.noalias() = -(dw.transpose() * kw);
+    cost = 0.5 * w.dot(kw);
+    if (task_force_)
+      d_ = J.transpose();
+    else
+      d_.setIdentity();
+    if (closed_loop_) {
+      d_.noalias() += tq_ * s_q;
+      d_.noalias() += tv_ * s_v;
+      d_.noalias() += J.transpose() * (ki_.asDiagonal() * s_z);
+    }
+    for (long j = 0; j < n; ++j)
+      if (sat[j]) d_.row(j).setZero();
+
+    double *nx = next.data();
+    Map u1(nx, c), z1(nx + c + 2 * n * c + m * c, m);
+    RMap s_q1(nx + c, n, c), s_v1(nx + c + n * c, n, c), s_z1(nx + c + 2 * n * c, m, c);
+    z1 = z + ts_ * e;
+    s_z1 = s_z - ts_ * (J * s_q);
+    if (limited_)
+      for (long i = 0; i < m; ++i) {
+        if (!(std::abs(z1[i]) < limit_[i])) s_z1.row(i).setZero();
+        z1[i] = std::min(std::max(z1[i], -limit_[i]), limit_[i]);
+      }
+    if (freeze_) {
+      u1 = u;
+    } else if (!update(samples, J, dw, w, gradient, u, u1)) {
+      return 2;
+    }
+    propagate(qm, vm, tau, s_q, s_v, s_q1, s_v1);
+    return 0;
+  }
+
+  // The period's Pinocchio calls alone, from C++ (the benchmark's bound): the task kinematics,
+  // gravity with its derivatives when on, and 4 x substeps computeABADerivatives at (q, v, tau).
+  void kernel(In q, In v, In tau, int repeats) {
+    check_size("q", q.shape(0), nq_);
+    check_size("v", v.shape(0), n_);
+    check_size("tau", tau.shape(0), n_);
+    const CMap qm(q.data(), nq_), vm(v.data(), n_), tm(tau.data(), n_);
+    for (int r = 0; r < repeats; ++r) {
+      pinocchio::computeJointJacobians(model_, data_, CRef(qm));
+      pinocchio::updateFramePlacement(model_, data_, frame_);
+      pinocchio::getFrameJacobian(model_, data_, frame_, pinocchio::LOCAL_WORLD_ALIGNED, jac6_);
+      if (gravity_) {
+        pinocchio::computeGeneralizedGravityDerivatives(model_, grav_, CRef(qm), MRef(dg_));
+        pinocchio::computeGeneralizedGravity(model_, grav_, CRef(qm));
+      }
+      for (int i = 0; i < 4 * substeps_; ++i)
+        pinocchio::computeABADerivatives(model_, sens_, CRef(qm), CRef(vm), CRef(tm));
+    }
+  }
+
+private:
+  // e, edot, J, N and H of the position task at (q, v).
+  void kinematics(const CMap &q, const CMap &v, const CMap &x_d, const CMap &xd_d, Map &e,
+                  Map &edot) {
+    const long n = n_, m = m_;
+    pinocchio::computeJointJacobians(model_, data_, CRef(q));
+    const pinocchio::SE3 &placement = pinocchio::updateFramePlacement(model_, data_, frame_);
+    jac6_.setZero();
+    pinocchio::getFrameJacobian(model_, data_, frame_, pinocchio::LOCAL_WORLD_ALIGNED, jac6_);
+    for (long i = 0; i < m; ++i) J_.row(i) = jac6_.row(axes_[i]);
+    for (long ci = 0; ci < n; ++ci)
+      for (long k = 0; k < n; ++k) {
+        const long a = std::min(ci, k), b = std::max(ci, k);
+        double *h = &H_[static_cast<std::size_t>((ci * n + k) * m)];
+        for (long i = 0; i < m; ++i) {
+          const int p = (axes_[i] + 1) % 3, r = (axes_[i] + 2) % 3;
+          h[i] = jac6_(3 + p, a) * jac6_(r, b) - jac6_(3 + r, a) * jac6_(p, b);
+        }
+      }
+    for (long i = 0; i < m; ++i)
+      for (long k = 0; k < n; ++k) {
+        double s = 0.0;
+        for (long ci = 0; ci < n; ++ci) s += v[ci] * H_[static_cast<std::size_t>((ci * n + k) * m + i)];
+        N_(i, k) = s;
+      }
+    for (long i = 0; i < m; ++i) {
+      e[i] = x_d[i] - placement.translation()[axes_[i]];
+      edot[i] = xd_d[i] - J_.row(i).dot(v);
+    }
+  }
+
+  // out[c, k] += sum_i H[c, k, i] f_i.
+  void add_hessian_product(const Vector &f, Matrix &out) const {
+    const long n = n_, m = m_;
+    for (long ci = 0; ci < n; ++ci)
+      for (long k = 0; k < n; ++k) {
+        const double *h = &H_[static_cast<std::size_t>((ci * n + k) * m)];
+        double s = 0.0;
+        for (long i = 0; i < m; ++i) s += h[i] * f[i];
+        out(ci, k) += s;
+      }
+  }
+
+  // The decision at the next sample (ocr.control.period._update); false on a runaway.
+  bool update(long samples, const Matrix &J, const RowMatrix &dw, const Vector &w,
+              const Map &gradient, const CMap &u, Map &u1) {
+    Vector tau_o;
+    if (task_force_) {
+      double eta = ts_ / tc_;
+      const double elapsed = static_cast<double>(samples) * ts_;
+      if (ramp_ && elapsed < tc_) eta *= elapsed / tc_;
+      const Matrix kg = k_o_.asDiagonal() * dw;
+      Matrix normal = dw.transpose() * kg;
+      const double scale = normal.trace() / static_cast<double>(normal.rows());
+      if (!(scale > 0.0) || eta == 0.0) {
+        u1 = u;
+      } else {
+        normal.diagonal().array() += lm_ * scale;
+        const Vector rhs = kg.transpose() * w;
+        const Vector delta = normal.partialPivLu().solve(rhs);
+        u1 = u + eta * delta;
+      }
+      if (clamp_) {
+        const Vector jt = J.transpose() * u1;
+        double ratio = -INFINITY;
+        for (long j = 0; j < n_; ++j) ratio = std::max(ratio, std::abs(jt[j]) / bound_[j]);
+        if (ratio > 1.0) u1 /= ratio;
+      }
+      tau_o = J.transpose() * u1;
+    } else {
+      u1 = u - step_scale_.cwiseProduct(gradient);
+      if (clamp_)
+        for (long j = 0; j < n_; ++j) u1[j] = std::min(std::max(u1[j], -bound_[j]), bound_[j]);
+      tau_o = u1;
+    }
+    return !(tau_o.cwiseAbs().maxCoeff() > max_tau_o_);
+  }
+
+  const Vector &stage_q(int i) {
+    if (flat_) return x_[i];
+    if (i == 0) return q0_;
+    pinocchio::integrate(model_, q0_, x_[i], qs_);
+    return qs_;
+  }
+
+  void rates(int i) {
+    const Vector &q = stage_q(i);
+    pinocchio::computeABADerivatives(model_, sens_, CRef(q), CRef(v_[i]), CRef(tau_));
+    minv_ = sens_.Minv;
+    minv_.triangularView<Eigen::StrictlyLower>() = minv_.transpose();  // upper is filled
+    a_[i] = sens_.ddq;
+    ae_[i].noalias() = sens_.ddq_dq * xe_[i];
+    ae_[i].noalias() += sens_.ddq_dv * ve_[i];
+    ae_[i].noalias() += minv_ * d_;
+  }
+
+  void stage(int to, int from, double s) {
+    x_[to] = x_[0] + s * v_[from];
+    xe_[to] = xe_[0] + s * ve_[from];
+    v_[to] = v_[0] + s * a_[from];
+    ve_[to] = ve_[0] + s * ae_[from];
+  }
+
+  // (S_q, S_v) at the next sample: RK4 on (q, S_q) with velocities (v, S_v), tau and D held.
+  void propagate(const CMap &q, const CMap &v, const Map &tau, const CRMap &s_q,
+                 const CRMap &s_v, RMap &s_q1, RMap &s_v1) {
+    tau_ = tau;
+    if (flat_)
+      x_[0] = q;
+    else
+      q0_ = q;
+    v_[0] = v;
+    xe_[0] = s_q;
+    ve_[0] = s_v;
+    const double h = ts_ / substeps_;
+    const double half = 0.5 * h, full = h, sixth = h / 6.0;
+    for (int s = 0; s < substeps_; ++s) {
+      if (!flat_) x_[0].setZero();
+      rates(0);
+      stage(1, 0, half);
+      rates(1);
+      stage(2, 1, half);
+      rates(2);
+      stage(3, 2, full);
+      rates(3);
+      x_[0] = x_[0] + sixth * (((v_[0] + 2.0 * v_[1]) + 2.0 * v_[2]) + v_[3]);
+      xe_[0] = xe_[0] + sixth * (((ve_[0] + 2.0 * ve_[1]) + 2.0 * ve_[2]) + ve_[3]);
+      v_[0] = v_[0] + sixth * (((a_[0] + 2.0 * a_[1]) + 2.0 * a_[2]) + a_[3]);
+      ve_[0] = ve_[0] + sixth * (((ae_[0] + 2.0 * ae_[1]) + 2.0 * ae_[2]) + ae_[3]);
+      if (!flat_ && s + 1 < substeps_) {
+        pinocchio::integrate(model_, q0_, x_[0], qs_);
+        q0_ = qs_;
+      }
+    }
+    s_q1 = xe_[0];
+    s_v1 = ve_[0];
+  }
+
+  nb::object owner_;  // the Python model, kept alive
+  pinocchio::Model &model_;
+  pinocchio::Data data_, sens_, grav_;
+  pinocchio::FrameIndex frame_;
+  std::vector<int> axes_;
+  bool task_force_, clamp_, freeze_, closed_loop_, ramp_, gravity_;
+  int substeps_;
+  long n_ = 0, nq_ = 0, m_ = 0, c_ = 0, state_size_ = 0, signal_size_ = 0;
+  bool flat_ = true, limited_ = false, damped_ = false;
+  Vector kp_, kd_, ki_, limit_, alpha_, cost_, k_o_, step_scale_, bound_, damping_;
+  double ts_ = 0.0, max_tau_o_ = 0.0, tc_ = 1.0, lm_ = 0.0;
+  Eigen::Matrix<double, 6, Eigen::Dynamic> jac6_;
+  Matrix J_, N_, tq_, tv_, dg_, minv_;
+  std::vector<double> H_;
+  RowMatrix d_;
+  Vector x_[4], v_[4], a_[4];
+  RowMatrix xe_[4], ve_[4], ae_[4];
+  Vector q0_, qs_, tau_;
+};
+
+void register_period(nb::module_ &m) {
+  nb::class_<OptimalPeriod>(m, "OptimalPeriod")
+      .def(nb::init<nb::object, long, std::vector<int>, bool, std::vector<std::vector<double>>,
+                    std::vector<double>, bool, bool, bool, bool, bool, int>(),
+           nb::arg("model"), nb::arg("frame_id"), nb::arg("axes"), nb::arg("task_force"),
+           nb::arg("vectors"), nb::arg("scalars"), nb::arg("clamp"), nb::arg("freeze"),
+           nb::arg("closed_loop"), nb::arg("ramp"), nb::arg("gravity"), nb::arg("substeps"))
+      .def("step", &OptimalPeriod::step, nb::arg("q"), nb::arg("v"), nb::arg("x_d"),
+           nb::arg("xd_d"), nb::arg("state"), nb::arg("samples"), nb::arg("next"),
+           nb::arg("signals"), nb::arg("saturated"),
+           "One control period; 0, or 1 (non-finite) / 2 (runaway) for the Python period to "
+           "raise.")
+      .def("kernel", &OptimalPeriod::kernel, nb::arg("q"), nb::arg("v"), nb::arg("tau"),
+           nb::arg("repeats"), "Only the period's Pinocchio calls, `repeats` times (benchmarks).")
+      .def_prop_ro("state_size", &OptimalPeriod::state_size)
+      .def_prop_ro("signal_size", &OptimalPeriod::signal_size)
+      .def_prop_ro("columns", &OptimalPeriod::columns);
+}
+
+}  // namespace ocr_native

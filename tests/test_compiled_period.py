@@ -1,0 +1,290 @@
+"""The compiled control period (issue 21, ocr.control.compiled) against the Python period: each
+of 1000 samples from the same optimiser state, on the paper arm, planar-3dof, panda and kinova
+(nq != nv), for every compiled configuration, with saturation active; its whitelist (anything
+else runs Python under "auto" and raises under "compiled"); the backend choice; divergence
+errors; and `ocr reproduce`'s summary on both backends.
+
+Tests that need the extension skip when it is absent, and fail under CI (which builds it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import pickle
+
+import numpy as np
+import pytest
+from conftest import robot
+
+from ocr.backend import compiled_status
+from ocr.control import OnlineOptimalController, Target
+from ocr.control.compiled import unsupported
+from ocr.control.defaults import (
+    default_gauss_newton_gains,
+    default_joint_damping,
+    default_nullspace_gains,
+    default_optimal_gains,
+    default_pid_gains,
+)
+from ocr.control.gains import PIDGains
+from ocr.exceptions import BackendError, DivergenceError
+from ocr.kinematics import TaskKinematics
+from ocr.kinematics.tasks import PoseTask, PositionTask
+
+ARMS = ["paper-arm", "planar-3dof", "panda", "kinova"]
+RTOL = 1e-12
+SAMPLES = 1000
+
+
+@pytest.fixture(autouse=True)
+def _no_forced_backend(monkeypatch):
+    """These tests choose the backend themselves, also in CI's OCR_BACKEND=python pass."""
+    monkeypatch.delenv("OCR_BACKEND", raising=False)
+
+
+@pytest.fixture
+def compiled():
+    """Skip (fail under CI) when the extension is absent."""
+    ok, why = compiled_status()
+    if not ok:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI builds the compiled backend, but it is absent: {why}")
+        pytest.skip(f"compiled backend absent: {why}")
+
+
+def _controller(name: str, case: str, backend: str, **extra) -> OnlineOptimalController:
+    """``case``: "paper" (pid+oc: gradient rule, no gravity), "gn+g" (Gauss-Newton, gravity, no
+    null space), "gradient+g+limit" (gradient rule with gravity, an integral limit, reduced
+    sensitivity, 2 substeps, no clamp)."""
+    arm = robot(name)
+    pid = default_pid_gains(arm)
+    kwargs: dict = {"joint_damping": default_joint_damping(arm)}
+    if case == "gn+g":
+        kwargs.update(update="gauss-newton", gauss_newton=default_gauss_newton_gains(),
+                      gravity_feedforward=True)
+    elif case == "gradient+g+limit":
+        pid = PIDGains(pid.kp, pid.kd, pid.ki + 50.0, np.full(arm.m, 2e-4))
+        kwargs.update(gravity_feedforward=True, sensitivity="reduced", substeps=2,
+                      clamp_tau_o=False, max_tau_o=1e30)
+    kwargs.update(extra)
+    return OnlineOptimalController(arm, pid, default_optimal_gains(arm, gamma=1.0),
+                                   backend=backend, **kwargs)
+
+
+def _samples(arm, steps: int, seed: int = 0):
+    """Measurements along a wiggle about home, targets 2-4 cm off the start moving at 5 cm/s."""
+    rng = np.random.default_rng(seed)
+    x0 = TaskKinematics(arm).position(arm.q_home)
+    for k in range(steps):
+        q = arm.integrate(arm.q_home, 0.3 * np.sin(0.01 * k + np.arange(arm.nv)))
+        target = Target(x0 + 0.02 + 0.02 * np.sin(0.003 * k), np.full(arm.m, 0.05))
+        yield 1e-3 * k, q, 0.5 * rng.standard_normal(arm.nv), target
+
+
+def _agree(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    """Each sample's (first axis) arrays agree within RTOL relative to the sample's largest."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape, f"{what}: shapes {a.shape} != {b.shape}"
+    axes = tuple(range(1, a.ndim))
+    scale = np.max(np.abs(a), axis=axes) if axes else np.abs(a)
+    diff = np.max(np.abs(a - b), axis=axes) if axes else np.abs(a - b)
+    rel = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), diff)
+    k = int(np.argmax(rel))
+    assert rel[k] <= RTOL, f"{what}: relative difference {rel[k]:.3g} > {RTOL:g} at sample {k}"
+
+
+FIELDS = ("tau", "e", "edot", "force", "tau_task", "tau_o", "cost", "gradient", "decision",
+          "s_q", "s_v", "s_z", "z")
+
+
+def _compare(name: str, case: str, **extra) -> int:
+    """Run the Python controller over the samples; at each, the compiled period from the same
+    state. Returns how many samples saturated."""
+    py = _controller(name, case, "python", **extra)
+    cc = _controller(name, case, "compiled", **extra)
+    assert (py.backend, cc.backend) == ("python", "compiled"), cc.backend_note
+    ours: dict[str, list] = {f: [] for f in FIELDS + ("saturated",)}
+    theirs: dict[str, list] = {f: [] for f in FIELDS + ("saturated",)}
+    for t, q, v, target in _samples(py.robot, SAMPLES):
+        got, _ = cc._compiled(py.state, t, q, v, target)
+        py.step(t, q, v, target)
+        for out, (sig, state, grad) in ((theirs, (py.signals, py.state, py.gradient)),
+                                        (ours, (got.signals, got.state, got.gradient))):
+            for f in ("tau", "e", "edot", "force", "tau_task", "tau_o", "cost", "saturated"):
+                out[f].append(getattr(sig, f))
+            out["gradient"].append(grad)
+            for f in ("decision", "s_q", "s_v", "s_z", "z"):
+                out[f].append(getattr(state, f))
+        assert got.state.samples == py.state.samples
+    for f in FIELDS:
+        _agree(np.array(theirs[f]), np.array(ours[f]), f"{name} {case} {f}")
+    saturated = np.array(theirs["saturated"])
+    np.testing.assert_array_equal(saturated, np.array(ours["saturated"]))
+    assert float(np.max(np.abs(py.state.s_q))) > 0, "the sensitivities should grow"
+    return int(np.count_nonzero(saturated.any(axis=1)))
+
+
+# (case, torque bound as a fraction of the effort limits: saturating on a good share of samples)
+CASES = [("paper", None), ("gn+g", 0.15), ("gradient+g+limit", 0.15)]
+
+
+@pytest.mark.parametrize(("case", "bound"), CASES)
+@pytest.mark.parametrize("name", ARMS)
+def test_compiled_period_equals_the_python_one(compiled, name, case, bound):
+    extra = {}
+    if bound is not None:
+        extra["torque_limit"] = bound * np.asarray(robot(name).effort_limit, dtype=float)
+    count = _compare(name, case, **extra)
+    if bound is not None:
+        assert count >= SAMPLES // 20, f"{name} {case}: saturated on {count} samples only"
+
+
+def _pid_oc(name: str, **kwargs) -> OnlineOptimalController:
+    arm = robot(name)
+    pid = kwargs.pop("pid", None) or default_pid_gains(arm)
+    optimal = kwargs.pop("optimal", None) or default_optimal_gains(arm)
+    return OnlineOptimalController(arm, pid, optimal, **kwargs)
+
+
+def test_auto_runs_the_compiled_period_when_it_can(compiled, monkeypatch):
+    assert _pid_oc("paper-arm").backend == "compiled"
+    assert _pid_oc("paper-arm").backend_note == ""
+    monkeypatch.setenv("OCR_BACKEND", "python")
+    assert _pid_oc("paper-arm", backend="compiled").backend == "python"
+    monkeypatch.setenv("OCR_BACKEND", "compiled")
+    assert _pid_oc("paper-arm", backend="python").backend == "compiled"
+
+
+def _outside(name: str) -> dict[str, dict]:
+    """Configurations outside the whitelist, as controller keyword arguments."""
+    arm = robot(name)
+    pose = PoseTask(arm)
+    return {
+        "a pose task": {"task": pose, "pid": PIDGains.create(6, kp=100.0, kd=10.0),
+                        "optimal": default_optimal_gains(arm, task=pose)},
+        "finite differences": {"scheme": "finite-difference"},
+        "null space": {"nullspace": default_nullspace_gains(arm)},
+    }
+
+
+@pytest.mark.parametrize("what", ["a pose task", "finite differences", "null space"])
+def test_a_configuration_outside_the_whitelist_runs_python_or_raises(compiled, what):
+    kwargs = _outside("panda")[what]
+    ctrl = _pid_oc("panda", **dict(kwargs))
+    assert ctrl.backend == "python" and "not compiled" in ctrl.backend_note
+    assert ctrl._compiled is None
+    with pytest.raises(BackendError, match="the compiled control period does not support"):
+        _pid_oc("panda", backend="compiled", **dict(kwargs))
+    assert _pid_oc("panda", backend="python", **dict(kwargs)).backend_note == ""
+
+
+def test_a_field_the_compiled_period_does_not_know_runs_python(compiled, monkeypatch):
+    """A field added to the parameters later (simulated: one taken off the whitelist) is not
+    compiled until the C++ learns it: Python under auto, an error under "compiled"."""
+    from ocr.control import compiled as module
+    from ocr.control.period import OptimiserParams, Workspace
+
+    ctrl = _pid_oc("paper-arm")
+    assert unsupported(ctrl.params, ctrl.workspace) is None
+    for cls, name in ((OptimiserParams, "freeze"), (Workspace, "gravity")):
+        with monkeypatch.context() as patch:
+            patch.setitem(module._FIELDS, cls, module._FIELDS[cls] - {name})
+            assert unsupported(ctrl.params, ctrl.workspace) == f"{cls.__name__} field(s) {name}"
+            assert _pid_oc("paper-arm").backend == "python"
+            with pytest.raises(BackendError, match=f"field.s. {name}"):
+                _pid_oc("paper-arm", backend="compiled")
+
+    @dataclasses.dataclass(frozen=True)
+    class Extended(OptimiserParams):
+        extra: float = 0.0
+
+    fields = {f.name: getattr(ctrl.params, f.name) for f in dataclasses.fields(ctrl.params)
+              if f.init}
+    assert unsupported(Extended(**fields), ctrl.workspace) == "a Extended"
+
+
+def test_a_task_subclass_is_not_compiled(compiled):
+    class Shifted(PositionTask):
+        pass
+
+    arm = robot("paper-arm")
+    assert _pid_oc("paper-arm", task=Shifted(arm)).backend == "python"
+
+
+def test_a_runaway_raises_the_same_error_on_both_backends(compiled):
+    """The C++ flags the sample; the Python period reruns it and raises its own message."""
+    messages = []
+    for backend in ("python", "compiled"):
+        arm = robot("paper-arm")
+        ctrl = OnlineOptimalController(arm, default_pid_gains(arm),
+                                       default_optimal_gains(arm, gamma=1e6), max_tau_o=0.5,
+                                       clamp_tau_o=False, backend=backend)
+        assert ctrl.backend == backend
+        with pytest.raises(DivergenceError) as info:
+            for t, q, v, target in _samples(arm, 200):
+                ctrl.step(t, q, v, target)
+        messages.append((str(info.value), ctrl.state.samples))
+    assert messages[0] == messages[1]
+    assert "the optimiser ran away" in messages[0][0]
+
+
+def test_a_non_finite_measurement_raises_the_same_error_on_both_backends(compiled):
+    messages = []
+    for backend in ("python", "compiled"):
+        ctrl = _pid_oc("kinova", backend=backend)
+        t, q, v, target = next(_samples(ctrl.robot, 1))
+        v = v.copy()
+        v[0] = np.nan
+        with pytest.raises(DivergenceError) as info:
+            ctrl.step(t, q, v, target)
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+
+
+def test_a_compiled_controller_pickles_and_continues_alike(compiled):
+    ctrl = _pid_oc("kinova", update="gauss-newton", gravity_feedforward=True)
+    samples = list(_samples(ctrl.robot, 20))
+    for t, q, v, target in samples[:10]:
+        ctrl.step(t, q, v, target)
+    again = pickle.loads(pickle.dumps(ctrl))
+    assert again.backend == "compiled" and again._compiled is not None
+    for t, q, v, target in samples[10:]:
+        np.testing.assert_array_equal(ctrl.step(t, q, v, target), again.step(t, q, v, target))
+    np.testing.assert_array_equal(ctrl.s_q, again.s_q)
+
+
+def test_the_state_is_a_value_and_a_replaced_state_is_used(compiled):
+    """The period's state arrays are fresh each period (the last sample's stay valid), and a
+    state set from outside is the one the next period starts from."""
+    ctrl = _pid_oc("panda", update="gauss-newton")
+    ref = _pid_oc("panda", update="gauss-newton", backend="python")
+    samples = list(_samples(ctrl.robot, 6))
+    for t, q, v, target in samples[:3]:
+        ctrl.step(t, q, v, target)
+        ref.step(t, q, v, target)
+    kept = ctrl.state
+    copy = [np.array(a) for a in kept[:5]]
+    ctrl.step(*samples[3])
+    for a, b in zip(copy, kept[:5], strict=True):
+        np.testing.assert_array_equal(a, b)
+    ctrl.state = ref.state = kept._replace(decision=kept.decision + 0.1)
+    for t, q, v, target in samples[4:]:
+        _agree(ref.step(t, q, v, target)[None], ctrl.step(t, q, v, target)[None], "tau")
+    _agree(ref.s_q[None], ctrl.s_q[None], "s_q")
+
+
+def test_reproduce_summary_is_the_same_on_both_backends(compiled, monkeypatch):
+    """`ocr reproduce` (2 s) with each backend forced: the records agree within the golden
+    tolerance, and with the golden record."""
+    import json
+
+    from golden import differences, path, record
+
+    records = {}
+    for backend in ("python", "compiled"):
+        monkeypatch.setenv("OCR_BACKEND", backend)  # "compiled": refuses what is not compiled
+        records[backend] = record("reproduce-2s")
+    assert not differences(records["compiled"], records["python"])
+    expected = json.loads(path("reproduce-2s").read_text(encoding="utf-8"))
+    assert not differences(records["compiled"], expected)
