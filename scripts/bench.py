@@ -14,6 +14,12 @@ replayed sample by sample to time, in the same process and on the same states:
   and the relative difference of S_q, S_v after the replay (τ_o frozen, so both see the same
   torques).
 
+With the compiled backend built, the control period is also timed on both backends for pid+oc
+and pid+g+oc (Gauss-Newton, gravity, the null space): the Python period, the compiled one
+(``ocr._native.OptimalPeriod``, one call) and the same Pinocchio calls made from C++ (its
+``kernel``), and the closed loop (compiled controller + compiled plant) against the C++ kernels
+of both. The tables above time the Python backend (``backend="python"``).
+
 Then the real-time factor of the paper's experiment (``ocr reproduce``: both controllers, 20 s
 at 1 kHz) and of Panda on a 20 s circle (PID + OC, the generated configuration of ``ocr run``),
 and a log-log plot of the cost against the number of joints. The tables above use the Python
@@ -45,7 +51,13 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control import CartesianPID, OnlineOptimalController, OptimalGains, Target
-from ocr.control.defaults import default_joint_damping, default_optimal_gains, default_pid_gains
+from ocr.control.defaults import (
+    default_gauss_newton_gains,
+    default_joint_damping,
+    default_nullspace_gains,
+    default_optimal_gains,
+    default_pid_gains,
+)
 from ocr.kinematics import TaskKinematics
 from ocr.robots import RobotModel, load_robot
 from ocr.robots.planar import planar_arm_urdf, uniform_planar_links
@@ -152,7 +164,7 @@ def time_robot(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict
     rows = list(zip(t.tolist(), qs, vs, taus, targets, strict=True))
     repeats = max(repeats, -(-samples * repeats // len(rows)))  # same samples on short records
     samples = len(rows)
-    pid, oc = controllers(robot)
+    pid, oc = controllers(robot, backend="python")
     plant = Plant(model, PLANT_SUBSTEPS, backend="python")
     data = model.createData()
 
@@ -230,6 +242,67 @@ def plant_backends(robot: RobotModel, rec: dict, samples: int, repeats: int) -> 
     return out
 
 
+def _pid_g_oc(robot: RobotModel, backend: str) -> OnlineOptimalController:
+    """pid+g+oc with its defaults: Gauss-Newton, gravity feed-forward, the null space."""
+    return controllers(robot, update="gauss-newton", gauss_newton=default_gauss_newton_gains(),
+                       gravity_feedforward=True, nullspace=default_nullspace_gains(robot),
+                       backend=backend)[1]
+
+
+def period_backends(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict | None:
+    """The control period [µs] of pid+oc and pid+g+oc in Python, compiled, and the same
+    Pinocchio calls from C++ (``OptimalPeriod.kernel``); the closed loop (compiled controller +
+    compiled plant) against both C++ kernels. None when the compiled backend is not available."""
+    from ocr.backend import compiled_status
+
+    if not compiled_status()[0]:
+        return None
+    rows = list(zip(rec["t"].tolist(), rec["q"], rec["v"], rec["tau"], rec["targets"],
+                    strict=True))
+    repeats = max(repeats, -(-samples * repeats // len(rows)))
+    plant = Plant(robot.model, PLANT_SUBSTEPS, backend="compiled")
+    plant_native, calls = plant._native, 4 * PLANT_SUBSTEPS
+    out: dict = {}
+    for name, make in (("pid+oc", lambda b: controllers(robot, backend=b)[1]),
+                       ("pid+g+oc", lambda b: _pid_g_oc(robot, b))):
+        py, cc = make("python"), make("compiled")
+        native = cc._compiled.native
+
+        def replay(ctrl):
+            def run():
+                ctrl.reset()
+                step = ctrl.step
+                for tk, q, v, _, target in rows:
+                    step(tk, q, v, target)
+            return run
+
+        def cpp_kernel(native=native):
+            kernel = native.kernel
+            for _, q, v, tau, _ in rows:
+                kernel(q, v, tau, 1)
+
+        def loop(ctrl=cc):
+            ctrl.reset()
+            step, plant_step = ctrl.step, plant.step
+            for tk, q, v, tau, target in rows:
+                step(tk, q, v, target)
+                plant_step(q, v, tau, 1e-3)
+
+        def loop_kernel(native=native):
+            kernel, plant_kernel = native.kernel, plant_native.kernel
+            for _, q, v, tau, _ in rows:
+                kernel(q, v, tau, 1)
+                plant_kernel(q, v, tau, calls)
+
+        t = per_sample({"python": replay(py), "compiled": replay(cc), "kernel_cpp": cpp_kernel,
+                        "loop": loop, "loop_kernel_cpp": loop_kernel}, len(rows), repeats)
+        t["speedup"] = t["python"] / t["compiled"]
+        t["kernel_ratio"] = t["compiled"] / t["kernel_cpp"]
+        t["loop_ratio"] = t["loop"] / t["loop_kernel_cpp"]
+        out[name] = t
+    return out
+
+
 def sensitivity_schemes(robot: RobotModel, rec: dict, samples: int, repeats: int) -> dict:
     """Analytic (rk4) against finite-difference sensitivities: µs per step and agreement."""
     rows = list(zip(rec["t"].tolist(), rec["q"], rec["v"], rec["targets"], strict=True))
@@ -237,7 +310,8 @@ def sensitivity_schemes(robot: RobotModel, rec: dict, samples: int, repeats: int
     frozen = OptimalGains.create(robot.m, robot.nv, 10.0, 10.0, 0.0)
     runs, ctrls = {}, {}
     for scheme in ("rk4", "finite-difference"):
-        _, ctrl = ctrls[scheme] = controllers(robot, optimal=frozen, scheme=scheme, freeze=True)
+        _, ctrl = ctrls[scheme] = controllers(robot, optimal=frozen, scheme=scheme, freeze=True,
+                                              backend="python")
 
         def run(ctrl=ctrl):
             ctrl.reset()
@@ -273,6 +347,8 @@ def real_time_factors(duration: float, repeats: int, backend: str | None = None)
 
     panda_config = default_config("panda", controllers=["pid+oc"], trajectory="circle",
                                   duration=duration)
+    panda_g_config = default_config("panda", controllers=["pid+g+oc"], trajectory="circle",
+                                    duration=duration)
     walls: dict[str, list[float]] = {}
     out: dict = {"duration": duration, "repeats": repeats,
                  "panda_substeps": int(panda_config.plant["substeps"])}
@@ -285,6 +361,9 @@ def real_time_factors(duration: float, repeats: int, backend: str | None = None)
         res = run_experiment(panda_config, duration=duration).results["pid+oc"]
         out["panda_status"] = res.status
         walls.setdefault("panda", []).append(res.wall_time)
+        res = run_experiment(panda_g_config, duration=duration).results["pid+g+oc"]
+        out["panda_g_status"] = res.status
+        walls.setdefault("panda_g", []).append(res.wall_time)
     for key, values in walls.items():
         out[key + "_wall"] = min(values)
         out[key + "_wall_median"] = statistics.median(values)
@@ -396,7 +475,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     print(describe())
     report: dict = {"machine": info, "mode": "quick" if quick else "full", "arms": {},
-                    "sensitivities": {}, "plant_backends": {}, "backend": describe()}
+                    "sensitivities": {}, "plant_backends": {}, "period_backends": {},
+                    "backend": describe()}
     with tempfile.TemporaryDirectory() as tmp:
         arms = [(name, load_robot(name)) for name in BUILTINS]
         arms += [(f"planar-{n}", chain_robot(n, Path(tmp))) for n in CHAINS]
@@ -407,6 +487,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 backends = plant_backends(robot, rec, samples, repeats)
                 if backends is not None:
                     report["plant_backends"][name] = backends
+                periods = period_backends(robot, rec, samples, repeats)
+                if periods is not None:
+                    report["period_backends"][name] = periods
             if not (quick and robot.nv > 10):
                 report["sensitivities"][name] = sensitivity_schemes(robot, rec, fd_samples,
                                                                     fd_repeats)
@@ -433,6 +516,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         print(f"\nplant period, Python against compiled: skipped ({describe()})")
 
+    if report["period_backends"]:
+        print("\ncontrol period: Python against compiled (µs per 1 ms period; C++ kernel = the "
+              "same Pinocchio calls from C++); loop = compiled controller + compiled plant "
+              f"({PLANT_SUBSTEPS} substeps) against both C++ kernels")
+        print(f"{'arm':<12}{'n':>3}  {'controller':<10}{'python':>8}{'compiled':>10}"
+              f"{'speed-up':>10}{'C++ kern':>10}{'x kern':>8}{'loop':>8}{'loop kern':>11}"
+              f"{'x kern':>8}")
+        for name, by in report["period_backends"].items():
+            for ctrl, b in by.items():
+                print(f"{name:<12}{report['arms'][name]['n']:>3}  {ctrl:<10}{b['python']:8.1f}"
+                      f"{b['compiled']:10.2f}{b['speedup']:10.1f}{b['kernel_cpp']:10.2f}"
+                      f"{b['kernel_ratio']:8.2f}{b['loop']:8.2f}{b['loop_kernel_cpp']:11.2f}"
+                      f"{b['loop_ratio']:8.2f}")
+
     rtf = report["real_time"] = real_time_factors(duration, 1 if quick else 3)
     print(f"\nreal-time factors ({duration:g} s simulated at 1 kHz, one core, best of "
           f"{rtf['repeats']} runs)")
@@ -441,14 +538,17 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"({rtf['paper_both_wall']:.2f} s of simulation; run_experiment "
           f"{rtf['paper_total_wall']:.2f} s with set-up)")
     print(f"  panda circle (pid+oc, plant {rtf['panda_substeps']} substeps): "
-          f"{rtf['panda_rtf']:.1f}x ({rtf['panda_wall']:.2f} s, {rtf['panda_status']})")
+          f"{rtf['panda_rtf']:.1f}x ({rtf['panda_wall']:.2f} s, {rtf['panda_status']}); "
+          f"pid+g+oc {rtf['panda_g_rtf']:.1f}x ({rtf['panda_g_wall']:.2f} s, "
+          f"{rtf['panda_g_status']})")
     if report["plant_backends"]:
         py = report["real_time_python"] = real_time_factors(duration, 1 if quick else 3,
                                                             backend="python")
         print("  the same with OCR_BACKEND=python (Python plant): paper both controllers "
-              f"{py['paper_rtf']:.1f}x (compiled plant {rtf['paper_rtf'] / py['paper_rtf']:.2f}"
+              f"{py['paper_rtf']:.1f}x (compiled {rtf['paper_rtf'] / py['paper_rtf']:.2f}"
               f"x that), panda {py['panda_rtf']:.1f}x ({rtf['panda_rtf'] / py['panda_rtf']:.2f}"
-              "x)")
+              f"x), panda pid+g+oc {py['panda_g_rtf']:.1f}x "
+              f"({rtf['panda_g_rtf'] / py['panda_g_rtf']:.2f}x)")
 
     arms, sens = report["arms"], report["sensitivities"]
     checks = {
@@ -459,6 +559,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         "analytic >= 5x faster than FD at 7 dof":
             sens.get("panda", {}).get("speedup", 0.0) >= TARGETS["fd_speedup_7dof"],
     }
+    periods, py_rtf = report["period_backends"], report.get("real_time_python")
+    if periods and py_rtf:
+        paper_each = min(rtf["paper_pid_rtf"], rtf["paper_pid+oc_rtf"])
+        checks.update({
+            "issue 21: panda pid+g+oc >= 15x the Python backend":
+                rtf["panda_g_rtf"] / py_rtf["panda_g_rtf"] >= 15.0,
+            "issue 21: panda pid+g+oc >= 20x real time": rtf["panda_g_rtf"] >= 20.0,
+            "issue 21: paper experiment >= 100x real time per controller": paper_each >= 100.0,
+            "issue 21: closed-loop period <= 1.5x its C++ kernel (paper-arm, panda)": all(
+                periods[a][c]["loop_ratio"] <= 1.5 for a in ("paper-arm", "panda")
+                for c in periods[a]),
+        })
     report["targets"] = checks
     print("\ntargets: " + "; ".join(f"{k}: {'met' if ok else 'NOT met'}"
                                     for k, ok in checks.items()))

@@ -19,6 +19,7 @@ from conftest import robot
 
 from ocr.backend import compiled_status
 from ocr.control import OnlineOptimalController, Target
+from ocr.control.base import task_jacobian
 from ocr.control.compiled import unsupported
 from ocr.control.defaults import (
     default_gauss_newton_gains,
@@ -56,13 +57,22 @@ def compiled():
 def _controller(name: str, case: str, backend: str, **extra) -> OnlineOptimalController:
     """``case``: "paper" (pid+oc: gradient rule, no gravity), "gn+g" (Gauss-Newton, gravity, no
     null space), "gradient+g+limit" (gradient rule with gravity, an integral limit, reduced
-    sensitivity, 2 substeps, no clamp)."""
+    sensitivity, 2 substeps, no clamp), "gn+g+null" (the default pid+g+oc: the inertia metric),
+    "gradient+null" (the identity metric); both null-space cases with the joint-limit barrier's
+    band widened to 45 % of each range, so that it acts on most samples."""
     arm = robot(name)
     pid = default_pid_gains(arm)
     kwargs: dict = {"joint_damping": default_joint_damping(arm)}
     if case == "gn+g":
         kwargs.update(update="gauss-newton", gauss_newton=default_gauss_newton_gains(),
                       gravity_feedforward=True)
+    elif case in ("gn+g+null", "gradient+null"):
+        gn = case == "gn+g+null"
+        null = default_nullspace_gains(arm, metric="inertia" if gn else "identity")
+        kwargs.update(nullspace=dataclasses.replace(null, limit_band=0.45))
+        if gn:
+            kwargs.update(update="gauss-newton", gauss_newton=default_gauss_newton_gains(),
+                          gravity_feedforward=True)
     elif case == "gradient+g+limit":
         pid = PIDGains(pid.kp, pid.kd, pid.ki + 50.0, np.full(arm.m, 2e-4))
         kwargs.update(gravity_feedforward=True, sensitivity="reduced", substeps=2,
@@ -106,7 +116,10 @@ def _compare(name: str, case: str, **extra) -> int:
     assert (py.backend, cc.backend) == ("python", "compiled"), cc.backend_note
     ours: dict[str, list] = {f: [] for f in FIELDS + ("saturated",)}
     theirs: dict[str, list] = {f: [] for f in FIELDS + ("saturated",)}
+    null, barrier = py.workspace.null, 0
     for t, q, v, target in _samples(py.robot, SAMPLES):
+        if null is not None:
+            barrier += bool(np.any(null.limit_torque(q)[0]))
         got, _ = cc._compiled(py.state, t, q, v, target)
         py.step(t, q, v, target)
         for out, (sig, state, grad) in ((theirs, (py.signals, py.state, py.gradient)),
@@ -122,15 +135,20 @@ def _compare(name: str, case: str, **extra) -> int:
     saturated = np.array(theirs["saturated"])
     np.testing.assert_array_equal(saturated, np.array(ours["saturated"]))
     assert float(np.max(np.abs(py.state.s_q))) > 0, "the sensitivities should grow"
+    if null is not None:
+        assert barrier >= SAMPLES // 10, f"the joint-limit barrier acted on {barrier} samples"
     return int(np.count_nonzero(saturated.any(axis=1)))
 
 
 # (case, torque bound as a fraction of the effort limits: saturating on a good share of samples)
 CASES = [("paper", None), ("gn+g", 0.15), ("gradient+g+limit", 0.15)]
+NULL_CASES = [("gn+g+null", 0.15), ("gradient+null", None)]
+REDUNDANT = ["planar-3dof", "panda", "kinova"]
 
 
-@pytest.mark.parametrize(("case", "bound"), CASES)
-@pytest.mark.parametrize("name", ARMS)
+@pytest.mark.parametrize(("name", "case", "bound"),
+                         [(a, c, b) for a in ARMS for c, b in CASES]
+                         + [(a, c, b) for a in REDUNDANT for c, b in NULL_CASES])
 def test_compiled_period_equals_the_python_one(compiled, name, case, bound):
     extra = {}
     if bound is not None:
@@ -164,11 +182,10 @@ def _outside(name: str) -> dict[str, dict]:
         "a pose task": {"task": pose, "pid": PIDGains.create(6, kp=100.0, kd=10.0),
                         "optimal": default_optimal_gains(arm, task=pose)},
         "finite differences": {"scheme": "finite-difference"},
-        "null space": {"nullspace": default_nullspace_gains(arm)},
     }
 
 
-@pytest.mark.parametrize("what", ["a pose task", "finite differences", "null space"])
+@pytest.mark.parametrize("what", ["a pose task", "finite differences"])
 def test_a_configuration_outside_the_whitelist_runs_python_or_raises(compiled, what):
     kwargs = _outside("panda")[what]
     ctrl = _pid_oc("panda", **dict(kwargs))
@@ -288,3 +305,34 @@ def test_reproduce_summary_is_the_same_on_both_backends(compiled, monkeypatch):
     assert not differences(records["compiled"], records["python"])
     expected = json.loads(path("reproduce-2s").read_text(encoding="utf-8"))
     assert not differences(records["compiled"], expected)
+
+
+@pytest.mark.parametrize("name", ["panda", "kinova"])
+def test_the_rest_posture_follows_reset_and_set_rest(compiled, name):
+    """The null-space rest defaults to the start posture (reset(q)); set_rest moves it, metric
+    and ε with it: the compiled period follows both."""
+    py = _controller(name, "gn+g+null", "python")
+    cc = _controller(name, "gn+g+null", "compiled")
+    arm = py.robot
+    start = arm.integrate(arm.q_home, np.full(arm.nv, 0.2))
+    samples = list(_samples(arm, 30))
+    for ctrl in (py, cc):
+        ctrl.reset(start, np.zeros(arm.nv))
+    for t, q, v, target in samples[:15]:
+        _agree(py.step(t, q, v, target)[None], cc.step(t, q, v, target)[None], "tau")
+    other = arm.integrate(arm.q_home, np.full(arm.nv, -0.1))
+    for ctrl in (py, cc):
+        null = ctrl.workspace.null
+        null.set_rest(other, task_jacobian(ctrl.task, other))
+    for t, q, v, target in samples[15:]:
+        _agree(py.step(t, q, v, target)[None], cc.step(t, q, v, target)[None], "tau")
+    _agree(py.s_q[None], cc.s_q[None], "s_q")
+
+
+def test_the_default_pid_g_oc_on_panda_runs_compiled(compiled):
+    from ocr.control.registry import build_controller
+
+    arm = robot("panda")
+    ctrl = build_controller(arm, {"type": "pid+g+oc"})
+    assert ctrl.workspace.null is not None and ctrl.params.task_force
+    assert ctrl.backend == "compiled", ctrl.backend_note

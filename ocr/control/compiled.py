@@ -13,7 +13,8 @@ evaluators' types and options. Today that is:
 - ``sensitivity = "closed-loop"`` or ``"reduced"``, the analytic RK4 scheme with any number of
   substeps;
 - PID gains with or without the integral limit, joint damping, gravity feed-forward;
-- no null-space term.
+- the null-space posture and joint-limit terms (:class:`~ocr.control.nullspace.NullSpaceTerm`),
+  with either metric.
 
 :class:`CompiledPeriod` keeps the interface of the Python period: the same
 :class:`~ocr.control.period.Period`, fresh arrays each period (views of one buffer). When the
@@ -30,7 +31,7 @@ import numpy as np
 
 from ocr.control.base import ControlSignals, Target
 from ocr.control.gains import OptimalGains, PIDGains
-from ocr.control.nullspace import GravityTerm
+from ocr.control.nullspace import NULL_METRICS, GravityTerm, NullSpaceGains, NullSpaceTerm
 from ocr.control.period import OptimiserParams, OptimiserState, Period, Workspace, optimal_period
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.control.updates import GaussNewtonGains
@@ -46,8 +47,19 @@ _FIELDS = {
     OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
     GaussNewtonGains: {"time_constant", "damping", "ramp"},
     Workspace: {"task", "propagator", "gravity", "null", "eye"},
+    NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_band", "regularisation",
+                     "metric"},
 }
 """The fields the compiled period knows, per class: any other field means Python."""
+
+_ATTRIBUTES = {
+    PositionTask: {"model", "data", "frame_id", "axes", "labels", "units", "linear"},
+    SensitivityPropagator: {"model", "data", "scheme", "substeps", "columns", "_rk4"},
+    GravityTerm: {"model", "data"},
+    NullSpaceTerm: {"model", "gains", "_eye_m", "q_rest", "metric", "eps", "_eye_n", "_flat",
+                    "_iq", "_iv", "_lo", "_hi", "_band", "_kl"},
+}
+"""The instance attributes the compiled period knows of the evaluators it replaces."""
 
 
 def _unknown_fields(obj: object) -> str | None:
@@ -59,6 +71,11 @@ def _unknown_fields(obj: object) -> str | None:
     return f"{cls.__name__} field(s) {', '.join(extra)}" if extra else None
 
 
+def _unknown_attributes(obj: object) -> str | None:
+    extra = sorted(set(vars(obj)) - _ATTRIBUTES[type(obj)])
+    return f"{type(obj).__name__} attribute(s) {', '.join(extra)}" if extra else None
+
+
 def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
     """Why the compiled period cannot run this configuration, or None when it can."""
     for obj in (params, params.pid, params.optimal, params.gauss_newton, work):
@@ -68,6 +85,11 @@ def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
     task, prop = work.task, work.propagator
     if type(task) is not PositionTask:
         return f"a {type(task).__name__} (only the position task is compiled)"
+    for obj in (task, prop, work.gravity, work.null):
+        if obj is not None and type(obj) in _ATTRIBUTES:
+            why = _unknown_attributes(obj)
+            if why is not None:
+                return why
     if params.weights is not None:
         return "task weights"
     if params.rule not in ("gradient", "gauss-newton"):
@@ -81,8 +103,15 @@ def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
     if work.gravity is not None and (type(work.gravity) is not GravityTerm
                                      or work.gravity.model is not task.model):
         return "a gravity term of another type or model"
-    if work.null is not None:
-        return "the null-space term"
+    null = work.null
+    if null is not None:
+        if type(null) is not NullSpaceTerm or null.model is not task.model:
+            return "a null-space term of another type or model"
+        why = _unknown_fields(null.gains)
+        if why is not None:
+            return why
+        if null.gains.metric not in NULL_METRICS:
+            return f"the null-space metric {null.gains.metric!r}"
     return None
 
 
@@ -112,6 +141,14 @@ class CompiledPeriod:
             task.model, int(task.frame_id), [int(a) for a in task.linear.axes], p.task_force,
             vectors, scalars, bool(p.clamp), bool(p.freeze), p.sensitivity == "closed-loop",
             bool(p.gauss_newton.ramp), work.gravity is not None, int(work.propagator.substeps))
+        self._rest = None
+        null = work.null
+        if null is not None:
+            g = null.gains
+            self.native.set_null(_vector(g.stiffness), _vector(g.damping), _vector(null._iq),
+                                 _vector(null._iv), _vector(null._lo), _vector(null._hi),
+                                 _vector(null._band), _vector(null._kl))
+            self._push_rest()
         n, m, c = p.n, p.m, p.columns
         nc = n * c
         self._sizes = (self.native.state_size, self.native.signal_size)
@@ -121,6 +158,12 @@ class CompiledPeriod:
         s = np.cumsum([0, m, m, m, n, n, n, 1, c])
         self._signals = tuple(slice(s[i], s[i + 1]) for i in range(8))
         self._shapes = ((n, c), (m, c))
+
+    def _push_rest(self) -> None:
+        """The null-space term's rest posture, metric and ε (set again by its ``set_rest``)."""
+        null = self.work.null
+        self.native.set_rest(_vector(null.q_rest), _vector(null.metric), float(null.eps))
+        self._rest = null.q_rest
 
     def pack(self, state: OptimiserState) -> np.ndarray:
         """The state as the C++ reads it (one flat array)."""
@@ -138,6 +181,8 @@ class CompiledPeriod:
         """
         if packed is None:
             packed = self.pack(state)
+        if self._rest is not None and self.work.null.q_rest is not self._rest:
+            self._push_rest()  # NullSpaceTerm.set_rest replaces q_rest, the metric and eps
         nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
         saturated = np.empty(self.params.n, dtype=bool)
         status = self.native.step(q, v, target.x, target.xd, packed, state.samples, nxt, sig,

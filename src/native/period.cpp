@@ -1,7 +1,8 @@
 // OptimalPeriod: the C++ image of ocr.control.period.optimal_period for the configurations that
 // ocr.control.compiled lists (a position task on any subset of x y z, both update rules with
-// their clamp, gravity feed-forward, the closed-loop or reduced sensitivity, the RK4 scheme):
-// one call per control period, writing into preallocated arrays.
+// their clamp, gravity feed-forward, the null-space posture and limit terms with either metric,
+// the closed-loop or reduced sensitivity, the RK4 scheme): one call per control period, writing
+// into preallocated arrays.
 //
 // The operations follow the Python period's: the task kinematics of
 // ocr.kinematics.tasks.position (J, N = d(J v)/dq and H[c, k, i] = dJ[i, c]/dq_k = (w_a x J_b)
@@ -13,7 +14,7 @@
 //
 // Only signatures that libpinocchio_default instantiates are called (Eigen::Ref arguments):
 // computeJointJacobians, updateFramePlacement, getFrameJacobian (Matrix6x), computeABADerivatives,
-// computeGeneralizedGravity(Derivatives), integrate.
+// computeGeneralizedGravity(Derivatives), integrate, difference and dDifference (VectorXd).
 //
 // Layout of the flat arrays (row-major matrices, as numpy's C order), with c the decision's size:
 //   state:   decision (c) | S_q (n, c) | S_v (n, c) | S_z (m, c) | z (m)
@@ -134,6 +135,46 @@ public:
     minv_ = Matrix::Zero(n_, n_);
   }
 
+  // The null-space term's fixed gains (ocr.control.nullspace.NullSpaceTerm): K_n, B_n (n,) and
+  // the barrier's joints (idx_q, idx_v as doubles), limits, bands and stiffnesses (one each).
+  void set_null(std::vector<double> stiffness, std::vector<double> damping,
+                std::vector<double> iq, std::vector<double> iv, std::vector<double> lo,
+                std::vector<double> hi, std::vector<double> band, std::vector<double> kl) {
+    kn_ = as_vector(stiffness, n_, "null stiffness");
+    bn_ = as_vector(damping, n_, "null damping");
+    const long b = static_cast<long>(iq.size());
+    check_size("idx_v", iv.size(), b);
+    lo_ = as_vector(lo, b, "lower");
+    hi_ = as_vector(hi, b, "upper");
+    band_ = as_vector(band, b, "band");
+    kl_ = as_vector(kl, b, "limit stiffness");
+    iq_.assign(iq.begin(), iq.end());
+    iv_.assign(iv.begin(), iv.end());
+    for (long j = 0; j < b; ++j)
+      if (iq_[j] < 0 || iq_[j] >= nq_ || iv_[j] < 0 || iv_[j] >= n_)
+        throw nb::value_error("a bounded joint's index is out of range");
+    null_ = true;
+    taun_ = Vector::Zero(n_);
+    tqn_ = Matrix::Zero(n_, n_);
+    tvn_ = Matrix::Zero(n_, n_);
+    dd_ = -Matrix::Identity(n_, n_);
+    qv_ = Vector::Zero(nq_);
+    dq_ = Vector::Zero(n_);
+    rest_ = Vector::Zero(nq_);
+  }
+
+  // The rest posture (nq,), the metric W (n * n, row-major; empty: identity) and eps.
+  void set_rest(std::vector<double> q_rest, std::vector<double> metric, double eps) {
+    if (!null_) throw nb::value_error("set_null first");
+    rest_ = as_vector(q_rest, nq_, "q_rest");
+    inertia_ = !metric.empty();
+    if (inertia_) {
+      check_size("metric", metric.size(), n_ * n_);
+      metric_ = Eigen::Map<const RowMatrix>(metric.data(), n_, n_);
+    }
+    eps_ = eps;
+  }
+
   long state_size() const { return state_size_; }
   long signal_size() const { return signal_size_; }
   long columns() const { return c_; }
@@ -176,6 +217,12 @@ public:
       const Vector &g = pinocchio::computeGeneralizedGravity(model_, grav_, CRef(qm));
       tau_c += g;
       tq_ += dg_;
+    }
+    if (null_) {
+      nullspace(qm, vm, J);
+      tau_c += taun_;
+      tq_ += tqn_;
+      tv_ += tvn_;
     }
     if (task_force_) {
       tau_o.noalias() = J.transpose() * u;
@@ -278,6 +325,65 @@ private:
       e[i] = x_d[i] - placement.translation()[axes_[i]];
       edot[i] = xd_d[i] - J_.row(i).dot(v);
     }
+  }
+
+  // tau_n, T_q and T_v of the null-space posture and limit terms (NullSpaceTerm.evaluate).
+  void nullspace(const CMap &q, const CMap &v, const Matrix &J) {
+    const long n = n_, m = m_;
+    const Matrix jw = inertia_ ? Matrix(J * metric_) : J;
+    Matrix a = jw * J.transpose();
+    a.diagonal().array() += eps_;
+    const Matrix ainvj = a.partialPivLu().solve(J);  // A^-1 J, (m, n)
+    Matrix proj = -(ainvj.transpose() * jw);
+    proj.diagonal().array() += 1.0;  // P = I - (A^-1 J)^T J W
+    if (flat_) {
+      dq_ = rest_ - q;
+    } else {
+      qv_ = q;
+      pinocchio::difference(model_, qv_, rest_, dq_);
+      dd_.setZero();
+      pinocchio::dDifference(model_, qv_, rest_, dd_, pinocchio::ARG0);
+    }
+    Vector ul = Vector::Zero(n), dul = Vector::Zero(n);
+    for (std::size_t j = 0; j < iq_.size(); ++j) {
+      const double qs = q[iq_[j]], band = band_[j], k = kl_[j], floor = 0.01 * band;
+      const double margins[2] = {qs - lo_[j], hi_[j] - qs}, signs[2] = {1.0, -1.0};
+      for (int side = 0; side < 2; ++side) {
+        const double s = margins[side];
+        if (!(s < band)) continue;
+        const double sc = std::max(s, floor);
+        ul[iv_[j]] += signs[side] * k * (band * band / sc - band);
+        if (s > floor) dul[iv_[j]] += -k * (band * band) / (sc * sc);
+      }
+    }
+    const Vector u = (kn_.cwiseProduct(dq_) - bn_.cwiseProduct(v)) + ul;
+    taun_.noalias() = proj * u;
+    const Vector wu = inertia_ ? Vector(metric_ * u) : u;
+    const Vector wtau = inertia_ ? Vector(metric_ * taun_) : taun_;
+    const Vector y = ainvj * wu;
+    Matrix hy(n, n), htau(m, n);
+    for (long ci = 0; ci < n; ++ci)
+      for (long k = 0; k < n; ++k) {
+        const double *h = &H_[static_cast<std::size_t>((ci * n + k) * m)];
+        double s = 0.0;
+        for (long i = 0; i < m; ++i) s += h[i] * y[i];
+        hy(ci, k) = s;
+      }
+    for (long i = 0; i < m; ++i)
+      for (long k = 0; k < n; ++k) {
+        double s = 0.0;
+        for (long ci = 0; ci < n; ++ci)
+          s += wtau[ci] * H_[static_cast<std::size_t>((ci * n + k) * m + i)];
+        htau(i, k) = s;
+      }
+    const Matrix inner = htau - jw * hy;
+    Matrix dpu = -hy;
+    dpu.noalias() -= ainvj.transpose() * inner;
+    Matrix stiff = kn_.asDiagonal() * dd_;
+    stiff.diagonal() += dul;
+    tqn_.noalias() = proj * stiff;
+    tqn_ += dpu;
+    tvn_ = -(proj * bn_.asDiagonal());
   }
 
   // out[c, k] += sum_i H[c, k, i] f_i.
@@ -405,6 +511,12 @@ private:
   Vector x_[4], v_[4], a_[4];
   RowMatrix xe_[4], ve_[4], ae_[4];
   Vector q0_, qs_, tau_;
+  // The null-space term.
+  bool null_ = false, inertia_ = false;
+  Vector kn_, bn_, lo_, hi_, band_, kl_, taun_, qv_, dq_, rest_;
+  std::vector<long> iq_, iv_;
+  Matrix tqn_, tvn_, dd_, metric_;
+  double eps_ = 0.0;
 };
 
 void register_period(nb::module_ &m) {
@@ -419,6 +531,11 @@ void register_period(nb::module_ &m) {
            nb::arg("signals"), nb::arg("saturated"),
            "One control period; 0, or 1 (non-finite) / 2 (runaway) for the Python period to "
            "raise.")
+      .def("set_null", &OptimalPeriod::set_null, nb::arg("stiffness"), nb::arg("damping"),
+           nb::arg("idx_q"), nb::arg("idx_v"), nb::arg("lower"), nb::arg("upper"),
+           nb::arg("band"), nb::arg("limit_stiffness"), "Switch the null-space term on.")
+      .def("set_rest", &OptimalPeriod::set_rest, nb::arg("q_rest"), nb::arg("metric"),
+           nb::arg("eps"), "The null-space term's rest posture, metric (empty: I) and eps.")
       .def("kernel", &OptimalPeriod::kernel, nb::arg("q"), nb::arg("v"), nb::arg("tau"),
            nb::arg("repeats"), "Only the period's Pinocchio calls, `repeats` times (benchmarks).")
       .def_prop_ro("state_size", &OptimalPeriod::state_size)
