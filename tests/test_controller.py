@@ -97,22 +97,27 @@ def _paper_loop(controller, duration=1.0):
 
 
 def test_zero_optimal_part_gives_exactly_the_pid_torques():
-    """Test 3: γ = 0 and τ_o = 0: identical torques, bit for bit."""
+    """Test 3: γ = 0 and τ_o = 0: identical torques, bit for bit on the Python backend (the
+    compiled period's Eigen products round differently from BLAS's: within 1e-12 there)."""
     arm = robot("paper-arm")
     pid = PIDGains.create(2, [600, 900], 90, -4.8)
     zero = OptimalGains.create(2, 2, [17, 4], [17, 4], 0.0)
     a = _paper_loop(CartesianPID(arm, pid, torque_limit=3.5))
-    b = _paper_loop(OnlineOptimalController(arm, pid, zero, torque_limit=3.5))
+    b = _paper_loop(OnlineOptimalController(arm, pid, zero, torque_limit=3.5, backend="python"))
     np.testing.assert_array_equal(a.tau, b.tau)
     np.testing.assert_array_equal(b.tau_o, 0.0)
     np.testing.assert_array_equal(a.tau_task, b.tau_task)
+    c = _paper_loop(OnlineOptimalController(arm, pid, zero, torque_limit=3.5))
+    np.testing.assert_array_equal(c.tau_o, 0.0)
+    np.testing.assert_allclose(c.tau, a.tau, rtol=1e-12, atol=1e-12)
 
 
 def test_saturation_mask_zeroes_saturated_channels_of_D(monkeypatch):
     """Test 4: the rows of D = ∂τ/∂τ_o on saturated joints are zero, the others are not."""
     arm = robot("planar-3dof")
     ctrl = OnlineOptimalController(arm, default_pid_gains(arm),
-                                   OptimalGains.create(2, 3, 1.0, 5.0, 0.1), torque_limit=0.4)
+                                   OptimalGains.create(2, 3, 1.0, 5.0, 0.1), torque_limit=0.4,
+                                   backend="python")  # spies on the Python propagator
     seen = []
     original = ctrl.propagator.step
 

@@ -170,34 +170,50 @@ class CompiledPeriod:
         return np.concatenate([state.decision.reshape(-1), state.s_q.reshape(-1),
                                state.s_v.reshape(-1), state.s_z.reshape(-1), state.z])
 
-    def __call__(self, state: OptimiserState, t: float, q: np.ndarray, v: np.ndarray,
-                 target: Target, packed: np.ndarray | None = None) -> tuple[Period, np.ndarray]:
-        """One period (as :func:`~ocr.control.period.optimal_period`) and the next state packed.
-
-        Args:
-            state: The optimiser's state at the sample.
-            t, q, v, target: As for :func:`~ocr.control.period.optimal_period`.
-            packed: ``state`` packed (the second value of the previous call), or None.
-        """
-        if packed is None:
-            packed = self.pack(state)
-        if self._rest is not None and self.work.null.q_rest is not self._rest:
-            self._push_rest()  # NullSpaceTerm.set_rest replaces q_rest, the metric and eps
-        nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
-        saturated = np.empty(self.params.n, dtype=bool)
-        status = self.native.step(q, v, target.x, target.xd, packed, state.samples, nxt, sig,
-                                  saturated)
-        if status:  # the Python period raises the library's error for this sample
-            return optimal_period(self.params, self.work, state, t, q, v, target), None
+    def unpack(self, packed: np.ndarray, samples: int) -> OptimiserState:
+        """The state of a packed array (views of it)."""
         a, b, c, d, z = self._state
         nc_shape, mc_shape = self._shapes
-        new = OptimiserState(nxt[a], nxt[b].reshape(nc_shape), nxt[c].reshape(nc_shape),
-                             nxt[d].reshape(mc_shape), nxt[z], state.samples + 1)
+        return OptimiserState(packed[a], packed[b].reshape(nc_shape),
+                              packed[c].reshape(nc_shape), packed[d].reshape(mc_shape),
+                              packed[z], samples)
+
+    def step(self, packed: np.ndarray, samples: int, q: np.ndarray, v: np.ndarray,
+             target: Target) -> tuple[np.ndarray, ControlSignals, np.ndarray, np.ndarray] | None:
+        """One period from a packed state: (τ, signals, ∂I/∂u, the next state packed), or None
+        when the sample must be rerun by the Python period (which raises)."""
+        self._check_rest()
+        nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
+        saturated = np.empty(self.params.n, dtype=bool)
+        if self.native.step(q, v, target.x, target.xd, packed, samples, nxt, sig, saturated):
+            return None
         e, edot, force, tau_c, tau_o, tau, cost, gradient = self._signals
         tau_arr = sig[tau]
         signals = ControlSignals(sig[e], sig[edot], sig[force], sig[tau_c], sig[tau_o], tau_arr,
                                  saturated, float(sig[cost.start]))
-        return Period(tau_arr, signals, new, sig[gradient]), nxt
+        return tau_arr, signals, sig[gradient], nxt
+
+    def __call__(self, state: OptimiserState, t: float, q: np.ndarray, v: np.ndarray,
+                 target: Target, packed: np.ndarray | None = None) -> tuple[Period, np.ndarray]:
+        """One period (as :func:`~ocr.control.period.optimal_period`) and the next state packed
+        (None when the Python period ran the sample).
+
+        Args:
+            state: The optimiser's state at the sample.
+            t, q, v, target: As for :func:`~ocr.control.period.optimal_period`.
+            packed: ``state`` packed, or None.
+        """
+        if packed is None:
+            packed = self.pack(state)
+        out = self.step(packed, state.samples, q, v, target)
+        if out is None:  # the Python period raises the library's error for this sample
+            return optimal_period(self.params, self.work, state, t, q, v, target), None
+        tau, signals, gradient, nxt = out
+        return Period(tau, signals, self.unpack(nxt, state.samples + 1), gradient), nxt
+
+    def _check_rest(self) -> None:
+        if self._rest is not None and self.work.null.q_rest is not self._rest:
+            self._push_rest()  # NullSpaceTerm.set_rest replaces q_rest, the metric and eps
 
     def kernel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, repeats: int = 1) -> None:
         """Only the period's Pinocchio calls, from C++, ``repeats`` times (benchmarks)."""

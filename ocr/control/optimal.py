@@ -150,7 +150,7 @@ class OnlineOptimalController(Controller):
         from ocr.control.compiled import CompiledPeriod, unsupported
 
         self.backend, self.backend_note, self._compiled = resolve(self._backend_arg), "", None
-        self._packed = self._packed_for = None
+        self._packed = self._sample_packed = None
         if self.backend == "compiled":
             why = unsupported(self.params, self.workspace)
             if why is not None:
@@ -162,8 +162,9 @@ class OnlineOptimalController(Controller):
                 self._compiled = CompiledPeriod(compiled_module(), self.params, self.workspace)
 
     def __getstate__(self) -> dict:
+        self.state, self._sample_state = self.state, self._sample  # materialised
         state = dict(self.__dict__)
-        state["_compiled"] = state["_packed"] = state["_packed_for"] = None  # rebuilt
+        state["_compiled"] = state["_packed"] = state["_sample_packed"] = None  # rebuilt
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -183,15 +184,41 @@ class OnlineOptimalController(Controller):
             rest = check_posture(q, self.robot, self.model)
             null.set_rest(rest, task_jacobian(self.task, rest))
 
+    @property
+    def state(self) -> OptimiserState:
+        """The optimiser's state at the next sample."""
+        if self._state is None:  # held packed by the compiled period: its views, on demand
+            self._state = self._compiled.unpack(self._packed, self._samples)
+        return self._state
+
+    @state.setter
+    def state(self, value: OptimiserState) -> None:
+        self._state, self._packed = value, None
+
+    @property
+    def _sample(self) -> OptimiserState:
+        """The state at the last sample (before its period's update)."""
+        if self._sample_state is None:
+            self._sample_state = self._compiled.unpack(*self._sample_packed)
+        return self._sample_state
+
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
-        self._sample_state = state = self.state
         compiled = self._compiled
         if compiled is not None:
-            packed = self._packed if self._packed_for is state else None
-            period, self._packed = compiled(state, t, q, v, target, packed)
-            self._packed_for = period.state
-        else:
-            period = optimal_period(self.params, self.workspace, state, t, q, v, target)
+            packed = self._packed
+            if packed is None:  # a state set from outside, or the first sample
+                packed, samples = compiled.pack(self._state), self._state.samples
+            else:
+                samples = self._samples
+            out = compiled.step(packed, samples, q, v, target)
+            if out is not None:
+                self._sample_state, self._sample_packed = self._state, (packed, samples)
+                tau, self._signals, self._gradient, self._packed = out
+                self._state, self._samples = None, samples + 1
+                return tau
+            # a non-finite value or a runaway: the Python period raises its own error
+        self._sample_state = state = self.state
+        period = optimal_period(self.params, self.workspace, state, t, q, v, target)
         self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
         return period.tau
 
@@ -244,5 +271,5 @@ class OnlineOptimalController(Controller):
     def sample_sensitivities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(S_q, S_v, S_z) at the last sample, before the period's update; with the
         Gauss-Newton rule they are ∂/∂F_o, of shapes (n, m), (n, m), (m, m)."""
-        s = self._sample_state
+        s = self._sample
         return s.s_q, s.s_v, s.s_z
