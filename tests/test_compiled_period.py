@@ -336,3 +336,15 @@ def test_the_default_pid_g_oc_on_panda_runs_compiled(compiled):
     ctrl = build_controller(arm, {"type": "pid+g+oc"})
     assert ctrl.workspace.null is not None and ctrl.params.task_force
     assert ctrl.backend == "compiled", ctrl.backend_note
+
+
+def test_a_replaced_python_function_runs_python(compiled, monkeypatch):
+    """A test (or a user) that patches a function the C++ period is the image of gets the
+    Python period, whose behaviour the patch changes."""
+    from ocr.control import nullspace
+
+    original = nullspace.GravityTerm.evaluate
+    monkeypatch.setattr(nullspace.GravityTerm, "evaluate", lambda self, q: original(self, q))
+    ctrl = _pid_oc("paper-arm", gravity_feedforward=True)
+    assert ctrl.backend == "python"
+    assert "GravityTerm.evaluate" in ctrl.backend_note

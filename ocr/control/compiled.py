@@ -62,6 +62,36 @@ _ATTRIBUTES = {
 """The instance attributes the compiled period knows of the evaluators it replaces."""
 
 
+def _code() -> dict[str, object]:
+    """The Python functions the C++ period is the image of (a patched one means Python)."""
+    from ocr.control import period, pid, updates
+    from ocr.kinematics.tasks import position
+
+    return {
+        "PositionTask.evaluate": PositionTask.evaluate,
+        "PositionTask._kinematics": PositionTask._kinematics,
+        "LinearPart.terms": position.LinearPart.terms,
+        "SensitivityPropagator.step": SensitivityPropagator.step,
+        "GravityTerm.evaluate": GravityTerm.evaluate,
+        "NullSpaceTerm.evaluate": NullSpaceTerm.evaluate,
+        "NullSpaceTerm.projector": NullSpaceTerm.projector,
+        "NullSpaceTerm.limit_torque": NullSpaceTerm.limit_torque,
+        "period.optimal_period": period.optimal_period,
+        "period._update": period._update,
+        "period.saturate": period.saturate,
+        "period.advance_integral": period.advance_integral,
+        "pid.advance_integral": pid.advance_integral,
+        "period.gauss_newton_step": period.gauss_newton_step,
+        "period.clamp_task_force": period.clamp_task_force,
+        "updates.gauss_newton_step": updates.gauss_newton_step,
+        "GaussNewtonGains.rate": GaussNewtonGains.rate,
+        "OptimalGains.step_scale": OptimalGains.step_scale,
+    }
+
+
+_ORIGINAL = _code()
+
+
 def _unknown_fields(obj: object) -> str | None:
     cls = type(obj)
     known = _FIELDS.get(cls)
@@ -78,6 +108,9 @@ def _unknown_attributes(obj: object) -> str | None:
 
 def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
     """Why the compiled period cannot run this configuration, or None when it can."""
+    patched = [name for name, fn in _code().items() if fn is not _ORIGINAL[name]]
+    if patched:
+        return f"a replaced {', '.join(patched)}"
     for obj in (params, params.pid, params.optimal, params.gauss_newton, work):
         why = _unknown_fields(obj)
         if why is not None:
