@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ocr.backend import compiled_module, requested, resolve
 from ocr.control.base import Controller, Target, check_posture, task_jacobian
 from ocr.control.constants import MAX_TAU_O, SAMPLE_TIME
 from ocr.control.gains import OptimalGains, PIDGains, as_vector
@@ -21,7 +22,7 @@ from ocr.control.period import OptimiserParams, OptimiserState, Workspace, optim
 from ocr.control.pid import check_pid_size
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.control.updates import UPDATE_RULES, GaussNewtonGains
-from ocr.exceptions import GainError
+from ocr.exceptions import BackendError, GainError
 from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
@@ -71,6 +72,15 @@ class OnlineOptimalController(Controller):
         name: Name in logs and tables (default ``"pid+oc"``).
         task: The task (default the robot's position task): the errors, J, N and H of the
             period come from it, so every derivative above holds for any task.
+        backend: ``"auto"`` (the compiled period when the extension is available and supports
+            the configuration, :mod:`ocr.control.compiled`), ``"python"`` or ``"compiled"`` (a
+            :class:`~ocr.exceptions.BackendError` when it is unavailable or the configuration
+            is not compiled); ``OCR_BACKEND`` in the environment overrides it.
+
+    Attributes:
+        backend: The backend that runs :meth:`step`, ``"compiled"`` or ``"python"``.
+        backend_note: Why ``"auto"`` runs the Python period although the extension is there
+            (the configuration is not compiled), or empty.
     """
 
     name = "pid+oc"
@@ -85,7 +95,8 @@ class OnlineOptimalController(Controller):
                  gauss_newton: GaussNewtonGains | None = None,
                  gravity_feedforward: bool = False, nullspace: NullSpaceGains | None = None,
                  q_rest: np.ndarray | None = None, force_o0: np.ndarray | None = None,
-                 name: str | None = None, task: Task | None = None) -> None:
+                 name: str | None = None, task: Task | None = None,
+                 backend: str = "auto") -> None:
         if sensitivity not in SENSITIVITY_MODELS:
             raise GainError(f"sensitivity {sensitivity!r} is not one of "
                             f"{', '.join(SENSITIVITY_MODELS)}")
@@ -131,6 +142,35 @@ class OnlineOptimalController(Controller):
         """The optimiser's state at the next sample."""
         self._gradient = np.zeros(cols)
         self._sample_state = self.state
+        self._backend_arg = backend
+        self._attach_backend()
+
+    def _attach_backend(self) -> None:
+        """Choose the backend of :meth:`step` and build the compiled period if it is that."""
+        from ocr.control.compiled import CompiledPeriod, unsupported
+
+        self.backend, self.backend_note, self._compiled = resolve(self._backend_arg), "", None
+        self._packed = self._sample_packed = None
+        if self.backend == "compiled":
+            why = unsupported(self.params, self.workspace)
+            if why is not None:
+                if requested(self._backend_arg) == "compiled":
+                    raise BackendError(f"the compiled control period does not support {why}; "
+                                       "use backend 'auto' or 'python'")
+                self.backend, self.backend_note = "python", f"{why} not compiled: Python period"
+            else:
+                self._compiled = CompiledPeriod(compiled_module(), self.params, self.workspace)
+
+    def __getstate__(self) -> dict:
+        self.state, self._sample_state = self.state, self._sample  # materialised
+        state = dict(self.__dict__)
+        state["_compiled"] = state["_packed"] = state["_sample_packed"] = None  # rebuilt
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if state.get("backend") == "compiled":
+            self._attach_backend()
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         """Start a run: the optimiser's initial state, and the rest posture moved to ``q`` when
@@ -144,7 +184,39 @@ class OnlineOptimalController(Controller):
             rest = check_posture(q, self.robot, self.model)
             null.set_rest(rest, task_jacobian(self.task, rest))
 
+    @property
+    def state(self) -> OptimiserState:
+        """The optimiser's state at the next sample."""
+        if self._state is None:  # held packed by the compiled period: its views, on demand
+            self._state = self._compiled.unpack(self._packed, self._samples)
+        return self._state
+
+    @state.setter
+    def state(self, value: OptimiserState) -> None:
+        self._state, self._packed = value, None
+
+    @property
+    def _sample(self) -> OptimiserState:
+        """The state at the last sample (before its period's update)."""
+        if self._sample_state is None:
+            self._sample_state = self._compiled.unpack(*self._sample_packed)
+        return self._sample_state
+
     def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+        compiled = self._compiled
+        if compiled is not None:
+            packed = self._packed
+            if packed is None:  # a state set from outside, or the first sample
+                packed, samples = compiled.pack(self._state), self._state.samples
+            else:
+                samples = self._samples
+            out = compiled.step(packed, samples, q, v, target)
+            if out is not None:
+                self._sample_state, self._sample_packed = self._state, (packed, samples)
+                tau, self._signals, self._gradient, self._packed = out
+                self._state, self._samples = None, samples + 1
+                return tau
+            # a non-finite value or a runaway: the Python period raises its own error
         self._sample_state = state = self.state
         period = optimal_period(self.params, self.workspace, state, t, q, v, target)
         self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
@@ -199,5 +271,5 @@ class OnlineOptimalController(Controller):
     def sample_sensitivities(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(S_q, S_v, S_z) at the last sample, before the period's update; with the
         Gauss-Newton rule they are ∂/∂F_o, of shapes (n, m), (n, m), (m, m)."""
-        s = self._sample_state
+        s = self._sample
         return s.s_q, s.s_v, s.s_z

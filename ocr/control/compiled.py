@@ -1,0 +1,253 @@
+"""The compiled control period: :func:`ocr.control.period.optimal_period` in one C++ call.
+
+``ocr._native.OptimalPeriod`` (src/native/period.cpp) is the C++ image of the Python period for
+the configurations listed here, and only those: :func:`unsupported` checks an explicit whitelist
+of the fields of :class:`~ocr.control.period.OptimiserParams`, its gains and
+:class:`~ocr.control.period.Workspace` (a field added later, by anyone, is not in it, so such a
+configuration runs the Python period until the C++ learns it), the task's type and the
+evaluators' types and options. Today that is:
+
+- a :class:`~ocr.kinematics.tasks.PositionTask` (any subset of x, y, z), without weights;
+- either update rule (``"gradient"`` or ``"gauss-newton"``, ramp or not), with or without the
+  clamp, ``freeze``, ``max_tau_o``;
+- ``sensitivity = "closed-loop"`` or ``"reduced"``, the analytic RK4 scheme with any number of
+  substeps;
+- PID gains with or without the integral limit, joint damping, gravity feed-forward;
+- the null-space posture and joint-limit terms (:class:`~ocr.control.nullspace.NullSpaceTerm`),
+  with either metric.
+
+:class:`CompiledPeriod` keeps the interface of the Python period: the same
+:class:`~ocr.control.period.Period`, fresh arrays each period (views of one buffer). When the
+C++ period finds a non-finite torque or sensitivity, or a runaway τ_o, it says so and the Python
+period reruns the same sample, which raises the library's own error with its advice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from types import ModuleType
+
+import numpy as np
+
+from ocr.control.base import ControlSignals, Target
+from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.nullspace import NULL_METRICS, GravityTerm, NullSpaceGains, NullSpaceTerm
+from ocr.control.period import OptimiserParams, OptimiserState, Period, Workspace, optimal_period
+from ocr.control.sensitivity import SensitivityPropagator
+from ocr.control.updates import GaussNewtonGains
+from ocr.kinematics.tasks.position import PositionTask
+
+__all__ = ["CompiledPeriod", "unsupported"]
+
+_FIELDS = {
+    OptimiserParams: {"pid", "optimal", "rule", "gauss_newton", "sample_time", "tau_max",
+                      "joint_damping", "sensitivity", "clamp", "freeze", "max_tau_o", "weights",
+                      "step_scale", "damped", "cost_weight"},
+    PIDGains: {"kp", "kd", "ki", "integral_limit"},
+    OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
+    GaussNewtonGains: {"time_constant", "damping", "ramp"},
+    Workspace: {"task", "propagator", "gravity", "null", "eye"},
+    NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_band", "regularisation",
+                     "metric"},
+}
+"""The fields the compiled period knows, per class: any other field means Python."""
+
+_ATTRIBUTES = {
+    PositionTask: {"model", "data", "frame_id", "axes", "labels", "units", "linear"},
+    SensitivityPropagator: {"model", "data", "scheme", "substeps", "columns", "_rk4"},
+    GravityTerm: {"model", "data"},
+    NullSpaceTerm: {"model", "gains", "_eye_m", "q_rest", "metric", "eps", "_eye_n", "_flat",
+                    "_iq", "_iv", "_lo", "_hi", "_band", "_kl"},
+}
+"""The instance attributes the compiled period knows of the evaluators it replaces."""
+
+
+def _code() -> dict[str, object]:
+    """The Python functions the C++ period is the image of (a patched one means Python)."""
+    from ocr.control import period, pid, updates
+    from ocr.kinematics.tasks import position
+
+    return {
+        "PositionTask.evaluate": PositionTask.evaluate,
+        "PositionTask._kinematics": PositionTask._kinematics,
+        "LinearPart.terms": position.LinearPart.terms,
+        "SensitivityPropagator.step": SensitivityPropagator.step,
+        "GravityTerm.evaluate": GravityTerm.evaluate,
+        "NullSpaceTerm.evaluate": NullSpaceTerm.evaluate,
+        "NullSpaceTerm.projector": NullSpaceTerm.projector,
+        "NullSpaceTerm.limit_torque": NullSpaceTerm.limit_torque,
+        "period.optimal_period": period.optimal_period,
+        "period._update": period._update,
+        "period.saturate": period.saturate,
+        "period.advance_integral": period.advance_integral,
+        "pid.advance_integral": pid.advance_integral,
+        "period.gauss_newton_step": period.gauss_newton_step,
+        "period.clamp_task_force": period.clamp_task_force,
+        "updates.gauss_newton_step": updates.gauss_newton_step,
+        "GaussNewtonGains.rate": GaussNewtonGains.rate,
+        "OptimalGains.step_scale": OptimalGains.step_scale,
+    }
+
+
+_ORIGINAL = _code()
+
+
+def _unknown_fields(obj: object) -> str | None:
+    cls = type(obj)
+    known = _FIELDS.get(cls)
+    if known is None:
+        return f"a {cls.__name__}"
+    extra = sorted({f.name for f in dataclasses.fields(obj)} - known)
+    return f"{cls.__name__} field(s) {', '.join(extra)}" if extra else None
+
+
+def _unknown_attributes(obj: object) -> str | None:
+    extra = sorted(set(vars(obj)) - _ATTRIBUTES[type(obj)])
+    return f"{type(obj).__name__} attribute(s) {', '.join(extra)}" if extra else None
+
+
+def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
+    """Why the compiled period cannot run this configuration, or None when it can."""
+    patched = [name for name, fn in _code().items() if fn is not _ORIGINAL[name]]
+    if patched:
+        return f"a replaced {', '.join(patched)}"
+    for obj in (params, params.pid, params.optimal, params.gauss_newton, work):
+        why = _unknown_fields(obj)
+        if why is not None:
+            return why
+    task, prop = work.task, work.propagator
+    if type(task) is not PositionTask:
+        return f"a {type(task).__name__} (only the position task is compiled)"
+    for obj in (task, prop, work.gravity, work.null):
+        if obj is not None and type(obj) in _ATTRIBUTES:
+            why = _unknown_attributes(obj)
+            if why is not None:
+                return why
+    if params.weights is not None:
+        return "task weights"
+    if params.rule not in ("gradient", "gauss-newton"):
+        return f"the update rule {params.rule!r}"
+    if params.sensitivity not in ("closed-loop", "reduced"):
+        return f"sensitivity {params.sensitivity!r}"
+    if type(prop) is not SensitivityPropagator or prop.scheme != "rk4":
+        return "a sensitivity scheme other than the analytic RK4"
+    if prop.columns != params.columns or prop.model is not task.model:
+        return "a propagator of another size or model"
+    if work.gravity is not None and (type(work.gravity) is not GravityTerm
+                                     or work.gravity.model is not task.model):
+        return "a gravity term of another type or model"
+    null = work.null
+    if null is not None:
+        if type(null) is not NullSpaceTerm or null.model is not task.model:
+            return "a null-space term of another type or model"
+        why = _unknown_fields(null.gains)
+        if why is not None:
+            return why
+        if null.gains.metric not in NULL_METRICS:
+            return f"the null-space metric {null.gains.metric!r}"
+    return None
+
+
+def _vector(x: np.ndarray | None) -> list[float]:
+    return [] if x is None else [float(v) for v in np.asarray(x, dtype=float).reshape(-1)]
+
+
+class CompiledPeriod:
+    """The C++ period for one controller's parameters and evaluators (checked by
+    :func:`unsupported` first).
+
+    Args:
+        module: The extension (:func:`ocr.backend.compiled_module`).
+        params: The period's fixed parameters.
+        work: The Python evaluators (the fallback for errors; their models are the C++'s).
+    """
+
+    def __init__(self, module: ModuleType, params: OptimiserParams, work: Workspace) -> None:
+        self.params, self.work = params, work
+        task, p, g = work.task, params, params.pid
+        vectors = [_vector(g.kp), _vector(g.kd), _vector(g.ki), _vector(g.integral_limit),
+                   _vector(p.optimal.alpha), _vector(p.cost_weight), _vector(p.optimal.k_o),
+                   _vector(p.step_scale), _vector(p.tau_max), _vector(p.joint_damping)]
+        scalars = [float(p.sample_time), float(p.max_tau_o),
+                   float(p.gauss_newton.time_constant), float(p.gauss_newton.damping)]
+        self.native = module.OptimalPeriod(
+            task.model, int(task.frame_id), [int(a) for a in task.linear.axes], p.task_force,
+            vectors, scalars, bool(p.clamp), bool(p.freeze), p.sensitivity == "closed-loop",
+            bool(p.gauss_newton.ramp), work.gravity is not None, int(work.propagator.substeps))
+        self._rest = None
+        null = work.null
+        if null is not None:
+            g = null.gains
+            self.native.set_null(_vector(g.stiffness), _vector(g.damping), _vector(null._iq),
+                                 _vector(null._iv), _vector(null._lo), _vector(null._hi),
+                                 _vector(null._band), _vector(null._kl))
+            self._push_rest()
+        n, m, c = p.n, p.m, p.columns
+        nc = n * c
+        self._sizes = (self.native.state_size, self.native.signal_size)
+        o = np.cumsum([0, c, nc, nc, m * c, m])
+        self._state = (slice(o[0], o[1]), slice(o[1], o[2]), slice(o[2], o[3]),
+                       slice(o[3], o[4]), slice(o[4], o[5]))
+        s = np.cumsum([0, m, m, m, n, n, n, 1, c])
+        self._signals = tuple(slice(s[i], s[i + 1]) for i in range(8))
+        self._shapes = ((n, c), (m, c))
+
+    def _push_rest(self) -> None:
+        """The null-space term's rest posture, metric and ε (set again by its ``set_rest``)."""
+        null = self.work.null
+        self.native.set_rest(_vector(null.q_rest), _vector(null.metric), float(null.eps))
+        self._rest = null.q_rest
+
+    def pack(self, state: OptimiserState) -> np.ndarray:
+        """The state as the C++ reads it (one flat array)."""
+        return np.concatenate([state.decision.reshape(-1), state.s_q.reshape(-1),
+                               state.s_v.reshape(-1), state.s_z.reshape(-1), state.z])
+
+    def unpack(self, packed: np.ndarray, samples: int) -> OptimiserState:
+        """The state of a packed array (views of it)."""
+        a, b, c, d, z = self._state
+        nc_shape, mc_shape = self._shapes
+        return OptimiserState(packed[a], packed[b].reshape(nc_shape),
+                              packed[c].reshape(nc_shape), packed[d].reshape(mc_shape),
+                              packed[z], samples)
+
+    def step(self, packed: np.ndarray, samples: int, q: np.ndarray, v: np.ndarray,
+             target: Target) -> tuple[np.ndarray, ControlSignals, np.ndarray, np.ndarray] | None:
+        """One period from a packed state: (τ, signals, ∂I/∂u, the next state packed), or None
+        when the sample must be rerun by the Python period (which raises)."""
+        self._check_rest()
+        nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
+        saturated = np.empty(self.params.n, dtype=bool)
+        if self.native.step(q, v, target.x, target.xd, packed, samples, nxt, sig, saturated):
+            return None
+        e, edot, force, tau_c, tau_o, tau, cost, gradient = self._signals
+        tau_arr = sig[tau]
+        signals = ControlSignals(sig[e], sig[edot], sig[force], sig[tau_c], sig[tau_o], tau_arr,
+                                 saturated, float(sig[cost.start]))
+        return tau_arr, signals, sig[gradient], nxt
+
+    def __call__(self, state: OptimiserState, t: float, q: np.ndarray, v: np.ndarray,
+                 target: Target, packed: np.ndarray | None = None) -> tuple[Period, np.ndarray]:
+        """One period (as :func:`~ocr.control.period.optimal_period`) and the next state packed
+        (None when the Python period ran the sample).
+
+        Args:
+            state: The optimiser's state at the sample.
+            t, q, v, target: As for :func:`~ocr.control.period.optimal_period`.
+            packed: ``state`` packed, or None.
+        """
+        if packed is None:
+            packed = self.pack(state)
+        out = self.step(packed, state.samples, q, v, target)
+        if out is None:  # the Python period raises the library's error for this sample
+            return optimal_period(self.params, self.work, state, t, q, v, target), None
+        tau, signals, gradient, nxt = out
+        return Period(tau, signals, self.unpack(nxt, state.samples + 1), gradient), nxt
+
+    def _check_rest(self) -> None:
+        if self._rest is not None and self.work.null.q_rest is not self._rest:
+            self._push_rest()  # NullSpaceTerm.set_rest replaces q_rest, the metric and eps
+
+    def kernel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, repeats: int = 1) -> None:
+        """Only the period's Pinocchio calls, from C++, ``repeats`` times (benchmarks)."""
+        self.native.kernel(q, v, tau, int(repeats))
