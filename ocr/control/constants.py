@@ -6,8 +6,8 @@ One home for each number: signatures, the registry's keys and the arm-scaled def
 
 from __future__ import annotations
 
-__all__ = ["LIMIT_BAND", "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME",
-           "TIME_CONSTANT"]
+__all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_RISES", "GUARD_WINDOW", "LIMIT_BAND",
+           "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME", "TIME_CONSTANT"]
 
 SAMPLE_TIME = 1e-3
 """Control period T_s [s] (the paper's 1 kHz)."""
@@ -21,3 +21,12 @@ NULL_REGULARISATION = 1e-3
 """ε of the null-space projector's J Jᵀ + ε I, relative to trace(J Jᵀ) / m."""
 MAX_TAU_O = 1e4
 """Runaway bound on |τ_o| [N m]: exceeding it stops the run with an error."""
+GUARD_WINDOW = 5.0
+"""Window of the Gauss-Newton guard, in time constants T_c: the cost I is averaged over it."""
+GUARD_GROWTH = 2.0
+"""Growth of the window-mean cost I from one window to the next that counts as a rise."""
+GUARD_RISES = 3
+"""Consecutive rises after which the guard hands the loop back to the stabilising part."""
+GUARD_INTEGRAL_TIME = 1.0
+"""Integral time T_i [s] of the PID the guard hands the loop to: K_i = K_p / T_i (the default
+PID's, :func:`ocr.control.defaults.default_pid_gains`)."""

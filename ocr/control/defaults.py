@@ -141,8 +141,8 @@ def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray |
 
 
 def default_gauss_newton_gains() -> GaussNewtonGains:
-    """T_c = 20 ms, λ_rel = 1e-2, ramp on: the same on every arm (docs/method.md)."""
-    return GaussNewtonGains.create(TIME_CONSTANT, LM_DAMPING, True)
+    """T_c = 20 ms, λ_rel = 1e-2, ramp and guard on: the same on every arm (docs/method.md)."""
+    return GaussNewtonGains.create(TIME_CONSTANT, LM_DAMPING, True, True)
 
 
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,

@@ -151,6 +151,12 @@ class OnlineOptimalController(Controller):
         return period.tau
 
     @property
+    def guard_tripped(self) -> bool:
+        """Whether the Gauss-Newton guard has handed the loop back to the stabilising part
+        (:func:`ocr.control.updates.guard_step`)."""
+        return bool(self.state.guard[-1])
+
+    @property
     def propagator(self) -> SensitivityPropagator:
         """The sensitivity integrator of the period."""
         return self.workspace.propagator

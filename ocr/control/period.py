@@ -33,12 +33,20 @@ from typing import NamedTuple
 import numpy as np
 
 from ocr.control.base import ControlSignals, Target, check_finite, saturate
-from ocr.control.constants import MAX_TAU_O
+from ocr.control.constants import GUARD_INTEGRAL_TIME, MAX_TAU_O
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import GravityTerm, NullSpaceTerm
 from ocr.control.pid import advance_integral
 from ocr.control.sensitivity import SensitivityPropagator
-from ocr.control.updates import GaussNewtonGains, clamp_task_force, gauss_newton_step
+from ocr.control.updates import (
+    GUARD_OFF,
+    GUARD_TRIPPED,
+    GaussNewtonGains,
+    Guard,
+    clamp_task_force,
+    gauss_newton_step,
+    guard_step,
+)
 from ocr.exceptions import DivergenceError
 from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
@@ -86,12 +94,19 @@ class OptimiserParams:
     """Whether B has a non-zero entry."""
     cost_weight: np.ndarray = field(init=False, repr=False)
     """K = W K_o W of the cost ½ wᵀ K w, of shape (m,)."""
+    guarded: bool = field(init=False, repr=False)
+    """Whether the Gauss-Newton guard watches the cost (its rule and ``guard`` on)."""
+    guard_window: int = field(init=False, repr=False)
+    """Samples per window of the guard."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "step_scale", self.optimal.step_scale(self.sample_time))
         object.__setattr__(self, "damped", bool(np.any(self.joint_damping)))
         k = self.optimal.k_o if self.weights is None else self.optimal.k_o * self.weights**2
         object.__setattr__(self, "cost_weight", k)
+        object.__setattr__(self, "guarded", self.task_force and self.gauss_newton.guard
+                           and not self.freeze)
+        object.__setattr__(self, "guard_window", self.gauss_newton.guard_window(self.sample_time))
 
     @property
     def n(self) -> int:
@@ -129,6 +144,8 @@ class OptimiserState(NamedTuple):
     """Integral of the task error z [m s], of shape (m,)."""
     samples: int
     """Periods run since the start."""
+    guard: Guard = GUARD_OFF
+    """The Gauss-Newton guard's state (:func:`ocr.control.updates.guard_step`)."""
 
     @classmethod
     def initial(cls, params: OptimiserParams, decision: np.ndarray | None = None
@@ -250,10 +267,42 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
     s_z1 = s_z - ts * J.dot(s_q)
     if free is not None:
         s_z1[~free] = 0.0
+    guard = state.guard
+    if p.guarded:
+        still = edot + J.dot(v)  # the target's own motion: w of an arm standing still
+        guard = guard_step(guard, signals.cost, 0.5 * float(still.dot(p.cost_weight * still)),
+                           state.samples, p.guard_window)
+        if guard[-1]:
+            return _handed_back(p, state, tau, signals, z, guard, gradient, J)
     decision = state.decision if p.freeze else _update(p, state, t, J, dw, w, gradient, work)
     s_q1, s_v1 = work.propagator.step(q, v, tau, s_q, s_v, d, ts)
-    return Period(tau, signals, OptimiserState(decision, s_q1, s_v1, s_z1, z, state.samples + 1),
-                  gradient)
+    if p.guarded and not all_finite(decision, s_q1, s_v1):  # the sensitivities overflowed
+        return _handed_back(p, state, tau, signals, z, GUARD_TRIPPED, gradient, J)
+    return Period(tau, signals, OptimiserState(decision, s_q1, s_v1, s_z1, z, state.samples + 1,
+                                               guard), gradient)
+
+
+def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
+                 signals: ControlSignals, z: np.ndarray, guard: Guard, gradient: np.ndarray,
+                 J: np.ndarray) -> Period:
+    """The period once the guard has tripped: a bumpless transfer to the PID with gravity.
+
+    The optimiser takes no more steps; its force relaxes to zero with the time constant T_c
+    while an integral K_i z of the error, started from zero at the trip, takes over the steady
+    state: F_o ← d (F_o − K_i z) + K_i z', d = 1 − T_s/T_c, K_i = K_p / GUARD_INTEGRAL_TIME
+    (the default PID's integral). The sensitivities, no longer used, are zero.
+    """
+    ki = p.pid.kp / GUARD_INTEGRAL_TIME
+    decay = 1.0 - p.sample_time / p.gauss_newton.time_constant
+    if state.guard[-1]:
+        force = decay * (state.decision - ki * state.z) + ki * z
+    else:  # the tripping sample: the integral starts from zero
+        force, z = decay * state.decision, np.zeros_like(z)
+    if p.clamp:
+        force = clamp_task_force(force, J, p.tau_max)
+    zero = np.zeros_like(state.s_q)
+    return Period(tau, signals, OptimiserState(force, zero, zero.copy(), np.zeros_like(state.s_z),
+                                               z, state.samples + 1, guard), gradient)
 
 
 def _update(p: OptimiserParams, state: OptimiserState, t: float, J: np.ndarray,

@@ -57,6 +57,8 @@ OPTIMAL_KEYS = (
         "trace(GᵀK_oG)/m"),
     Key("ramp", BOOL, "", _GN_DEFAULT.ramp, "gauss-newton update: ramp the rate over the "
         "first T_c"),
+    Key("guard", BOOL, "", _GN_DEFAULT.guard, "gauss-newton update: hand the loop back to the "
+        "stabilising part (F_o relaxes to zero) once the cost I rises persistently"),
     Key("gravity_feedforward", BOOL, "", False, "add the model's g(q), with ∂g/∂q in the "
         "sensitivities", "false (pid+oc), true (pid+g+oc)"),
     Key("nullspace", BOOL, "", None, "null-space posture and joint-limit terms (n > m)",
@@ -84,7 +86,7 @@ OPTIMAL_KEYS = (
 )
 """Keys of the optimal part (the ``[optimal]`` table)."""
 _FIXED = ("sensitivity", "scheme", "substeps", "clamp_tau_o")
-_GN_KEYS = ("time_constant", "lm_damping", "ramp")
+_GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard")
 _GRADIENT_KEYS = ("gamma_units",)
 
 
@@ -132,7 +134,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
                                   t.get("gamma_units", "flow"))
     gauss_newton = None
     if t["update"] == GN:
-        gauss_newton = GaussNewtonGains.create(t["time_constant"], t["lm_damping"], t["ramp"])
+        gauss_newton = GaussNewtonGains.create(t["time_constant"], t["lm_damping"], t["ramp"],
+                                               t.get("guard", _GN_DEFAULT.guard))
     null = None
     if t.get("nullspace"):
         if robot.nv <= m:

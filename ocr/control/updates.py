@@ -16,6 +16,21 @@ sensitivities (∂w/∂(state) = −G):
   the minimiser of ½ |η w − G ΔF|²_{K_o} + ½ λ |ΔF|². Scaling the arm's masses (hence G by
   1/c) scales ΔF by c: the closed loop is the same, and one time constant T_c [s] fits every
   arm. η ramps linearly from 0 over the first T_c (``ramp``), while S is still small.
+
+The Gauss-Newton rule has a guard (``guard``, :func:`guard_step`): each step predicts that w,
+hence I, shrinks on the time scale T_c. When the cost I averaged over windows of
+:data:`~ocr.control.constants.GUARD_WINDOW` T_c instead grows by more than
+:data:`~ocr.control.constants.GUARD_GROWTH` from each window to the next
+:data:`~ocr.control.constants.GUARD_RISES` times in a row, up to a level above every earlier
+window's (the start's transient included) and above the cost of an arm that would not move at
+all, the optimiser's own prediction has
+failed (its sensitivity model no longer describes the loop: a joint held at a limit, a
+saturated wrist, a whip). It also trips when the step or the sensitivities stop being finite
+(a light joint chattering in and out of saturation makes the sampled loop's linearisation
+unstable, and S overflows while the loop itself stays bounded). The guard then trips for the
+rest of the run: no more steps, F_o relaxes to zero with the time constant T_c and an integral
+of the error started at the trip takes over (a bumpless transfer to the PID with gravity and
+the null-space terms, :func:`ocr.control.period._handed_back`).
 """
 
 from __future__ import annotations
@@ -24,11 +39,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ocr.control.constants import LM_DAMPING, TIME_CONSTANT
+from ocr.control.constants import (
+    GUARD_GROWTH,
+    GUARD_RISES,
+    GUARD_WINDOW,
+    LM_DAMPING,
+    TIME_CONSTANT,
+)
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
-__all__ = ["UPDATE_RULES", "GaussNewtonGains", "clamp_task_force", "gauss_newton_step"]
+__all__ = ["GUARD_OFF", "GUARD_TRIPPED", "UPDATE_RULES", "GaussNewtonGains", "Guard",
+           "clamp_task_force",
+           "gauss_newton_step", "guard_step"]
 
 UPDATE_RULES = ("gradient", "gauss-newton")
 
@@ -41,15 +64,18 @@ class GaussNewtonGains:
         time_constant: T_c [s]: the predicted w shrinks by T_s / T_c per period; > 0.
         damping: λ relative to trace(Gᵀ K_o G) / m, dimensionless, > 0.
         ramp: Ramp the rate η linearly from 0 to T_s / T_c over the first T_c.
+        guard: Hand the loop back to the stabilising part when the cost rises persistently
+            (:func:`guard_step`).
     """
 
     time_constant: float = TIME_CONSTANT
     damping: float = LM_DAMPING
     ramp: bool = True
+    guard: bool = True
 
     @classmethod
     def create(cls, time_constant: float = TIME_CONSTANT, damping: float = LM_DAMPING,
-               ramp: bool = True) -> GaussNewtonGains:
+               ramp: bool = True, guard: bool = True) -> GaussNewtonGains:
         """Validated settings.
 
         Raises:
@@ -57,9 +83,14 @@ class GaussNewtonGains:
         """
         tc = float(as_vector(time_constant, 1, "time_constant", sign="positive")[0])
         lam = float(as_vector(damping, 1, "damping", sign="positive")[0])
-        if not isinstance(ramp, bool):
-            raise GainError(f"ramp must be true or false, got {ramp!r}")
-        return cls(tc, lam, ramp)
+        for key, value in (("ramp", ramp), ("guard", guard)):
+            if not isinstance(value, bool):
+                raise GainError(f"{key} must be true or false, got {value!r}")
+        return cls(tc, lam, ramp, guard)
+
+    def guard_window(self, sample_time: float) -> int:
+        """Samples per window of the guard: GUARD_WINDOW T_c / T_s, at least 1."""
+        return max(1, round(GUARD_WINDOW * self.time_constant / sample_time))
 
     def rate(self, elapsed: float, sample_time: float) -> float:
         """η at ``elapsed`` seconds since the start: T_s / T_c, ramped over the first T_c."""
@@ -90,7 +121,8 @@ def gauss_newton_step(g: np.ndarray, w: np.ndarray, k_o: np.ndarray, eta: float,
         weights: Diagonal of W, of shape (m,), or None for W = I.
 
     Returns:
-        ΔF [N, N m], of shape (m,); zero while G is zero (at the first sample).
+        ΔF [N, N m], of shape (m,); zero while G is zero (at the first sample), NaN when
+        Gᵀ K G overflows.
     """
     if weights is not None:
         g = weights[:, None] * g * weights[None, :]
@@ -98,6 +130,8 @@ def gauss_newton_step(g: np.ndarray, w: np.ndarray, k_o: np.ndarray, eta: float,
     kg = k_o[:, None] * g
     normal = g.T.dot(kg)
     scale = float(np.trace(normal)) / normal.shape[0]
+    if scale == np.inf:  # G overflowed: no step means anything (the guard hands back)
+        return np.full(g.shape[1], np.nan)
     if not (scale > 0.0) or eta == 0.0:
         return np.zeros(g.shape[1])
     normal.reshape(-1)[::normal.shape[0] + 1] += damping * scale
@@ -117,3 +151,43 @@ def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.
     """
     ratio = float(np.max(np.abs(J.T.dot(force)) / bound))
     return force / ratio if ratio > 1.0 else force
+
+
+GUARD_OFF = (0.0, 0.0, 0.0, 0.0, 0, False)
+"""The guard's state at the start of a run: (sums of I and of I_still in the window, previous
+window's mean of I, highest window mean of I or I_still so far, consecutive rises, tripped)."""
+GUARD_TRIPPED = (0.0, 0.0, 0.0, 0.0, 0, True)
+"""The guard's state once it has tripped."""
+
+Guard = tuple[float, float, float, float, int, bool]
+
+
+def guard_step(guard: Guard, cost: float, still: float, samples: int, window: int) -> Guard:
+    """The guard's state after one more sample of the cost.
+
+    Args:
+        guard: The state (:data:`GUARD_OFF` at the start).
+        cost: I = ½ wᵀ K w at this sample.
+        still: I_still = ½ vᵀ K v, v = ė + J q̇ the target's own motion: the cost of an arm
+            that stands still on the target's position (zero on a path at rest).
+        samples: Samples before this one since the start.
+        window: Samples per window (:meth:`GaussNewtonGains.guard_window`).
+
+    Returns:
+        The next state. At the end of each window its mean of I is compared with the previous
+        window's: a growth past :data:`GUARD_GROWTH` is a rise, anything else resets the count.
+        The guard trips (for good) after :data:`GUARD_RISES` rises in a row that end above
+        every earlier window's mean of I and of I_still: a cost that grows persistently past
+        the start's transient and past the cost of not moving at all.
+    """
+    total, total_still, previous, record, rises, tripped = guard
+    if tripped:
+        return guard
+    total += cost
+    total_still += still
+    if (samples + 1) % window:
+        return total, total_still, previous, record, rises, False
+    mean = total / window
+    rises = rises + 1 if previous > 0.0 and mean > GUARD_GROWTH * previous else 0
+    trip = rises >= GUARD_RISES and mean > record
+    return 0.0, 0.0, mean, max(record, mean), rises, trip

@@ -1,0 +1,141 @@
+"""The Gauss-Newton guard (issue 18, docs/method.md "The guard"): when the optimiser's own
+prediction fails (the cost I grows persistently past every earlier level, or the sensitivities
+overflow), F_o relaxes to zero and the stabilising part keeps the loop; it never trips on a
+healthy run, and the paper's gradient path does not have it."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from conftest import robot
+
+from ocr.control import OnlineOptimalController, Target
+from ocr.control.constants import GUARD_INTEGRAL_TIME, GUARD_RISES
+from ocr.control.defaults import (
+    default_gauss_newton_gains,
+    default_joint_damping,
+    default_nullspace_gains,
+    default_optimal_gains,
+    default_pid_gains,
+)
+from ocr.control.period import optimal_period
+from ocr.control.updates import GUARD_OFF, GaussNewtonGains, guard_step
+from ocr.exceptions import GainError
+from ocr.experiments.config import parse_config
+from ocr.experiments.presets import default_config
+from ocr.experiments.runner import run_experiment
+from ocr.experiments.toml_writer import dumps_toml
+from ocr.kinematics import TaskKinematics
+
+
+def _run(costs, window=4):
+    """The guard fed window means ``costs`` (each held over a window); the window it trips in,
+    or None."""
+    guard, k = GUARD_OFF, 0
+    for i, c in enumerate(costs):
+        for _ in range(window):
+            guard = guard_step(guard, c, 0.0, k, window)
+            k += 1
+        if guard[-1]:
+            return i
+    return None
+
+
+def test_the_guard_trips_on_a_persistent_growth_past_every_earlier_level():
+    start = [1e-2, 1e-4, 1e-6]
+    assert _run(start + [1e-6 * 3**i for i in range(12)]) == 3 + 9  # 3^9 e-6 > 1e-2
+    # a growth as steep that stays below the start's transient: a healthy path's cycle
+    assert _run(start + [1e-9 * 3**i for i in range(12)]) is None
+    # past the record but not rising in a row: a single jump, then flat
+    assert _run(start + [1e-1] * 8) is None
+    # rising by less than GUARD_GROWTH per window
+    assert _run(start + [1e-6 * 1.9**i for i in range(40)]) is None
+
+
+def test_the_guard_needs_its_rises_in_a_row():
+    costs = [1.0, 0.01]
+    for _ in range(3):
+        costs += [0.02 * 3**i for i in range(GUARD_RISES - 1)] + [0.01]  # broken each time
+    assert _run(costs) is None
+    assert _run(costs + [0.05 * 3**i for i in range(GUARD_RISES + 1)]) is not None
+
+
+def test_guard_settings_are_validated_and_the_window_is_in_time_constants():
+    assert GaussNewtonGains.create(0.02).guard_window(1e-3) == 100
+    assert GaussNewtonGains.create(0.002).guard_window(1e-3) == 10
+    assert default_gauss_newton_gains().guard
+    with pytest.raises(GainError, match="guard"):
+        GaussNewtonGains.create(0.02, guard="yes")
+
+
+def _controller(name, guard=True):
+    arm = robot(name)
+    return OnlineOptimalController(
+        arm, default_pid_gains(arm), default_optimal_gains(arm), update="gauss-newton",
+        gauss_newton=GaussNewtonGains.create(guard=guard),
+        joint_damping=default_joint_damping(arm), gravity_feedforward=True,
+        nullspace=default_nullspace_gains(arm))
+
+
+@pytest.mark.parametrize("name", ["panda", "kinova"])
+def test_overflowing_sensitivities_hand_the_loop_back_instead_of_a_nan_torque(name):
+    """S of order 1e200: the Gauss-Newton normal matrix overflows and the step is NaN."""
+    arm = robot(name)
+    target = Target(TaskKinematics(arm).position(arm.q_home) + 0.01, np.full(arm.m, 0.05))
+    v = np.full(arm.nv, 0.1)
+    for guard in (True, False):
+        ctrl = _controller(name, guard)
+        state = ctrl.state._replace(decision=np.full(arm.m, 2.0),
+                                    s_q=np.full((arm.nv, arm.m), 1e200),
+                                    s_v=np.full((arm.nv, arm.m), 1e200))
+        out = optimal_period(ctrl.params, ctrl.workspace, state, 0.5, arm.q_home, v, target)
+        if guard:
+            assert out.state.guard[-1]
+            np.testing.assert_allclose(out.state.decision, 2.0 * (1 - 1e-3 / 0.02))
+            assert not out.state.s_q.any() and not out.state.s_v.any()
+            assert not out.state.z.any()  # the PID's integral starts at the trip
+            after = optimal_period(ctrl.params, ctrl.workspace, out.state, 0.501, arm.q_home,
+                                   v, target)  # F_o keeps relaxing, the integral takes over
+            ki = ctrl.params.pid.kp / GUARD_INTEGRAL_TIME
+            np.testing.assert_allclose(after.state.z, 1e-3 * after.signals.e)
+            np.testing.assert_allclose(after.state.decision, 2.0 * (1 - 1e-3 / 0.02) ** 2
+                                       + ki * after.state.z)
+        else:
+            assert not np.isfinite(out.state.decision).all()
+
+
+def _arm_run(arm, duration, guard_off=False):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(arm, controllers=("pid", "pid+g+oc"), duration=duration)
+        if guard_off:
+            import tomllib
+            data = tomllib.loads(config.text)
+            for c in data["controllers"]:
+                if c["type"] == "pid+g+oc":
+                    c["guard"] = False
+            config = parse_config(dumps_toml(data), source="guard-off")
+        return run_experiment(config, on_divergence="stop")
+
+
+def test_random_80_zero_completes_where_its_sensitivities_overflowed():
+    """random-80-zero from its moved start: a 0.045 N m wrist chatters in and out of saturation,
+    the sampled loop's linearisation is unstable and S grows by 1e7 every 40 ms while the loop
+    stays bounded; without the guard the Gauss-Newton step turns NaN at 1.06 s."""
+    without = _arm_run("random-80-zero", 1.2, guard_off=True).summaries["pid+g+oc"]
+    assert without.status == "diverged"
+    run = _arm_run("random-80-zero", 1.2)
+    s = run.summaries
+    assert s["pid+g+oc"].completed
+    assert s["pid+g+oc"].worst_rms_second_half <= s["pid"].worst_rms_second_half
+
+
+@pytest.mark.slow
+def test_random_53_is_no_longer_worse_than_the_pid():
+    """random-53: a 0.023 N m wrist driven into its limit band, then the whip (224 mm against
+    pid's 118 mm without the guard, 4 s); the guard trips at 2.7-3.0 s."""
+    run = _arm_run("random-53", 4.0)
+    ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
+    assert ours * 10 <= pid, (ours, pid)
