@@ -48,9 +48,10 @@ SLOW = pytest.mark.slow
                                  pytest.param("random-38", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
                                  pytest.param("random-22-zero", marks=[SLOW, pytest.mark.xfail(
-                                     strict=True, reason="known regression of the inertia "
-                                     "metric: 1.84 mm against pid 7.07 (3.8x) at 3 s; 0.38 mm "
-                                     "with the kinematic projector (docs/comparison.md)")])])
+                                     strict=True, reason="the inertia metric's regression, "
+                                     "narrowed by the guard: 0.77 mm against pid 7.07 (9.2x, "
+                                     "1.84 mm without the guard) at 3 s; 0.38 mm with the "
+                                     "kinematic projector (docs/comparison.md)")])])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm)
     s = run.summaries

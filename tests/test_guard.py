@@ -120,10 +120,11 @@ def _arm_run(arm, duration, guard_off=False):
         return run_experiment(config, on_divergence="stop")
 
 
+@pytest.mark.slow
 def test_random_80_zero_completes_where_its_sensitivities_overflowed():
     """random-80-zero from its moved start: a 0.045 N m wrist chatters in and out of saturation,
     the sampled loop's linearisation is unstable and S grows by 1e7 every 40 ms while the loop
-    stays bounded; without the guard the Gauss-Newton step turns NaN at 1.06 s."""
+    stays bounded; without the guard the Gauss-Newton step turns NaN before 1.2 s."""
     without = _arm_run("random-80-zero", 1.2, guard_off=True).summaries["pid+g+oc"]
     assert without.status == "diverged"
     run = _arm_run("random-80-zero", 1.2)
