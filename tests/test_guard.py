@@ -140,3 +140,5 @@ def test_random_53_is_no_longer_worse_than_the_pid():
     run = _arm_run("random-53", 4.0)
     ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
     assert ours * 10 <= pid, (ours, pid)
+    assert 2.5 < run.results["pid+g+oc"].meta["guard_tripped_at"] < 3.2
+    assert "guard_tripped_at" not in run.results["pid"].meta

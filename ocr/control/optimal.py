@@ -131,6 +131,8 @@ class OnlineOptimalController(Controller):
         """The optimiser's state at the next sample."""
         self._gradient = np.zeros(cols)
         self._sample_state = self.state
+        self.guard_time: float | None = None
+        """Sample time [s] at which the Gauss-Newton guard tripped in this run, or None."""
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         """Start a run: the optimiser's initial state, and the rest posture moved to ``q`` when
@@ -139,6 +141,7 @@ class OnlineOptimalController(Controller):
         self._sample_state = self.state
         self._gradient = np.zeros(self.params.columns)
         self._signals = None
+        self.guard_time = None
         null = self.workspace.null
         if null is not None and self._rest_from_start and q is not None:
             rest = check_posture(q, self.robot, self.model)
@@ -148,6 +151,8 @@ class OnlineOptimalController(Controller):
         self._sample_state = state = self.state
         period = optimal_period(self.params, self.workspace, state, t, q, v, target)
         self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
+        if self.guard_time is None and period.state.guard[-1]:
+            self.guard_time = t
         return period.tau
 
     @property

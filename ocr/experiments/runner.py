@@ -199,6 +199,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             if bar is not None:
                 bar.close()
         res.meta.update(_meta(config, robot, q0, table, sample_time, task))
+        if getattr(ctrl, "guard_time", None) is not None:  # docs/method.md, the guard
+            res.meta["guard_tripped_at"] = ctrl.guard_time
         results[ctrl.name] = res
         if res.status == "interrupted":
             break
