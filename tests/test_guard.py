@@ -96,14 +96,28 @@ def test_overflowing_sensitivities_hand_the_loop_back_instead_of_a_nan_torque(na
             np.testing.assert_allclose(out.state.decision, 2.0 * (1 - 1e-3 / 0.02))
             assert not out.state.s_q.any() and not out.state.s_v.any()
             assert not out.state.z.any()  # the PID's integral starts at the trip
+            assert out.state.guard[0] == 1.0  # the null-space torque's share, then fading
             after = optimal_period(ctrl.params, ctrl.workspace, out.state, 0.501, arm.q_home,
                                    v, target)  # F_o keeps relaxing, the integral takes over
             ki = ctrl.params.pid.kp / GUARD_INTEGRAL_TIME
             np.testing.assert_allclose(after.state.z, 1e-3 * after.signals.e)
             np.testing.assert_allclose(after.state.decision, 2.0 * (1 - 1e-3 / 0.02) ** 2
                                        + ki * after.state.z)
+            assert after.state.guard[0] == pytest.approx(1 - 1e-3 / 0.02)
+            tau_n = ctrl.workspace.null.evaluate(arm.q_home, v, *_jh(ctrl, arm.q_home))[0]
+            full = optimal_period(ctrl.params, ctrl.workspace, out.state._replace(
+                guard=(1.0, *out.state.guard[1:])), 0.501, arm.q_home, v, target)
+            half = optimal_period(ctrl.params, ctrl.workspace, out.state._replace(
+                guard=(0.5, *out.state.guard[1:])), 0.501, arm.q_home, v, target)
+            np.testing.assert_allclose(full.signals.tau_task - half.signals.tau_task, 0.5 * tau_n,
+                                       atol=1e-12)
         else:
             assert not np.isfinite(out.state.decision).all()
+
+
+def _jh(ctrl, q):
+    ks = ctrl.task.evaluate(q, np.zeros(ctrl.robot.nv), Target(np.zeros(ctrl.m), np.zeros(ctrl.m)))
+    return ks.J, ks.H
 
 
 def _arm_run(arm, duration, guard_off=False):

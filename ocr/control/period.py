@@ -235,6 +235,8 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
         tau_c, t_q = tau_c + grav, t_q + dgrav
     if work.null is not None:
         tau_n, tq_n, tv_n = work.null.evaluate(q, v, J, ks.H)
+        if state.guard[-1]:  # handed back: the null-space terms fade out (_handed_back)
+            tau_n = state.guard[0] * tau_n
         tau_c, t_q, t_v = tau_c + tau_n, t_q + tq_n, t_v + tv_n
     if p.task_force:
         f_o = state.decision
@@ -290,7 +292,9 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
     The optimiser takes no more steps; its force relaxes to zero with the time constant T_c
     while an integral K_i z of the error, started from zero at the trip, takes over the steady
     state: F_o ← d (F_o − K_i z) + K_i z', d = 1 − T_s/T_c, K_i = K_p / GUARD_INTEGRAL_TIME
-    (the default PID's integral). The sensitivities, no longer used, are zero.
+    (the default PID's integral). The null-space torque fades with the same d (its share, the
+    tripped guard's first entry, is d^k k samples after the trip). The sensitivities, no longer
+    used, are zero.
     """
     ki = p.pid.kp / GUARD_INTEGRAL_TIME
     decay = 1.0 - p.sample_time / p.gauss_newton.time_constant
@@ -301,6 +305,7 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
     if p.clamp:
         force = clamp_task_force(force, J, p.tau_max)
     zero = np.zeros_like(state.s_q)
+    guard = (decay * state.guard[0] if state.guard[-1] else 1.0, *guard[1:])
     return Period(tau, signals, OptimiserState(force, zero, zero.copy(), np.zeros_like(state.s_z),
                                                z, state.samples + 1, guard), gradient)
 

@@ -29,8 +29,8 @@ saturated wrist, a whip). It also trips when the step or the sensitivities stop 
 (a light joint chattering in and out of saturation makes the sampled loop's linearisation
 unstable, and S overflows while the loop itself stays bounded). The guard then trips for the
 rest of the run: no more steps, F_o relaxes to zero with the time constant T_c and an integral
-of the error started at the trip takes over (a bumpless transfer to the PID with gravity and
-the null-space terms, :func:`ocr.control.period._handed_back`).
+of the error started at the trip takes over, and the null-space torque fades out as well: a
+bumpless transfer to the PID with gravity (:func:`ocr.control.period._handed_back`).
 """
 
 from __future__ import annotations
@@ -156,8 +156,9 @@ def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.
 GUARD_OFF = (0.0, 0.0, 0.0, 0.0, 0, False)
 """The guard's state at the start of a run: (sums of I and of I_still in the window, previous
 window's mean of I, highest window mean of I or I_still so far, consecutive rises, tripped)."""
-GUARD_TRIPPED = (0.0, 0.0, 0.0, 0.0, 0, True)
-"""The guard's state once it has tripped."""
+GUARD_TRIPPED = (1.0, 0.0, 0.0, 0.0, 0, True)
+"""The guard's state once it has tripped (its first entry is then the share of the null-space
+torque still applied, fading from 1)."""
 
 Guard = tuple[float, float, float, float, int, bool]
 
