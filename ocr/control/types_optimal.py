@@ -58,7 +58,8 @@ OPTIMAL_KEYS = (
     Key("ramp", BOOL, "", _GN_DEFAULT.ramp, "gauss-newton update: ramp the rate over the "
         "first T_c"),
     Key("guard", BOOL, "", _GN_DEFAULT.guard, "gauss-newton update: hand the loop back to the "
-        "stabilising part (F_o relaxes to zero) once the cost I rises persistently"),
+        "PID with gravity (F_o and the null-space terms fade, an integral takes over) once the "
+        "cost I rises persistently or the sensitivities overflow"),
     Key("gravity_feedforward", BOOL, "", False, "add the model's g(q), with ∂g/∂q in the "
         "sensitivities", "false (pid+oc), true (pid+g+oc)"),
     Key("nullspace", BOOL, "", None, "null-space posture and joint-limit terms (n > m)",
