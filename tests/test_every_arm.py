@@ -124,19 +124,23 @@ def test_new_pid_oc_tracks_on_every_builtin_arm_with_one_setting(name, radius):
     assert np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9)
 
 
-def test_near_its_stretched_elbow_the_double_pendulum_flips_elbow():
+def test_near_its_stretched_elbow_the_double_pendulum_flips_elbow_unless_the_guard_trips():
     """A known loss, stated as what happens (docs/method.md): on a 2 cm circle through home
-    the double pendulum passes near its singular stretched elbow, flips elbow and does not
-    track; if a change fixes this, this test says so and the docs need updating."""
+    the double pendulum passes near its singular stretched elbow and does not track. Without
+    the guard it flips elbow (14.8 mm late RMS); the guard trips at 1.7 s, before the flip, and
+    the PID keeps the branch (4.4 mm). If a change fixes this, this test says so and the docs
+    need updating."""
     arm = robot("double_pendulum")
-    res = simulate(Plant(arm.model, substeps=2), _new_pid_oc(arm),
+    ctrl = _new_pid_oc(arm)
+    res = simulate(Plant(arm.model, substeps=2), ctrl,
                    _circle(arm, arm.q_home, 0.02), 2.0, arm.q_home,
                    task_position=TaskKinematics(arm).position)
     late = res.t >= 1.0
     error = np.max(np.sqrt(np.mean(res.true_error[late] ** 2, axis=0)))
     elbow = arm.model.joints[2].idx_q
     flipped = np.sign(res.q[-1, elbow]) != np.sign(arm.q_home[elbow])
-    assert error > 1e-3 and (flipped or res.status != "completed"), (error, res.q[-1])
+    assert error > 1e-3 and res.status == "completed", (error, res.q[-1])
+    assert ctrl.guard_time is not None and not flipped, (ctrl.guard_time, res.q[-1])
 
 
 def test_rest_posture_defaults_to_the_start_posture():
