@@ -36,7 +36,7 @@ def _run(costs, window=4):
     guard, k = GUARD_OFF, 0
     for i, c in enumerate(costs):
         for _ in range(window):
-            guard = guard_step(guard, c, 0.0, k, window)
+            guard = guard_step(guard, c, k, window)
             k += 1
         if guard[-1]:
             return i

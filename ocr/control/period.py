@@ -271,9 +271,7 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
         s_z1[~free] = 0.0
     guard = state.guard
     if p.guarded:
-        still = edot + J.dot(v)  # the target's own motion: w of an arm standing still
-        guard = guard_step(guard, signals.cost, 0.5 * float(still.dot(p.cost_weight * still)),
-                           state.samples, p.guard_window)
+        guard = guard_step(guard, signals.cost, state.samples, p.guard_window)
         if guard[-1]:
             return _handed_back(p, state, tau, signals, z, guard, gradient, J)
     decision = state.decision if p.freeze else _update(p, state, t, J, dw, w, gradient, work)

@@ -22,10 +22,9 @@ hence I, shrinks on the time scale T_c. When the cost I averaged over windows of
 :data:`~ocr.control.constants.GUARD_WINDOW` T_c instead grows by more than
 :data:`~ocr.control.constants.GUARD_GROWTH` from each window to the next
 :data:`~ocr.control.constants.GUARD_RISES` times in a row, up to a level above every earlier
-window's (the start's transient included) and above the cost of an arm that would not move at
-all, the optimiser's own prediction has
-failed (its sensitivity model no longer describes the loop: a joint held at a limit, a
-saturated wrist, a whip). It also trips when the step or the sensitivities stop being finite
+window's (the start's transient included), the optimiser's own prediction has failed (its
+sensitivity model no longer describes the loop: a joint held at a limit, a saturated wrist, a
+whip). It also trips when the step or the sensitivities stop being finite
 (a light joint chattering in and out of saturation makes the sampled loop's linearisation
 unstable, and S overflows while the loop itself stays bounded). The guard then trips for the
 rest of the run: no more steps, F_o relaxes to zero with the time constant T_c and an integral
@@ -153,24 +152,22 @@ def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.
     return force / ratio if ratio > 1.0 else force
 
 
-GUARD_OFF = (0.0, 0.0, 0.0, 0.0, 0, False)
-"""The guard's state at the start of a run: (sums of I and of I_still in the window, previous
-window's mean of I, highest window mean of I or I_still so far, consecutive rises, tripped)."""
-GUARD_TRIPPED = (1.0, 0.0, 0.0, 0.0, 0, True)
+GUARD_OFF = (0.0, 0.0, 0.0, 0, False)
+"""The guard's state at the start of a run: (sum of I in the window, previous window's mean of
+I, highest window mean of I so far, consecutive rises, tripped)."""
+GUARD_TRIPPED = (1.0, 0.0, 0.0, 0, True)
 """The guard's state once it has tripped (its first entry is then the share of the null-space
 torque still applied, fading from 1)."""
 
-Guard = tuple[float, float, float, float, int, bool]
+Guard = tuple[float, float, float, int, bool]
 
 
-def guard_step(guard: Guard, cost: float, still: float, samples: int, window: int) -> Guard:
+def guard_step(guard: Guard, cost: float, samples: int, window: int) -> Guard:
     """The guard's state after one more sample of the cost.
 
     Args:
         guard: The state (:data:`GUARD_OFF` at the start).
         cost: I = ½ wᵀ K w at this sample.
-        still: I_still = ½ vᵀ K v, v = ė + J q̇ the target's own motion: the cost of an arm
-            that stands still on the target's position (zero on a path at rest).
         samples: Samples before this one since the start.
         window: Samples per window (:meth:`GaussNewtonGains.guard_window`).
 
@@ -178,17 +175,14 @@ def guard_step(guard: Guard, cost: float, still: float, samples: int, window: in
         The next state. At the end of each window its mean of I is compared with the previous
         window's: a growth past :data:`GUARD_GROWTH` is a rise, anything else resets the count.
         The guard trips (for good) after :data:`GUARD_RISES` rises in a row that end above
-        every earlier window's mean of I and of I_still: a cost that grows persistently past
-        the start's transient and past the cost of not moving at all.
+        every earlier window's mean: a cost that grows persistently past the start's transient.
     """
-    total, total_still, previous, record, rises, tripped = guard
+    total, previous, record, rises, tripped = guard
     if tripped:
         return guard
     total += cost
-    total_still += still
     if (samples + 1) % window:
-        return total, total_still, previous, record, rises, False
+        return total, previous, record, rises, False
     mean = total / window
     rises = rises + 1 if previous > 0.0 and mean > GUARD_GROWTH * previous else 0
-    trip = rises >= GUARD_RISES and mean > record
-    return 0.0, 0.0, mean, max(record, mean), rises, trip
+    return 0.0, mean, max(record, mean), rises, rises >= GUARD_RISES and mean > record
