@@ -21,6 +21,7 @@ from ocr.backend import compiled_status
 from ocr.control import OnlineOptimalController, Target
 from ocr.control.base import task_jacobian
 from ocr.control.compiled import unsupported
+from ocr.control.constants import GUARD_RISES
 from ocr.control.defaults import (
     default_gauss_newton_gains,
     default_joint_damping,
@@ -130,6 +131,8 @@ def _compare(name: str, case: str, **extra) -> int:
             for f in ("decision", "s_q", "s_v", "s_z", "z"):
                 out[f].append(getattr(state, f))
         assert got.state.samples == py.state.samples
+        assert got.state.guard[3:] == py.state.guard[3:]  # the Gauss-Newton guard: not tripped
+        np.testing.assert_allclose(got.state.guard[:3], py.state.guard[:3], rtol=RTOL)
     for f in FIELDS:
         _agree(np.array(theirs[f]), np.array(ours[f]), f"{name} {case} {f}")
     saturated = np.array(theirs["saturated"])
@@ -348,3 +351,52 @@ def test_a_replaced_python_function_runs_python(compiled, monkeypatch):
     ctrl = _pid_oc("paper-arm", gravity_feedforward=True)
     assert ctrl.backend == "python"
     assert "GravityTerm.evaluate" in ctrl.backend_note
+
+
+def _primed(ctrl: OnlineOptimalController, arm, **fields) -> None:
+    """The controller's state replaced by one whose guard trips at the end of this window if
+    the window's mean cost is above 1e-300 (any cost is): GUARD_RISES - 1 rises so far."""
+    window = ctrl.params.guard_window
+    state = ctrl.state._replace(samples=window - 1,
+                                guard=(0.0, 1e-300, 1e-300, GUARD_RISES - 1, False), **fields)
+    ctrl.state = state
+
+
+@pytest.mark.parametrize("how", ["cost", "overflow"])
+def test_the_guard_trips_and_hands_back_alike_on_both_backends(compiled, how):
+    """The compiled period watches the cost with the Python guard; the sample it trips on and
+    the hand-back after it (both in Python) are the Python backend's: the same trip time and
+    torques for 200 samples after."""
+    arm = robot("panda")
+    ctrls = [_controller("panda", "gn+g+null", backend) for backend in ("python", "compiled")]
+    assert ctrls[1].backend == "compiled", ctrls[1].backend_note
+    for ctrl in ctrls:
+        if how == "cost":
+            _primed(ctrl, arm)
+        else:  # S of order 1e200: the Gauss-Newton normal matrix overflows, the step is NaN
+            ctrl.state = ctrl.state._replace(s_q=np.full((arm.nv, arm.m), 1e200),
+                                             s_v=np.full((arm.nv, arm.m), 1e200))
+    taus: list[list[np.ndarray]] = [[], []]
+    with np.errstate(over="ignore", invalid="ignore"):
+        for t, q, v, target in _samples(arm, 200):
+            for out, ctrl in zip(taus, ctrls, strict=True):
+                out.append(ctrl.step(t, q, v, target))
+    py, cc = ctrls
+    assert py.guard_time == 0.0 and cc.guard_time == 0.0  # tripped on the first sample
+    assert py.guard_tripped and cc.guard_tripped
+    _agree(np.array(taus[0]), np.array(taus[1]), f"torques after a trip on {how}")
+    _agree(py.state.decision[None], cc.state.decision[None], "F_o after the hand-back")
+
+
+def test_an_untripped_guard_lets_the_compiled_period_run(compiled):
+    """A guard one rise short of tripping whose window does not end: the compiled period runs
+    the sample and carries the guard's sums."""
+    arm = robot("panda")
+    cc = _controller("panda", "gn+g+null", "compiled")
+    _primed(cc, arm)
+    cc.state = cc.state._replace(samples=0)  # the window ends later
+    t, q, v, target = next(_samples(arm, 1))
+    cc.step(t, q, v, target)
+    assert cc._state is None  # held packed: the compiled period ran
+    assert not cc.guard_tripped and cc.state.guard[3] == GUARD_RISES - 1
+    assert cc.state.guard[0] == pytest.approx(cc.signals.cost)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -34,18 +35,19 @@ from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NULL_METRICS, GravityTerm, NullSpaceGains, NullSpaceTerm
 from ocr.control.period import OptimiserParams, OptimiserState, Period, Workspace, optimal_period
 from ocr.control.sensitivity import SensitivityPropagator
-from ocr.control.updates import GaussNewtonGains
+from ocr.control.updates import GUARD_OFF, GaussNewtonGains, Guard, guard_step
 from ocr.kinematics.tasks.position import PositionTask
+from ocr.numerics import all_finite
 
 __all__ = ["CompiledPeriod", "unsupported"]
 
 _FIELDS = {
     OptimiserParams: {"pid", "optimal", "rule", "gauss_newton", "sample_time", "tau_max",
                       "joint_damping", "sensitivity", "clamp", "freeze", "max_tau_o", "weights",
-                      "step_scale", "damped", "cost_weight"},
+                      "step_scale", "damped", "cost_weight", "guarded", "guard_window"},
     PIDGains: {"kp", "kd", "ki", "integral_limit"},
     OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
-    GaussNewtonGains: {"time_constant", "damping", "ramp"},
+    GaussNewtonGains: {"time_constant", "damping", "ramp", "guard"},
     Workspace: {"task", "propagator", "gravity", "null", "eye"},
     NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_band", "regularisation",
                      "metric"},
@@ -92,7 +94,7 @@ def _code() -> dict[str, object]:
 _ORIGINAL = _code()
 
 
-def _unknown_fields(obj: object) -> str | None:
+def _unknown_fields(obj: Any) -> str | None:
     cls = type(obj)
     known = _FIELDS.get(cls)
     if known is None:
@@ -118,9 +120,9 @@ def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
     task, prop = work.task, work.propagator
     if type(task) is not PositionTask:
         return f"a {type(task).__name__} (only the position task is compiled)"
-    for obj in (task, prop, work.gravity, work.null):
-        if obj is not None and type(obj) in _ATTRIBUTES:
-            why = _unknown_attributes(obj)
+    for evaluator in (task, prop, work.gravity, work.null):
+        if evaluator is not None and type(evaluator) in _ATTRIBUTES:
+            why = _unknown_attributes(evaluator)
             if why is not None:
                 return why
     if params.weights is not None:
@@ -165,6 +167,7 @@ class CompiledPeriod:
     def __init__(self, module: ModuleType, params: OptimiserParams, work: Workspace) -> None:
         self.params, self.work = params, work
         task, p, g = work.task, params, params.pid
+        assert isinstance(task, PositionTask)  # (checked by unsupported)
         vectors = [_vector(g.kp), _vector(g.kd), _vector(g.ki), _vector(g.integral_limit),
                    _vector(p.optimal.alpha), _vector(p.cost_weight), _vector(p.optimal.k_o),
                    _vector(p.step_scale), _vector(p.tau_max), _vector(p.joint_damping)]
@@ -177,8 +180,8 @@ class CompiledPeriod:
         self._rest = None
         null = work.null
         if null is not None:
-            g = null.gains
-            self.native.set_null(_vector(g.stiffness), _vector(g.damping), _vector(null._iq),
+            ng = null.gains
+            self.native.set_null(_vector(ng.stiffness), _vector(ng.damping), _vector(null._iq),
                                  _vector(null._iv), _vector(null._lo), _vector(null._hi),
                                  _vector(null._band), _vector(null._kl))
             self._push_rest()
@@ -195,6 +198,7 @@ class CompiledPeriod:
     def _push_rest(self) -> None:
         """The null-space term's rest posture, metric and ε (set again by its ``set_rest``)."""
         null = self.work.null
+        assert null is not None
         self.native.set_rest(_vector(null.q_rest), _vector(null.metric), float(null.eps))
         self._rest = null.q_rest
 
@@ -203,18 +207,24 @@ class CompiledPeriod:
         return np.concatenate([state.decision.reshape(-1), state.s_q.reshape(-1),
                                state.s_v.reshape(-1), state.s_z.reshape(-1), state.z])
 
-    def unpack(self, packed: np.ndarray, samples: int) -> OptimiserState:
-        """The state of a packed array (views of it)."""
+    def unpack(self, packed: np.ndarray, samples: int, guard: Guard = GUARD_OFF
+               ) -> OptimiserState:
+        """The state of a packed array (views of it), with its sample count and guard."""
         a, b, c, d, z = self._state
         nc_shape, mc_shape = self._shapes
         return OptimiserState(packed[a], packed[b].reshape(nc_shape),
                               packed[c].reshape(nc_shape), packed[d].reshape(mc_shape),
-                              packed[z], samples)
+                              packed[z], samples, guard)
 
     def step(self, packed: np.ndarray, samples: int, q: np.ndarray, v: np.ndarray,
-             target: Target) -> tuple[np.ndarray, ControlSignals, np.ndarray, np.ndarray] | None:
-        """One period from a packed state: (τ, signals, ∂I/∂u, the next state packed), or None
-        when the sample must be rerun by the Python period (which raises)."""
+             target: Target, guard: Guard = GUARD_OFF
+             ) -> tuple[np.ndarray, ControlSignals, np.ndarray, np.ndarray, Guard] | None:
+        """One period from a packed state: (τ, signals, ∂I/∂u, the next state packed, the next
+        guard state), or None when the sample must be rerun by the Python period: it raises
+        (a non-finite value, a runaway), or the Gauss-Newton guard trips on this sample or has
+        tripped (the hand-back, :func:`ocr.control.period._handed_back`, runs in Python)."""
+        if guard[-1]:
+            return None
         self._check_rest()
         nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
         saturated = np.empty(self.params.n, dtype=bool)
@@ -224,10 +234,16 @@ class CompiledPeriod:
         tau_arr = sig[tau]
         signals = ControlSignals(sig[e], sig[edot], sig[force], sig[tau_c], sig[tau_o], tau_arr,
                                  saturated, float(sig[cost.start]))
-        return tau_arr, signals, sig[gradient], nxt
+        p = self.params
+        if p.guarded:  # as the Python period: the cost's windows, then an overflow of the step
+            guard = guard_step(guard, signals.cost, samples, p.guard_window)
+            if guard[-1] or not all_finite(nxt):
+                return None
+        return tau_arr, signals, sig[gradient], nxt, guard
 
     def __call__(self, state: OptimiserState, t: float, q: np.ndarray, v: np.ndarray,
-                 target: Target, packed: np.ndarray | None = None) -> tuple[Period, np.ndarray]:
+                 target: Target, packed: np.ndarray | None = None
+                 ) -> tuple[Period, np.ndarray | None]:
         """One period (as :func:`~ocr.control.period.optimal_period`) and the next state packed
         (None when the Python period ran the sample).
 
@@ -238,11 +254,11 @@ class CompiledPeriod:
         """
         if packed is None:
             packed = self.pack(state)
-        out = self.step(packed, state.samples, q, v, target)
-        if out is None:  # the Python period raises the library's error for this sample
+        out = self.step(packed, state.samples, q, v, target, state.guard)
+        if out is None:  # the Python period: the library's error, or the guard's hand-back
             return optimal_period(self.params, self.work, state, t, q, v, target), None
-        tau, signals, gradient, nxt = out
-        return Period(tau, signals, self.unpack(nxt, state.samples + 1), gradient), nxt
+        tau, signals, gradient, nxt, guard = out
+        return Period(tau, signals, self.unpack(nxt, state.samples + 1, guard), gradient), nxt
 
     def _check_rest(self) -> None:
         if self._rest is not None and self.work.null.q_rest is not self._rest:

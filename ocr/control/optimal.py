@@ -142,6 +142,8 @@ class OnlineOptimalController(Controller):
         """The optimiser's state at the next sample."""
         self._gradient = np.zeros(cols)
         self._sample_state = self.state
+        self.guard_time: float | None = None
+        """Sample time [s] at which the Gauss-Newton guard tripped in this run, or None."""
         self._backend_arg = backend
         self._attach_backend()
 
@@ -179,6 +181,7 @@ class OnlineOptimalController(Controller):
         self._sample_state = self.state
         self._gradient = np.zeros(self.params.columns)
         self._signals = None
+        self.guard_time = None
         null = self.workspace.null
         if null is not None and self._rest_from_start and q is not None:
             rest = check_posture(q, self.robot, self.model)
@@ -188,7 +191,7 @@ class OnlineOptimalController(Controller):
     def state(self) -> OptimiserState:
         """The optimiser's state at the next sample."""
         if self._state is None:  # held packed by the compiled period: its views, on demand
-            self._state = self._compiled.unpack(self._packed, self._samples)
+            self._state = self._compiled.unpack(self._packed, self._samples, self._guard)
         return self._state
 
     @state.setter
@@ -207,20 +210,30 @@ class OnlineOptimalController(Controller):
         if compiled is not None:
             packed = self._packed
             if packed is None:  # a state set from outside, or the first sample
-                packed, samples = compiled.pack(self._state), self._state.samples
+                state = self._state
+                packed, samples, guard = compiled.pack(state), state.samples, state.guard
             else:
-                samples = self._samples
-            out = compiled.step(packed, samples, q, v, target)
+                samples, guard = self._samples, self._guard
+            out = compiled.step(packed, samples, q, v, target, guard)
             if out is not None:
-                self._sample_state, self._sample_packed = self._state, (packed, samples)
-                tau, self._signals, self._gradient, self._packed = out
+                self._sample_state, self._sample_packed = self._state, (packed, samples, guard)
+                tau, self._signals, self._gradient, self._packed, self._guard = out
                 self._state, self._samples = None, samples + 1
                 return tau
-            # a non-finite value or a runaway: the Python period raises its own error
+            # a non-finite value or a runaway (the Python period raises its own error), the
+            # guard's trip, or a tripped guard (the hand-back runs in Python)
         self._sample_state = state = self.state
         period = optimal_period(self.params, self.workspace, state, t, q, v, target)
         self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
+        if self.guard_time is None and period.state.guard[-1]:
+            self.guard_time = t
         return period.tau
+
+    @property
+    def guard_tripped(self) -> bool:
+        """Whether the Gauss-Newton guard has handed the loop back to the stabilising part
+        (:func:`ocr.control.updates.guard_step`)."""
+        return bool(self.state.guard[-1])
 
     @property
     def propagator(self) -> SensitivityPropagator:

@@ -202,6 +202,9 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             if bar is not None:
                 bar.close()
         res.meta.update(_meta(config, robot, q0, table, sample_time, task))
+        guard_time = getattr(ctrl, "guard_time", None)
+        if guard_time is not None:  # docs/method.md, the guard
+            res.meta["guard_tripped_at"] = guard_time
         results[ctrl.name] = res
         if res.status == "interrupted":
             break

@@ -409,7 +409,9 @@ private:
       const Matrix kg = k_o_.asDiagonal() * dw;
       Matrix normal = dw.transpose() * kg;
       const double scale = normal.trace() / static_cast<double>(normal.rows());
-      if (!(scale > 0.0) || eta == 0.0) {
+      if (scale == INFINITY) {  // G overflowed: NaN, as updates.gauss_newton_step (the guard)
+        u1 = Vector::Constant(u.size(), NAN);
+      } else if (!(scale > 0.0) || eta == 0.0) {
         u1 = u;
       } else {
         normal.diagonal().array() += lm_ * scale;
