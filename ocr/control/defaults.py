@@ -28,7 +28,14 @@ __all__ = ["default_gauss_newton_gains", "default_joint_damping", "default_nulls
 TASK_REGULARISATION = 1e-2
 """ε_rel of the task-space inertia used for default gains."""
 TASK_CONDITIONING = 10.0
-"""Largest ratio between the task-space inertias of two axes used for default gains."""
+"""Largest ratio between the task-space inertias of two linear axes used for default gains."""
+ROTATION_CONDITIONING = float("inf")
+"""Largest ratio between the task-space inertias of two rotational axes used for default gains:
+none beyond the regularisation. A wrist's roll (its last joint alone) is inherently 30-250
+times lighter than its pitch (the wrist carrying the tool) on the bundled arms, and a cap of 10
+left the pitch axes of ur10, z1 and xarm7 at 5-8 rad/s instead of 25, with a damping ratio of
+0.2-0.35: a slow orientation loop that the optimiser's task force drove unstable
+(docs/method.md, "On any task")."""
 NULL_MAX_RATE = 100.0
 """Largest posture bandwidth and damping rate [1/s] of a joint's null-space term on its own
 inertia, a tenth of the 1 kHz sample rate."""
@@ -43,16 +50,19 @@ def _mass(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
                  regularisation: float = TASK_REGULARISATION,
-                 conditioning: float = TASK_CONDITIONING, task: Task | None = None
-                 ) -> np.ndarray:
+                 conditioning: float = TASK_CONDITIONING, task: Task | None = None,
+                 rotational_conditioning: float = ROTATION_CONDITIONING) -> np.ndarray:
     """Diagonal of the regularised task-space inertia Λ at q (default home), shape (m,):
     [kg] on linear axes, [kg m²] on rotational ones.
 
     At a singular posture (an arm stretched straight up, for instance) Λ is unbounded along the
     lost directions, and gains proportional to it would be absurd. ε = ε_rel trace(J M⁻¹ Jᵀ)/m
     is added to J M⁻¹ Jᵀ, and each Λ_ii is capped at ``conditioning`` times the smallest one of
-    its kind (linear or rotational), so default stiffnesses stay within that factor of each
-    other across the task axes.
+    its kind (``rotational_conditioning`` on rotational axes, default no cap), so default
+    stiffnesses stay within that factor of each other across the task axes. The regularisation
+    alone already bounds a rotational axis near a wrist singularity (at about m / ε_rel times
+    the roll's inertia); a cap there would tie the wrist's pitch gains to its roll's, which is
+    inherently far lighter (:data:`ROTATION_CONDITIONING`).
 
     Axes of both kinds are made commensurate first: with W = diag(task.weights) (1 on linear
     axes, the task's length scale L [m] on rotational ones) the weighted Jacobian W J is in
@@ -63,8 +73,9 @@ def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
         robot: The arm.
         q: Posture, of shape (nq,); default the robot's home.
         regularisation: ε_rel.
-        conditioning: Largest ratio between two axes' Λ_W,ii.
+        conditioning: Largest ratio between two linear axes' Λ_W,ii.
         task: The task (default the robot's position task).
+        rotational_conditioning: Largest ratio between two rotational axes' Λ_W,ii.
     """
     q = robot.q_home if q is None else np.asarray(q, dtype=float)
     task = _task(robot, task)
@@ -76,7 +87,8 @@ def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
     lam = np.clip(np.diag(np.linalg.inv(inv_lambda + eps * np.eye(m))), 1e-3, None)
     for kind in set(task.units):  # the cap within each kind of axis: a light wrist's roll
         rows = np.array([u == kind for u in task.units])  # must not soften the position
-        lam[rows] = np.minimum(lam[rows], conditioning * lam[rows].min())
+        cap = rotational_conditioning if kind == "rad" else conditioning
+        lam[rows] = np.minimum(lam[rows], cap * lam[rows].min())
     return lam * weights**2
 
 
