@@ -404,3 +404,44 @@ def test_ur10_pose_pid_g_oc_holds_within_its_limits():
     assert ours.worst_of("rad") < ref.worst_of("rad"), (ours.worst_of("rad"),
                                                         ref.worst_of("rad"))
     assert ours.worst_of("rad") < 0.01  # 10 mrad; it was above 1 rad
+
+
+def test_optimiser_defaults_on_a_redundant_pose_task_keep_joint_terms_out_of_the_task():
+    """On a task with rotational axes the null space of a 7-joint arm is its self-motion: its
+    projector defaults to the kinematic metric (J P = 0: no posture force on the task at the
+    slow rates of a path) and the joint damping B to zero (the projected damper B_n damps the
+    self-motion; B dragged the task). A position task keeps the inertia metric and B."""
+    from ocr.control.registry import controller_type
+    from ocr.kinematics.tasks import PoseTask
+    from ocr.robots import load_robot
+
+    arm = load_robot("xarm7")
+    ctype = controller_type("pid+g+oc")
+    spec = {"name": "pid+g+oc", "type": "pid+g+oc"}
+    pose = ctype.effective(arm, spec, arm.q_home, PoseTask(arm))
+    position = ctype.effective(arm, spec, arm.q_home, None)
+    assert pose["null_metric"] == "identity" and not np.any(pose["joint_damping"])
+    assert position["null_metric"] == "inertia"
+    assert np.all(np.asarray(position["joint_damping"]) > 0)
+    given = ctype.effective(arm, {**spec, "joint_damping": [1.0] * 7}, arm.q_home, PoseTask(arm))
+    assert list(given["joint_damping"]) == [1.0] * 7  # a given value wins
+    pid_g = controller_type("pid+g").effective(arm, {"name": "p", "type": "pid+g"}, arm.q_home,
+                                               PoseTask(arm))
+    assert np.all(np.asarray(pid_g["joint_damping"]) > 0)  # no null-space term: B stays
+
+
+@pytest.mark.slow
+def test_xarm7_pose_pid_g_oc_beats_pid_g():
+    """xarm7, the default pose path, 3 s: with the inertia metric and the joint damping the
+    error grew from the start (17 mm and 250 mrad at 2.5 s) and the light roll then went
+    unstable; without them pid+g+oc is below pid+g on both kinds of axes."""
+    from ocr.experiments.runner import run_experiment
+
+    run = run_experiment(default_config(RobotRef.create("xarm7", task="pose"),
+                                        controllers=("pid+g", "pid+g+oc"), duration=3.0))
+    ours, ref = run.summaries["pid+g+oc"], run.summaries["pid+g"]
+    assert ours.completed and ours.max_limit_excess is None
+    assert ours.worst_of("m") < ref.worst_of("m"), (ours.worst_of("m"), ref.worst_of("m"))
+    assert ours.worst_of("rad") < ref.worst_of("rad"), (ours.worst_of("rad"),
+                                                        ref.worst_of("rad"))
+    assert ours.worst_of("m") < 1e-3  # 1 mm; it was above 10 mm

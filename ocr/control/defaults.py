@@ -21,9 +21,9 @@ from ocr.control.updates import GaussNewtonGains
 from ocr.kinematics.tasks import PositionTask, Task
 from ocr.robots.model import RobotModel
 
-__all__ = ["default_gauss_newton_gains", "default_joint_damping", "default_nullspace_gains",
-           "default_optimal_gains", "default_pid_gains", "joint_inertia", "task_inertia",
-           "task_size"]
+__all__ = ["constrains_orientation", "default_gauss_newton_gains", "default_joint_damping",
+           "default_nullspace_gains", "default_optimal_gains", "default_pid_gains",
+           "joint_inertia", "task_inertia", "task_size"]
 
 TASK_REGULARISATION = 1e-2
 """ε_rel of the task-space inertia used for default gains."""
@@ -90,6 +90,12 @@ def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
         cap = rotational_conditioning if kind == "rad" else conditioning
         lam[rows] = np.minimum(lam[rows], cap * lam[rows].min())
     return lam * weights**2
+
+
+def constrains_orientation(task: Task | None) -> bool:
+    """Whether ``task`` has a rotational axis (an orientation or pose task); None: the robot's
+    position task, which has none."""
+    return task is not None and "rad" in task.units
 
 
 def _task(robot: RobotModel, task: Task | None) -> Task:
@@ -160,7 +166,7 @@ def default_gauss_newton_gains() -> GaussNewtonGains:
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
                             bandwidth: float = 10.0, damping: float = 1.0,
                             limit_ratio: float = 16.0, limit_band: float = LIMIT_BAND,
-                            metric: str = "inertia", task: Task | None = None
+                            metric: str | None = None, task: Task | None = None
                             ) -> NullSpaceGains | None:
     """Null-space gains scaled by the joints' inertia at q, or None when n == m.
 
@@ -176,10 +182,18 @@ def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
     wrist got 1.7 N m/rad). The barrier is ``limit_ratio`` times stiffer than the posture
     spring at the edge of its band (``limit_band`` of each range). The projector's metric is
     M⁻¹ at the rest posture (``metric``, :mod:`ocr.control.nullspace`): the kinematic projector
-    lets the posture torque accelerate the tool, by far the most on light joints.
+    lets the posture torque accelerate the tool, by far the most on light joints. On a task
+    with rotational axes (:func:`constrains_orientation`) the default metric is the identity
+    instead: the wrist is then in the task, not in the null space, and only the kinematic
+    projector keeps the posture torque from pushing on the task at the slow rates a path is
+    followed at (J P = 0); with M⁻¹ frozen at the rest posture, (J Jᵀ)⁻¹ J P u is a task force,
+    and on xarm7's pose task it and the joint damping left pid+g+oc 10.6 mm / 365 mrad behind
+    (0.111 mm / 1.17 mrad without both; docs/method.md, "On any task").
     """
     if robot.nv <= task_size(robot, task):
         return None
+    if metric is None:
+        metric = "identity" if constrains_orientation(task) else "inertia"
     own = joint_inertia(robot, q)
     inertia = np.sqrt(own * own.max())
     effort = np.asarray(robot.effort_limit, dtype=float)

@@ -20,6 +20,7 @@ from ocr.control.base import Controller
 from ocr.control.constants import LIMIT_BAND, NULL_REGULARISATION
 from ocr.control.controller_type import BuildContext, ControllerType, times
 from ocr.control.defaults import (
+    constrains_orientation,
     default_gauss_newton_gains,
     default_nullspace_gains,
     default_optimal_gains,
@@ -72,7 +73,7 @@ OPTIMAL_KEYS = (
         "trace(J Jᵀ)/m at the rest posture"),
     Key("null_metric", STR, "", None, "metric W of the null-space projector: identity "
         "(kinematic) or inertia (M⁻¹ at the rest posture, dynamically consistent there)",
-        "inertia", choices=NULL_METRICS),
+        "inertia (identity on a task with rotational axes)", choices=NULL_METRICS),
     Key("rest_posture", NUMBERS, "rad", None, "rest posture of the null-space term, one value "
         "per joint", "the start posture"),
     Key("sensitivity", STR, "", "closed-loop", "sensitivity model (reduced: an ablation)",
@@ -109,6 +110,8 @@ def _defaults(gravity: bool):
                         "limit_band": null.limit_band,
                         "null_regularisation": null.regularisation,
                         "null_metric": null.metric})
+            if constrains_orientation(task):  # the null-space damper damps the self-motion:
+                out["joint_damping"] = np.zeros(robot.nv)  # B would only drag the task
         out.update({k: keys[k].default for k in _FIXED})
         return out
     return defaults
