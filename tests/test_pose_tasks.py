@@ -289,10 +289,10 @@ def _drift(run) -> float:
 
 def test_a_pose_task_holds_the_orientation_that_a_position_task_lets_drift():
     """Panda (7 joints), the default circle, pid+g+oc for 1 s: with a position task the tool
-    turns by 83 mrad as the null space drifts; a pose task holding the start orientation keeps
-    it within 7 mrad (measured; the margin asks for 4x), the position error staying below
-    0.15 mm in both (second half of the second: 0.014 mm and 0.102 mm; 0.080 mm with the
-    rotational gains capped at 10x the wrist roll's, before they kept their own inertia)."""
+    turns by 82 mrad as the null space drifts; a pose task holding the start orientation keeps
+    it within 1.5 mrad (measured; the margin asks for 4x), the position error staying below
+    0.1 mm in both (second half of the second: 0.014 mm and 0.005 mm; the pose task's was
+    0.080 mm with the inertia metric and the joint damping, docs/method.md)."""
     from ocr.experiments.runner import run_experiment
 
     runs = {task: run_experiment(default_config(RobotRef.create("panda", task=task),
@@ -301,7 +301,7 @@ def test_a_pose_task_holds_the_orientation_that_a_position_task_lets_drift():
     free, held = _drift(runs[None]), _drift(runs["pose"])
     assert held * 4 < free, (held, free)
     for run in runs.values():
-        assert next(iter(run.summaries.values())).worst_of("m") < 1.5e-4
+        assert next(iter(run.summaries.values())).worst_of("m") < 1e-4
 
 
 def test_an_orientation_run_needs_no_position_path(tmp_path, capsys):

@@ -31,7 +31,8 @@ PID_KEYS = (
     Key("integral_limit", NUMBERS, "m s", None, "anti-windup clamp |z_i| <= limit", "off"),
     Key("joint_damping", NUMBERS, "N m s/rad", None,
         "joint damping -B q̇ for the null space of redundant arms",
-        "2·10/(M⁻¹(q0))_ii if n > m, else 0"),
+        "2·10/(M⁻¹(q0))_ii if n > m, else 0; 0 with the null-space term on a task with "
+        "rotational axes"),
 )
 """Keys of the Cartesian PID, shared by every type built on it (the ``[pid]`` table)."""
 
