@@ -400,3 +400,31 @@ def test_an_untripped_guard_lets_the_compiled_period_run(compiled):
     assert cc._state is None  # held packed: the compiled period ran
     assert not cc.guard_tripped and cc.state.guard[3] == GUARD_RISES - 1
     assert cc.state.guard[0] == pytest.approx(cc.signals.cost)
+
+
+def test_a_patch_undone_before_the_first_controller_leaves_the_process_compiled(compiled):
+    """The functions the compiled period is the image of are recorded when ``ocr.control`` is
+    imported: a test (or user) that patches one, builds its first controller and undoes the
+    patch leaves later controllers compiled. (Recorded at the first controller instead, the
+    whole process then ran Python: an xdist worker's study rows differed from a fresh
+    process's in the last digits.)"""
+    import subprocess
+    import sys
+
+    code = """
+from ocr.control import nullspace
+from ocr.control.registry import build_controller
+from ocr.robots import load_robot
+
+arm = load_robot("panda")
+original = nullspace.GravityTerm.evaluate
+nullspace.GravityTerm.evaluate = lambda self, q: original(self, q)
+first = build_controller(arm, {"type": "pid+g+oc"})
+nullspace.GravityTerm.evaluate = original
+second = build_controller(arm, {"type": "pid+g+oc"})
+print(first.backend, second.backend)
+"""
+    env = {k: v for k, v in os.environ.items() if k != "OCR_BACKEND"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, check=True, timeout=120)
+    assert out.stdout.split()[-2:] == ["python", "compiled"], out.stdout + out.stderr

@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from ocr.backend import compiled_module, requested, resolve
 from ocr.control.base import Controller, Target, check_posture, task_jacobian
+from ocr.control.compiled import CompiledPeriod, unsupported
 from ocr.control.constants import MAX_TAU_O, SAMPLE_TIME
 from ocr.control.gains import OptimalGains, PIDGains, as_vector
 from ocr.control.nullspace import GravityTerm, NullSpaceGains, NullSpaceTerm
@@ -148,9 +149,11 @@ class OnlineOptimalController(Controller):
         self._attach_backend()
 
     def _attach_backend(self) -> None:
-        """Choose the backend of :meth:`step` and build the compiled period if it is that."""
-        from ocr.control.compiled import CompiledPeriod, unsupported
+        """Choose the backend of :meth:`step` and build the compiled period if it is that.
 
+        (``ocr.control.compiled`` is imported with this module, not here: it records the
+        functions it is the image of before any caller can replace one, so a patch made and
+        undone before the first controller does not leave the whole process on Python.)"""
         self.backend, self.backend_note, self._compiled = resolve(self._backend_arg), "", None
         self._packed = self._sample_packed = None
         if self.backend == "compiled":
