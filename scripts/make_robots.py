@@ -40,10 +40,17 @@ PLANAR_3DOF_COMMENT = (
 
 
 def _import_generator():
-    """Imports ocr.robots.planar, from this checkout if the package is not installed."""
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    from ocr.robots import planar
+    """Imports ocr.robots.planar, from this checkout if the package is not installed.
+
+    (Only then: a checkout put first on ``sys.path`` of a process that imported the installed
+    ``ocr`` is inherited by the processes it spawns, which then import the checkout's, without
+    the compiled extension; a test that loaded this script did that to an xdist worker.)"""
+    try:
+        from ocr.robots import planar
+    except ImportError:
+        if str(ROOT) not in sys.path:
+            sys.path.insert(0, str(ROOT))
+        from ocr.robots import planar
 
     return planar
 

@@ -402,7 +402,8 @@ def test_an_untripped_guard_lets_the_compiled_period_run(compiled):
     assert cc.state.guard[0] == pytest.approx(cc.signals.cost)
 
 
-def test_a_patch_undone_before_the_first_controller_leaves_the_process_compiled(compiled):
+def test_a_patch_undone_before_the_first_controller_leaves_the_process_compiled(compiled,
+                                                                                 tmp_path):
     """The functions the compiled period is the image of are recorded when ``ocr.control`` is
     imported: a test (or user) that patches one, builds its first controller and undoes the
     patch leaves later controllers compiled. (Recorded at the first controller instead, the
@@ -426,5 +427,5 @@ print(first.backend, second.backend)
 """
     env = {k: v for k, v in os.environ.items() if k != "OCR_BACKEND"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env=env, check=True, timeout=120)
+                         env=env, check=True, timeout=120, cwd=tmp_path)  # (not the checkout)
     assert out.stdout.split()[-2:] == ["python", "compiled"], out.stdout + out.stderr

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -49,8 +50,11 @@ def _mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
 
 
 def test_bundled_files_equal_generator_output():
+    before = list(sys.path)
     make_robots = _load_make_robots()
     rendered = make_robots.render_all()
+    assert sys.path == before, "the generator put the checkout on sys.path of a process that " \
+        "already imports ocr (its spawned processes would import the checkout's)"
     assert set(rendered) == {"paper_arm.urdf", "planar_3dof.urdf"}
     for fname, text in rendered.items():
         assert (ROBOTS / fname).read_text(encoding="utf-8") == text, fname
