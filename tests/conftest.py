@@ -161,3 +161,16 @@ def open_tmp():
         for d in dirs:
             os.chmod(os.path.join(root, d), 0o777)
     shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture
+def compiled():
+    """Skip when the compiled extension is absent (a source checkout, a failed compile); fail
+    instead under CI, which builds it (tests/test_compiled*.py)."""
+    from ocr.backend import compiled_status
+
+    ok, why = compiled_status()
+    if not ok:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI builds the compiled backend, but it is absent: {why}")
+        pytest.skip(f"compiled backend absent: {why}")

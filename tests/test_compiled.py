@@ -24,7 +24,7 @@ from conftest import REPO, robot
 
 import ocr
 from ocr import backend as ocr_backend
-from ocr.backend import BackendWarning, compiled_status, describe, resolve
+from ocr.backend import BackendWarning, describe, resolve
 from ocr.cli import main
 from ocr.control import CartesianPID, PIDGains
 from ocr.exceptions import BackendError, OcrError
@@ -42,16 +42,6 @@ RTOL = 1e-12
 def _no_forced_backend(monkeypatch):
     """These tests choose the backend themselves, also in CI's OCR_BACKEND=python pass."""
     monkeypatch.delenv("OCR_BACKEND", raising=False)
-
-
-@pytest.fixture
-def compiled():
-    """Skip (fail under CI) when the extension is absent."""
-    ok, why = compiled_status()
-    if not ok:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI builds the compiled backend, but it is absent: {why}")
-        pytest.skip(f"compiled backend absent: {why}")
 
 
 @pytest.fixture

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 from conftest import robot
 
-from ocr.backend import compiled_status
 from ocr.control import OnlineOptimalController, Target
 from ocr.control.base import task_jacobian
 from ocr.control.compiled import unsupported
@@ -43,16 +42,6 @@ SAMPLES = 1000
 def _no_forced_backend(monkeypatch):
     """These tests choose the backend themselves, also in CI's OCR_BACKEND=python pass."""
     monkeypatch.delenv("OCR_BACKEND", raising=False)
-
-
-@pytest.fixture
-def compiled():
-    """Skip (fail under CI) when the extension is absent."""
-    ok, why = compiled_status()
-    if not ok:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI builds the compiled backend, but it is absent: {why}")
-        pytest.skip(f"compiled backend absent: {why}")
 
 
 def _controller(name: str, case: str, backend: str, **extra) -> OnlineOptimalController:

@@ -40,21 +40,8 @@ using CRef = Eigen::Ref<const Vector>;
 using In = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 
-pinocchio::Model &model_from_python(nb::handle obj) {
-  namespace bp = boost::python;
-  bp::object o{bp::handle<>(bp::borrowed(obj.ptr()))};
-  bp::extract<pinocchio::Model &> get(o);
-  if (!get.check())
-    throw nb::type_error("expected a pinocchio.Model (of the pinocchio this extension was built "
-                         "against)");
-  return get();
-}
-
-void check_size(const char *name, std::size_t got, long want) {
-  if (static_cast<long>(got) != want)
-    throw nb::value_error((std::string(name) + " has " + std::to_string(got) + " entries, the "
-                           "model needs " + std::to_string(want)).c_str());
-}
+using ocr_native::check_size;
+using ocr_native::model_from_python;
 
 class PlantRK4 {
 public:
