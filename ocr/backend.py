@@ -22,7 +22,7 @@ from types import ModuleType
 from ocr.exceptions import BackendError
 
 __all__ = ["BACKENDS", "ENV_VAR", "BackendWarning", "compiled_module", "compiled_status",
-           "describe", "requested", "resolve"]
+           "describe", "loaded_module", "requested", "resolve"]
 
 BACKENDS = ("auto", "python", "compiled")
 """The values of a ``backend`` argument and of ``OCR_BACKEND``."""
@@ -88,6 +88,19 @@ def compiled_module() -> ModuleType | None:
         _warned = True
         warnings.warn(f"the compiled backend is off: {why}; running the Python backend",
                       BackendWarning, stacklevel=3)
+    return module
+
+
+def loaded_module() -> ModuleType:
+    """The extension, for a caller that :func:`resolve` sent to ``"compiled"``.
+
+    Raises:
+        BackendError: the extension cannot run (it could when the backend was resolved).
+    """
+    module = compiled_module()
+    if module is None:
+        raise BackendError(f"the compiled backend is unavailable: {compiled_status()[1]}; "
+                           "use backend 'auto' or 'python'")
     return module
 
 

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ocr.control.constants import SAMPLE_TIME
 from ocr.exceptions import DivergenceError, GainError
@@ -84,7 +85,7 @@ class Controller(abc.ABC):
     _signals: ControlSignals | None = None
 
     def __init__(self, robot: RobotModel, sample_time: float = SAMPLE_TIME,
-                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
+                 torque_limit: ArrayLike | None = None, model: pin.Model | None = None,
                  name: str | None = None, task: Task | None = None) -> None:
         """Validate the period, keep the task kinematics on the controller's own model
         (default ``robot.model``) and the per-joint torque bound.
@@ -198,7 +199,7 @@ def saturate(tau: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return np.minimum(np.maximum(tau, -bound), bound), saturated
 
 
-def torque_bounds(limit: float | np.ndarray | None, effort: np.ndarray) -> np.ndarray:
+def torque_bounds(limit: ArrayLike | None, effort: np.ndarray) -> np.ndarray:
     """Per-joint torque bound [N m]: ``limit`` (scalar or (n,)) or else the model's effort limits.
 
     Raises:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ocr.backend import compiled_module, requested, resolve
 from ocr.control.base import Controller, Target, check_posture, task_jacobian
@@ -87,7 +88,7 @@ class OnlineOptimalController(Controller):
     name = "pid+oc"
 
     def __init__(self, robot: RobotModel, pid: PIDGains, optimal: OptimalGains,
-                 sample_time: float = SAMPLE_TIME, torque_limit: float | np.ndarray | None = None,
+                 sample_time: float = SAMPLE_TIME, torque_limit: ArrayLike | None = None,
                  model: pin.Model | None = None,
                  sensitivity: str = "closed-loop", scheme: str = "rk4", substeps: int = 1,
                  freeze: bool = False, tau_o0: np.ndarray | None = None,

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
-from ocr.control.base import Controller, ControlSignals, Target, check_finite
+from ocr.control.base import AnyTarget, Controller, ControlSignals, check_finite
 from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import PIDGains, as_vector
 from ocr.exceptions import GainError
@@ -41,7 +42,7 @@ class CartesianPID(Controller):
     name = "pid"
 
     def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = SAMPLE_TIME,
-                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
+                 torque_limit: ArrayLike | None = None, model: pin.Model | None = None,
                  gravity_compensation: bool = False, joint_damping: float | np.ndarray = 0.0,
                  name: str | None = None, task: Task | None = None) -> None:
         if name is None and gravity_compensation:
@@ -60,7 +61,7 @@ class CartesianPID(Controller):
         self.z = np.zeros(self.m)
         self._signals = None
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: AnyTarget) -> np.ndarray:
         e, edot, J = self.task.first_order(q, v, target)  # the PID needs no Hessian
         force = pid_force(self.gains, e, edot, self.z)
         tau_task = J.T.dot(force)

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 import pinocchio as pin
 
-from ocr.control.base import AnyTarget
+from ocr.control.base import AnyTarget, Target
 from ocr.control.nullspace import bounded_joints
 from ocr.exceptions import TrajectoryError
 from ocr.kinematics.tasks import Task
@@ -141,7 +141,7 @@ class _Solver:
         q[self.iq] = np.where(free, q[self.iq], np.clip(q[self.iq], self.clo, self.chi))
         return q
 
-    def solve(self, q: np.ndarray, target: np.ndarray, steps: int,
+    def solve(self, q: np.ndarray, target: Any, steps: int,
               free: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """A few bounded damped Newton steps towards target; (q, miss [m])."""
         free = np.zeros(len(self.iq), dtype=bool) if free is None else free
@@ -213,10 +213,12 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], 
         raise TrajectoryError(f"joint-limit margin must be in [0, 0.5), got {margin!r}")
     solver = _Solver(robot, margin, estimate_workspace(robot).r_max, task)
     times = np.linspace(0.0, float(duration), max(int(samples), 2))
+    targets: Any  # the task's targets, or a position task's positions of shape (K, m)
     if task is not None:
         targets = [trajectory(float(t)) for t in times]
     else:
-        targets = np.array([np.asarray(trajectory(float(t)).x, dtype=float) for t in times])
+        targets = np.array([np.asarray(cast(Target, trajectory(float(t))).x, dtype=float)
+                            for t in times])
     if task is None and (targets.shape[1:] != (robot.m,) or not np.all(np.isfinite(targets))):
         raise TrajectoryError(f"the trajectory must give {robot.m} finite task positions "
                               f"({robot.axes}) at every time")
@@ -249,9 +251,9 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], 
     if len(solver.iq):
         qi = qs[:, solver.iq]
         share = np.minimum(qi - solver.lo, solver.hi - qi) / solver.span  # (K, nb)
-        k, j = np.unravel_index(np.argmin(share), share.shape)
-        margin_left, margin_time = float(share[k, j]), float(times[k])
-        margin_joint = robot.model.names[int(solver.iv[j]) + 1]
+        k_min, j_min = (int(i) for i in np.unravel_index(np.argmin(share), share.shape))
+        margin_left, margin_time = float(share[k_min, j_min]), float(times[k_min])
+        margin_joint = robot.model.names[int(solver.iv[j_min]) + 1]
     shown = (targets[worst].copy() if task is None
              else np.asarray(getattr(targets[worst], "x", np.zeros(0)), dtype=float).copy())
     return PathFeasibility(float(errors[worst]), float(times[worst]), shown,

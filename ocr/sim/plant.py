@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ocr.backend import compiled_module, resolve
+from ocr.backend import loaded_module, resolve
 from ocr.exceptions import ConfigError
 from ocr.robots.dynamics import RK4, forward_dynamics
 
@@ -205,7 +205,7 @@ class Plant:
                                    if on is not None)
             self.backend, self.backend_note = "python", f"{options} not compiled: Python plant"
         if self.backend == "compiled":
-            self._native = compiled_module().PlantRK4(self.model, self.substeps)
+            self._native = loaded_module().PlantRK4(self.model, self.substeps)
             self._q_out, self._v_out = np.zeros(self.model.nq), np.zeros(self.model.nv)
 
     def __getstate__(self) -> dict:

@@ -24,9 +24,9 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ocr.control.base import (
+    AnyTarget,
     Controller,
     ControlSignals,
-    Target,
     check_finite,
     check_gain_sizes,
     check_posture,
@@ -145,7 +145,7 @@ class DifferentialIKPD(Controller):
     name = "ik+pd"
 
     def __init__(self, robot: RobotModel, gains: IKPDGains, sample_time: float = SAMPLE_TIME,
-                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
+                 torque_limit: ArrayLike | None = None, model: pin.Model | None = None,
                  q_home: np.ndarray | None = None, name: str | None = None,
                  task: Task | None = None) -> None:
         super().__init__(robot, sample_time, torque_limit, model, name, task)
@@ -175,7 +175,7 @@ class DifferentialIKPD(Controller):
         """Joint reference velocity q̇_r of the last step [rad/s], of shape (n,)."""
         return self._qd_ref.copy()
 
-    def reference_velocity(self, q_r: np.ndarray, target: Target) -> np.ndarray:
+    def reference_velocity(self, q_r: np.ndarray, target: AnyTarget) -> np.ndarray:
         """CLIK velocity q̇_r [rad/s] of shape (n,) at the reference q_r for ``target``."""
         g = self.gains
         # At rest at q_r: e(q_r) and ė = ∂e/∂t (a position task's x_d − x(q_r) and ẋ_d).
@@ -186,7 +186,7 @@ class DifferentialIKPD(Controller):
             qd = qd + null @ (g.null_gain * pin.difference(self.model, q_r, self.q_home))
         return qd
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: AnyTarget) -> np.ndarray:
         if self._q_r is None:
             self._q_r = np.array(q, dtype=float)
         q_r = self._q_r

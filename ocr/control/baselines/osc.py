@@ -23,9 +23,9 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ocr.control.base import (
+    AnyTarget,
     Controller,
     ControlSignals,
-    Target,
     check_finite,
     check_gain_sizes,
     check_posture,
@@ -127,7 +127,7 @@ class OperationalSpaceController(Controller):
     name = "osc"
 
     def __init__(self, robot: RobotModel, gains: OSCGains, sample_time: float = SAMPLE_TIME,
-                 torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
+                 torque_limit: ArrayLike | None = None, model: pin.Model | None = None,
                  q_home: np.ndarray | None = None, name: str | None = None,
                  task: Task | None = None) -> None:
         super().__init__(robot, sample_time, torque_limit, model, name, task)
@@ -145,7 +145,7 @@ class OperationalSpaceController(Controller):
         upper = np.triu(pin.crba(self.model, self.data, q))
         return upper + np.triu(upper, 1).T
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: AnyTarget) -> np.ndarray:
         g = self.gains
         state = self.task.evaluate(q, v, target)
         J, e, edot = state.J, state.e, state.edot

@@ -50,9 +50,11 @@ class PoseTask(Task):
         self.scale = float(scale)
         self._lin_axes = lin
 
-    def _position_terms(self, jac6, placement, v, target: PoseTarget) -> list[np.ndarray]:
-        x, xdot, J, N, H = self.linear.terms(jac6, placement.translation, v)
-        rows = self.linear.rows
+    @staticmethod
+    def _position_terms(linear: LinearPart, jac6, placement, v,
+                        target: PoseTarget) -> list[np.ndarray]:
+        x, xdot, J, N, H = linear.terms(jac6, placement.translation, v)
+        rows = linear.rows
         e = target.x[rows] - x
         edot = target.xd[rows] - xdot
         bias = -N.dot(v) if target.xdd is None else target.xdd[rows] - N.dot(v)
@@ -62,7 +64,7 @@ class PoseTask(Task):
         jac6, placement = self._kinematics(q)
         parts = []
         if self.linear is not None:
-            parts.append(self._position_terms(jac6, placement, v, target))
+            parts.append(self._position_terms(self.linear, jac6, placement, v, target))
         if self.angular is not None:
             parts.append(list(self.angular.terms(jac6, placement.rotation, v,
                                                  target.orientation)))
@@ -86,7 +88,8 @@ class PoseTask(Task):
                                                   target.orientation)[:3])
         if len(parts) == 1:
             return parts[0]
-        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
+        e, edot, J = (np.concatenate([p[i] for p in parts]) for i in range(3))
+        return e, edot, J
 
     def measure(self, q: np.ndarray) -> np.ndarray:
         """Frame placement (world from frame) as a (4, 4) homogeneous matrix."""

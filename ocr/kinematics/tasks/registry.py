@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from ocr.exceptions import AxesError
 from ocr.keys import suggest
 from ocr.kinematics.tasks.base import Task
@@ -12,7 +14,7 @@ from ocr.robots.model import RobotModel
 
 __all__ = ["TASKS", "make_task"]
 
-TASKS: dict[str, type[Task]] = {
+TASKS: dict[str, Callable[..., Task]] = {
     "position": PositionTask,
     "orientation": OrientationTask,
     "pose": PoseTask,
