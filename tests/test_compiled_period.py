@@ -167,17 +167,22 @@ def test_auto_runs_the_compiled_period_when_it_can(compiled, monkeypatch):
 
 
 def _outside(name: str) -> dict[str, dict]:
-    """Configurations outside the whitelist, as controller keyword arguments."""
+    """Configurations outside the whitelist, as controller keyword arguments (pose and
+    orientation tasks are compiled: tests/test_compiled_tasks.py)."""
     arm = robot(name)
-    pose = PoseTask(arm)
+
+    class Local(PoseTask):
+        pass
+
+    pose = Local(arm)
     return {
-        "a pose task": {"task": pose, "pid": PIDGains.create(6, kp=100.0, kd=10.0),
-                        "optimal": default_optimal_gains(arm, task=pose)},
+        "a pose task subclass": {"task": pose, "pid": PIDGains.create(6, kp=100.0, kd=10.0),
+                                 "optimal": default_optimal_gains(arm, task=pose)},
         "finite differences": {"scheme": "finite-difference"},
     }
 
 
-@pytest.mark.parametrize("what", ["a pose task", "finite differences"])
+@pytest.mark.parametrize("what", ["a pose task subclass", "finite differences"])
 def test_a_configuration_outside_the_whitelist_runs_python_or_raises(compiled, what):
     kwargs = _outside("panda")[what]
     ctrl = _pid_oc("panda", **dict(kwargs))

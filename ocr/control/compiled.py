@@ -7,7 +7,11 @@ of the fields of :class:`~ocr.control.period.OptimiserParams`, its gains and
 configuration runs the Python period until the C++ learns it), the task's type and the
 evaluators' types and options. Today that is:
 
-- a :class:`~ocr.kinematics.tasks.PositionTask` (any subset of x, y, z), without weights;
+- a :class:`~ocr.kinematics.tasks.PositionTask` (any subset of x, y, z), an
+  :class:`~ocr.kinematics.tasks.OrientationTask` (any subset of rx, ry, rz) or a
+  :class:`~ocr.kinematics.tasks.PoseTask` (any subset of the six axes), with the task's weights
+  (src/native/task_kinematics.cpp: the log map, its Jacobian and derivative, the drift and
+  second-order terms of the Python classes; the target's rotation and angular velocity);
 - either update rule (``"gradient"`` or ``"gauss-newton"``, ramp or not), with or without the
   clamp, ``freeze``, ``max_tau_o``;
 - ``sensitivity = "closed-loop"`` or ``"reduced"``, the analytic RK4 scheme with any number of
@@ -36,7 +40,10 @@ from ocr.control.nullspace import NULL_METRICS, GravityTerm, NullSpaceGains, Nul
 from ocr.control.period import OptimiserParams, OptimiserState, Period, Workspace, optimal_period
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.control.updates import GUARD_OFF, GaussNewtonGains, Guard, guard_step
-from ocr.kinematics.tasks.position import PositionTask
+from ocr.kinematics.tasks.base import Task
+from ocr.kinematics.tasks.orientation import AngularPart, OrientationTask
+from ocr.kinematics.tasks.pose import PoseTask
+from ocr.kinematics.tasks.position import LinearPart, PositionTask
 from ocr.numerics import all_finite
 
 __all__ = ["CompiledPeriod", "unsupported"]
@@ -56,6 +63,11 @@ _FIELDS = {
 
 _ATTRIBUTES = {
     PositionTask: {"model", "data", "frame_id", "axes", "labels", "units", "linear"},
+    OrientationTask: {"model", "data", "frame_id", "angular", "labels", "units", "scale"},
+    PoseTask: {"model", "data", "frame_id", "linear", "angular", "labels", "units", "scale",
+               "_lin_axes"},
+    LinearPart: {"axes", "rows", "_gather", "_flat", "_nm"},
+    AngularPart: {"axes", "rows", "_gather"},
     SensitivityPropagator: {"model", "data", "scheme", "substeps", "columns", "_rk4"},
     GravityTerm: {"model", "data"},
     NullSpaceTerm: {"model", "gains", "_eye_m", "q_rest", "metric", "eps", "_eye_n", "_flat",
@@ -63,16 +75,30 @@ _ATTRIBUTES = {
 }
 """The instance attributes the compiled period knows of the evaluators it replaces."""
 
+_TASK_KINDS = {PositionTask: 0, OrientationTask: 1, PoseTask: 2}
+"""The compiled task types (exactly these, not subclasses) and their kind codes in the C++
+(src/native/task_kinematics.hpp)."""
+
 
 def _code() -> dict[str, object]:
     """The Python functions the C++ period is the image of (a patched one means Python)."""
     from ocr.control import period, pid, updates
-    from ocr.kinematics.tasks import position
+    from ocr.kinematics.tasks import orientation, position, so3
 
     return {
         "PositionTask.evaluate": PositionTask.evaluate,
         "PositionTask._kinematics": PositionTask._kinematics,
         "LinearPart.terms": position.LinearPart.terms,
+        "Task._kinematics": Task._kinematics,
+        "OrientationTask.evaluate": OrientationTask.evaluate,
+        "OrientationTask._kinematics": OrientationTask._kinematics,
+        "PoseTask.evaluate": PoseTask.evaluate,
+        "PoseTask._kinematics": PoseTask._kinematics,
+        "PoseTask._position_terms": PoseTask._position_terms,
+        "AngularPart.terms": AngularPart.terms,
+        "orientation.angular_hessian": orientation.angular_hessian,
+        "orientation.inv_right_jacobian_derivative": orientation.inv_right_jacobian_derivative,
+        "so3.log_coefficients": so3.log_coefficients,
         "SensitivityPropagator.step": SensitivityPropagator.step,
         "GravityTerm.evaluate": GravityTerm.evaluate,
         "NullSpaceTerm.evaluate": NullSpaceTerm.evaluate,
@@ -118,15 +144,17 @@ def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
         if why is not None:
             return why
     task, prop = work.task, work.propagator
-    if type(task) is not PositionTask:
-        return f"a {type(task).__name__} (only the position task is compiled)"
-    for evaluator in (task, prop, work.gravity, work.null):
+    if type(task) not in _TASK_KINDS:
+        return f"a {type(task).__name__} (only the position, orientation and pose tasks are " \
+               "compiled)"
+    parts = [getattr(task, name, None) for name in ("linear", "angular")]
+    for evaluator in (task, *parts, prop, work.gravity, work.null):
         if evaluator is not None and type(evaluator) in _ATTRIBUTES:
             why = _unknown_attributes(evaluator)
             if why is not None:
                 return why
-    if params.weights is not None:
-        return "task weights"
+    if params.weights is not None and np.shape(params.weights) != (task.m,):
+        return "task weights of another size than the task's"
     if params.rule not in ("gradient", "gauss-newton"):
         return f"the update rule {params.rule!r}"
     if params.sensitivity not in ("closed-loop", "reduced"):
@@ -150,6 +178,27 @@ def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
     return None
 
 
+def _axis_codes(task: Task) -> list[int]:
+    """The task's axes as the C++ codes them: 0-2 for x y z, 3-5 for rx ry rz (linear first)."""
+    linear, angular = getattr(task, "linear", None), getattr(task, "angular", None)
+    codes = [] if linear is None else [int(a) for a in linear.axes]
+    return codes + ([] if angular is None else [3 + int(a) for a in angular.axes])
+
+
+def _target_arrays(kind: int, target: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The target as the C++ reads it (src/native/task_kinematics.hpp): (x_d, ẋ_d) on the
+    axes of a position task; (R_d row-major (9,), ω_d (3,)) of an orientation target; (x_d (3,)
+    and R_d (9,), ẋ_d (3,) and ω_d (3,)) of a pose target."""
+    if kind == 0:
+        return target.x, target.xd
+    rotation = np.asarray(target.rotation, dtype=float).reshape(9)
+    omega = np.asarray(target.angular_velocity, dtype=float)
+    if kind == 1:
+        return rotation, omega
+    return (np.concatenate((np.asarray(target.x, dtype=float), rotation)),
+            np.concatenate((np.asarray(target.xd, dtype=float), omega)))
+
+
 def _vector(x: np.ndarray | None) -> list[float]:
     return [] if x is None else [float(v) for v in np.asarray(x, dtype=float).reshape(-1)]
 
@@ -167,16 +216,18 @@ class CompiledPeriod:
     def __init__(self, module: ModuleType, params: OptimiserParams, work: Workspace) -> None:
         self.params, self.work = params, work
         task, p, g = work.task, params, params.pid
-        assert isinstance(task, PositionTask)  # (checked by unsupported)
+        kind = _TASK_KINDS[type(task)]  # (checked by unsupported)
         vectors = [_vector(g.kp), _vector(g.kd), _vector(g.ki), _vector(g.integral_limit),
                    _vector(p.optimal.alpha), _vector(p.cost_weight), _vector(p.optimal.k_o),
                    _vector(p.step_scale), _vector(p.tau_max), _vector(p.joint_damping)]
         scalars = [float(p.sample_time), float(p.max_tau_o),
                    float(p.gauss_newton.time_constant), float(p.gauss_newton.damping)]
         self.native = module.OptimalPeriod(
-            task.model, int(task.frame_id), [int(a) for a in task.linear.axes], p.task_force,
+            task.model, int(task.frame_id), _axis_codes(task), p.task_force,
             vectors, scalars, bool(p.clamp), bool(p.freeze), p.sensitivity == "closed-loop",
             bool(p.gauss_newton.ramp), work.gravity is not None, int(work.propagator.substeps))
+        self.native.set_task(kind, _vector(p.weights))
+        self._kind = kind
         self._rest = None
         null = work.null
         if null is not None:
@@ -228,7 +279,8 @@ class CompiledPeriod:
         self._check_rest()
         nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
         saturated = np.empty(self.params.n, dtype=bool)
-        if self.native.step(q, v, target.x, target.xd, packed, samples, nxt, sig, saturated):
+        value, rate = _target_arrays(self._kind, target)
+        if self.native.step(q, v, value, rate, packed, samples, nxt, sig, saturated):
             return None
         e, edot, force, tau_c, tau_o, tau, cost, gradient = self._signals
         tau_arr = sig[tau]

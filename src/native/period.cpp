@@ -1,12 +1,12 @@
 // OptimalPeriod: the C++ image of ocr.control.period.optimal_period for the configurations that
-// ocr.control.compiled lists (a position task on any subset of x y z, both update rules with
-// their clamp, gravity feed-forward, the null-space posture and limit terms with either metric,
-// the closed-loop or reduced sensitivity, the RK4 scheme): one call per control period, writing
-// into preallocated arrays.
+// ocr.control.compiled lists (a position, orientation or pose task on any subset of its axes,
+// task_kinematics.hpp; both update rules with their clamp, gravity feed-forward, the null-space
+// posture and limit terms with either metric, the closed-loop or reduced sensitivity, the RK4
+// scheme): one call per control period, writing into preallocated arrays.
 //
-// The operations follow the Python period's: the task kinematics of
-// ocr.kinematics.tasks.position (J, N = d(J v)/dq and H[c, k, i] = dJ[i, c]/dq_k = (w_a x J_b)
-// [axes[i]], a = min(c, k), b = max(c, k), from the world-aligned frame Jacobian), the PID force,
+// The operations follow the Python period's: the task kinematics of ocr.kinematics.tasks
+// (task_kinematics.cpp: e, edot, J = -de/dq, N = -d(edot)/dq, H[c, k, i] = dJ[i, c]/dq_k, from
+// the world-aligned frame Jacobian; the target as that file's two flat arrays), the PID force,
 // saturation, the cost gradient, D, the update (ocr.control.updates), and the sensitivity RK4
 // of ocr.control.sensitivity (4 computeABADerivatives per substep, the stages of
 // ocr.robots.dynamics.RK4). Products are Eigen's, not BLAS's: the results agree with Python's
@@ -24,6 +24,7 @@
 // library's own error.
 
 #include "common.hpp"
+#include "task_kinematics.hpp"
 
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/vector.h>
@@ -89,9 +90,8 @@ public:
     flat_ = nq_ == n_;
     if (frame_id < 0 || frame_id >= static_cast<long>(model_.nframes))
       throw nb::value_error("frame_id out of range");
-    if (m_ < 1 || m_ > 3) throw nb::value_error("a position task has 1 to 3 axes");
-    for (int a : axes_)
-      if (a < 0 || a > 2) throw nb::value_error("axes are world axes 0, 1, 2");
+    if (m_ > 6) throw nb::value_error("a task has at most 6 axes");
+    check_task_axes(TaskKind::pose, axes_);  // any codes 0-5; set_task checks them per kind
     if (substeps < 1) throw nb::value_error("substeps must be >= 1");
     check_size("vectors", vectors.size(), 10);
     check_size("scalars", scalars.size(), 4);
@@ -175,6 +175,16 @@ public:
     eps_ = eps;
   }
 
+  // The task's kind (task_kinematics.hpp: 0 position, 1 orientation, 2 pose) and the metres
+  // per unit W of its axes for the Gauss-Newton step (empty: W = I).
+  void set_task(int kind, std::vector<double> weights) {
+    if (kind < 0 || kind > 2) throw nb::value_error("task kind: 0 position, 1 orientation, 2 pose");
+    check_task_axes(static_cast<TaskKind>(kind), axes_);
+    kind_ = static_cast<TaskKind>(kind);
+    weighted_ = !weights.empty();
+    if (weighted_) weights_ = as_vector(weights, m_, "weights");
+  }
+
   long state_size() const { return state_size_; }
   long signal_size() const { return signal_size_; }
   long columns() const { return c_; }
@@ -183,14 +193,16 @@ public:
            BoolOut saturated) {
     check_size("q", q.shape(0), nq_);
     check_size("v", v.shape(0), n_);
-    check_size("target x", x_d.shape(0), m_);
-    check_size("target xd", xd_d.shape(0), m_);
+    if (kind_ == TaskKind::position && axes_.back() > 2)
+      throw nb::value_error("rotational axes: call set_task with the task's kind first");
+    check_size("target x", x_d.shape(0), target_value_size(kind_, m_));
+    check_size("target xd", xd_d.shape(0), target_rate_size(kind_, m_));
     check_size("state", state.shape(0), state_size_);
     check_size("next", next.shape(0), state_size_);
     check_size("signals", signals.shape(0), signal_size_);
     check_size("saturated", saturated.shape(0), n_);
     const long n = n_, m = m_, c = c_;
-    const CMap qm(q.data(), nq_), vm(v.data(), n), xd(x_d.data(), m), xdd(xd_d.data(), m);
+    const CMap qm(q.data(), nq_), vm(v.data(), n);
     const double *st = state.data();
     const CMap u(st, c);
     const CRMap s_q(st + c, n, c), s_v(st + c + n * c, n, c), s_z(st + c + 2 * n * c, m, c);
@@ -201,7 +213,7 @@ public:
     double &cost = sg[3 * m + 3 * n];
     bool *sat = saturated.data();
 
-    kinematics(qm, vm, xd, xdd, e, edot);
+    kinematics(qm, vm, x_d.data(), xd_d.data(), e, edot);
     const Matrix &J = J_, &N = N_;
     force = (kp_.cwiseProduct(e) + kd_.cwiseProduct(edot)) + ki_.cwiseProduct(z);
     tau_c.noalias() = J.transpose() * force;
@@ -297,34 +309,16 @@ public:
   }
 
 private:
-  // e, edot, J, N and H of the position task at (q, v).
-  void kinematics(const CMap &q, const CMap &v, const CMap &x_d, const CMap &xd_d, Map &e,
-                  Map &edot) {
-    const long n = n_, m = m_;
+  // e, edot, J, N and H of the task at (q, v) against the target (task_kinematics.hpp).
+  void kinematics(const CMap &q, const CMap &v, const double *target, const double *rate,
+                  Map &e, Map &edot) {
     pinocchio::computeJointJacobians(model_, data_, CRef(q));
     const pinocchio::SE3 &placement = pinocchio::updateFramePlacement(model_, data_, frame_);
     jac6_.setZero();
     pinocchio::getFrameJacobian(model_, data_, frame_, pinocchio::LOCAL_WORLD_ALIGNED, jac6_);
-    for (long i = 0; i < m; ++i) J_.row(i) = jac6_.row(axes_[i]);
-    for (long ci = 0; ci < n; ++ci)
-      for (long k = 0; k < n; ++k) {
-        const long a = std::min(ci, k), b = std::max(ci, k);
-        double *h = &H_[static_cast<std::size_t>((ci * n + k) * m)];
-        for (long i = 0; i < m; ++i) {
-          const int p = (axes_[i] + 1) % 3, r = (axes_[i] + 2) % 3;
-          h[i] = jac6_(3 + p, a) * jac6_(r, b) - jac6_(3 + r, a) * jac6_(p, b);
-        }
-      }
-    for (long i = 0; i < m; ++i)
-      for (long k = 0; k < n; ++k) {
-        double s = 0.0;
-        for (long ci = 0; ci < n; ++ci) s += v[ci] * H_[static_cast<std::size_t>((ci * n + k) * m + i)];
-        N_(i, k) = s;
-      }
-    for (long i = 0; i < m; ++i) {
-      e[i] = x_d[i] - placement.translation()[axes_[i]];
-      edot[i] = xd_d[i] - J_.row(i).dot(v);
-    }
+    const FrameKinematics frame{jac6_, placement.translation(), placement.rotation()};
+    TaskTerms out{e.data(), edot.data(), J_, N_, H_};
+    task_terms(kind_, frame, axes_, CRef(v), target, rate, out);
   }
 
   // tau_n, T_q and T_v of the null-space posture and limit terms (NullSpaceTerm.evaluate).
@@ -406,8 +400,11 @@ private:
       double eta = ts_ / tc_;
       const double elapsed = static_cast<double>(samples) * ts_;
       if (ramp_ && elapsed < tc_) eta *= elapsed / tc_;
-      const Matrix kg = k_o_.asDiagonal() * dw;
-      Matrix normal = dw.transpose() * kg;
+      // W G W and W w: the step in the weighted coordinates (updates.gauss_newton_step)
+      const RowMatrix g = weighted_ ? RowMatrix(weights_.asDiagonal() * dw * weights_.asDiagonal())
+                                    : dw;
+      const Matrix kg = k_o_.asDiagonal() * g;
+      Matrix normal = g.transpose() * kg;
       const double scale = normal.trace() / static_cast<double>(normal.rows());
       if (scale == INFINITY) {  // G overflowed: NaN, as updates.gauss_newton_step (the guard)
         u1 = Vector::Constant(u.size(), NAN);
@@ -415,9 +412,9 @@ private:
         u1 = u;
       } else {
         normal.diagonal().array() += lm_ * scale;
-        const Vector rhs = kg.transpose() * w;
+        const Vector rhs = kg.transpose() * (weighted_ ? Vector(weights_.cwiseProduct(w)) : w);
         const Vector delta = normal.partialPivLu().solve(rhs);
-        u1 = u + eta * delta;
+        u1 = weighted_ ? Vector(u + weights_.cwiseProduct(eta * delta)) : Vector(u + eta * delta);
       }
       if (clamp_) {
         const Vector jt = J.transpose() * u1;
@@ -500,6 +497,9 @@ private:
   pinocchio::Data data_, sens_, grav_;
   pinocchio::FrameIndex frame_;
   std::vector<int> axes_;
+  TaskKind kind_ = TaskKind::position;
+  bool weighted_ = false;
+  Vector weights_;
   bool task_force_, clamp_, freeze_, closed_loop_, ramp_, gravity_;
   int substeps_;
   long n_ = 0, nq_ = 0, m_ = 0, c_ = 0, state_size_ = 0, signal_size_ = 0;
@@ -540,6 +540,8 @@ void register_period(nb::module_ &m) {
            nb::arg("eps"), "The null-space term's rest posture, metric (empty: I) and eps.")
       .def("kernel", &OptimalPeriod::kernel, nb::arg("q"), nb::arg("v"), nb::arg("tau"),
            nb::arg("repeats"), "Only the period's Pinocchio calls, `repeats` times (benchmarks).")
+      .def("set_task", &OptimalPeriod::set_task, nb::arg("kind"), nb::arg("weights"),
+           "The task's kind (0 position, 1 orientation, 2 pose) and weights (empty: none).")
       .def_prop_ro("state_size", &OptimalPeriod::state_size)
       .def_prop_ro("signal_size", &OptimalPeriod::signal_size)
       .def_prop_ro("columns", &OptimalPeriod::columns);
