@@ -20,6 +20,11 @@ and pid+g+oc (Gauss-Newton, gravity, the null space): the Python period, the com
 ``kernel``), and the closed loop (compiled controller + compiled plant) against the C++ kernels
 of both. The tables above time the Python backend (``backend="python"``).
 
+``--task pose`` (or ``orientation``) times only the control period of pid+g+oc (its defaults on
+that task: Gauss-Newton, gravity, the null space with the kinematic metric) on Panda and Kinova,
+Python against compiled and its C++ kernel, on a recorded closed loop that holds the start pose
+with a 1 cm circle and a 0.1 rad turn.
+
 Then the real-time factor of the paper's experiment (``ocr reproduce``: both controllers, 20 s
 at 1 kHz) and of Panda on a 20 s circle (PID + OC, the generated configuration of ``ocr run``),
 and a log-log plot of the cost against the number of joints. The tables above use the Python
@@ -32,6 +37,7 @@ Usage:
     python scripts/bench.py                  # full run (a few minutes), writes the plot
     python scripts/bench.py --quick          # under a minute; experiments shortened to 2 s, no plot
     python scripts/bench.py --json out.json  # also save every number
+    python scripts/bench.py --task pose      # only the pose-task period table (panda, kinova)
 """
 
 from __future__ import annotations
@@ -46,6 +52,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -448,6 +455,111 @@ def _print_comparison(results: dict, baseline: dict) -> None:
         print(f"{name:<12}" + "".join(f"{c:>24}" for c in cells))
 
 
+TASK_ARMS = ("panda", "kinova")
+"""Arms of the ``--task`` period table."""
+
+
+def _forced_backend(backend: str, make: Callable[[], Any]) -> Any:
+    """``make()`` with ``OCR_BACKEND`` set to ``backend`` (the registry's controllers read it)."""
+    saved = os.environ.get("OCR_BACKEND")
+    os.environ["OCR_BACKEND"] = backend
+    try:
+        return make()
+    finally:
+        if saved is None:
+            os.environ.pop("OCR_BACKEND")
+        else:
+            os.environ["OCR_BACKEND"] = saved
+
+
+def task_periods(kind: str, samples: int, repeats: int) -> dict:
+    """The period [µs] of pid+g+oc on an orientation or pose task (and on the position task, for
+    reference), Python against compiled and the same Pinocchio calls from C++, per arm of
+    :data:`TASK_ARMS`, on a recorded closed loop
+    (the compiled controller and plant) about the start pose: a 1 cm circle in the first and
+    last world axes and a 0.1 rad turn about a tilted axis, each at 1 rad/s."""
+    from ocr.control.controller_type import BuildContext
+    from ocr.control.registry import build_controller
+    from ocr.kinematics.tasks import OrientationTask, PoseTask, PositionTask
+    from ocr.kinematics.tasks.targets import OrientationTarget, PoseTarget
+
+    out: dict = {}
+    for name, task_kind in ((a, k) for a in TASK_ARMS for k in ("position", kind)):
+        robot = load_robot(name)
+        task = {"position": PositionTask, "orientation": OrientationTask,
+                "pose": PoseTask}[task_kind](robot)
+        held = PoseTask(robot).hold(robot.q_home)
+        axis = np.array([0.3, 1.0, -0.2]) / np.linalg.norm([0.3, 1.0, -0.2])
+
+        def target(t: float, held=held, axis=axis, task_kind=task_kind) -> Any:
+            c, s = np.cos(t), np.sin(t)
+            rotation = pin.exp3(0.1 * s * axis) @ held.rotation
+            omega = 0.1 * c * axis
+            if task_kind == "position":
+                return Target(held.x + 0.01 * np.array([c - 1.0, 0.0, s]),
+                              0.01 * np.array([-s, 0.0, c]))
+            if task_kind == "orientation":
+                return OrientationTarget(rotation, omega)
+            return PoseTarget(held.x + 0.01 * np.array([c - 1.0, 0.0, s]),
+                              0.01 * np.array([-s, 0.0, c]), None, rotation, omega)
+
+        context = BuildContext(task=task)
+        def make(robot=robot, context=context) -> Any:
+            return build_controller(robot, {"type": "pid+g+oc"}, context)
+
+        py, cc = (_forced_backend(b, make) for b in ("python", "compiled"))
+        res = simulate(Plant(robot.model, PLANT_SUBSTEPS), cc, target, (samples - 1) * 1e-3,
+                       robot.q_home, task=task)
+        rows = [(tk, q, v, tau, target(tk))
+                for tk, q, v, tau in zip(res.t.tolist(), res.q, res.v, res.tau, strict=True)]
+        native = cc._compiled.native
+
+        def replay(ctrl, rows=rows):
+            def run():
+                ctrl.reset()
+                step = ctrl.step
+                for tk, q, v, _, tgt in rows:
+                    step(tk, q, v, tgt)
+            return run
+
+        def cpp_kernel(native=native, rows=rows):
+            kernel = native.kernel
+            for _, q, v, tau, _ in rows:
+                kernel(q, v, tau, 1)
+
+        t = per_sample({"python": replay(py), "compiled": replay(cc), "kernel_cpp": cpp_kernel},
+                       len(rows), repeats)
+        t.update(n=robot.nv, m=task.m, samples=len(rows), speedup=t["python"] / t["compiled"],
+                 kernel_ratio=t["compiled"] / t["kernel_cpp"], status=res.status)
+        out[f"{name} {task_kind}"] = t
+    return out
+
+
+def _task_main(kind: str, quick: bool, json_path: str | None) -> int:
+    """``--task``: the period table of pid+g+oc on the task only."""
+    samples, repeats = (200, 3) if quick else (1000, 7)
+    info = machine_info()
+    print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    periods = task_periods(kind, samples, repeats)
+    print(f"\ncontrol period of pid+g+oc on the {kind} task: Python against compiled (µs per "
+          f"1 ms period, minimum over {repeats} repeats of {samples} samples; C++ kernel = the "
+          "same Pinocchio calls from C++)")
+    print(f"{'arm, task':<19}{'n':>3}{'m':>3}  {'python':>8}{'compiled':>10}{'speed-up':>10}"
+          f"{'C++ kern':>10}{'x kern':>8}")
+    for name, b in periods.items():
+        print(f"{name:<19}{b['n']:>3}{b['m']:>3}  {b['python']:8.1f}{b['compiled']:10.2f}"
+              f"{b['speedup']:10.1f}{b['kernel_cpp']:10.2f}{b['kernel_ratio']:8.2f}")
+    load = os.getloadavg()
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in load)}")
+    if json_path:
+        Path(json_path).write_text(json.dumps({"machine": info, "task": kind, "load": load,
+                                               "periods": periods}, indent=2, default=float)
+                                   + "\n")
+        print(f"numbers written to {json_path}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks; returns 0."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -461,8 +573,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--baseline", metavar="FILE",
                         help="JSON of an earlier run (e.g. of the unoptimised tree) to compare "
                         "with, in the table and the plot")
+    parser.add_argument("--task", choices=("orientation", "pose"),
+                        help="only the control period of pid+g+oc on this task (panda, kinova)")
     args = parser.parse_args(argv)
     quick = args.quick
+    if args.task:
+        return _task_main(args.task, quick, args.json)
     samples, repeats = (60, 3) if quick else (300, 9)
     fd_samples, fd_repeats = (10, 2) if quick else (50, 3)
     duration = 2.0 if quick else 20.0
