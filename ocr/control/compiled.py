@@ -185,18 +185,22 @@ def _axis_codes(task: Task) -> list[int]:
     return codes + ([] if angular is None else [3 + int(a) for a in angular.axes])
 
 
-def _target_arrays(kind: int, target: Any) -> tuple[np.ndarray, np.ndarray]:
+def _target_arrays(kind: int, target: Any, buffers: tuple[np.ndarray, np.ndarray]
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """The target as the C++ reads it (src/native/task_kinematics.hpp): (x_d, ẋ_d) on the
     axes of a position task; (R_d row-major (9,), ω_d (3,)) of an orientation target; (x_d (3,)
-    and R_d (9,), ẋ_d (3,) and ω_d (3,)) of a pose target."""
+    and R_d (9,), ẋ_d (3,) and ω_d (3,)) of a pose target, written into ``buffers`` (the
+    value's and the rate's, sized for the kind; read by the C++ call only)."""
     if kind == 0:
         return target.x, target.xd
-    rotation = np.asarray(target.rotation, dtype=float).reshape(9)
-    omega = np.asarray(target.angular_velocity, dtype=float)
+    value, rate = buffers
     if kind == 1:
-        return rotation, omega
-    return (np.concatenate((np.asarray(target.x, dtype=float), rotation)),
-            np.concatenate((np.asarray(target.xd, dtype=float), omega)))
+        value[:] = np.reshape(target.rotation, 9)
+        rate[:] = target.angular_velocity
+    else:
+        value[:3], value[3:] = target.x, np.reshape(target.rotation, 9)
+        rate[:3], rate[3:] = target.xd, target.angular_velocity
+    return value, rate
 
 
 def _vector(x: np.ndarray | None) -> list[float]:
@@ -228,6 +232,7 @@ class CompiledPeriod:
             bool(p.gauss_newton.ramp), work.gravity is not None, int(work.propagator.substeps))
         self.native.set_task(kind, _vector(p.weights))
         self._kind = kind
+        self._target = (np.empty(9 if kind == 1 else 12), np.empty(3 if kind == 1 else 6))
         self._rest = None
         null = work.null
         if null is not None:
@@ -279,7 +284,7 @@ class CompiledPeriod:
         self._check_rest()
         nxt, sig = np.empty(self._sizes[0]), np.empty(self._sizes[1])
         saturated = np.empty(self.params.n, dtype=bool)
-        value, rate = _target_arrays(self._kind, target)
+        value, rate = _target_arrays(self._kind, target, self._target)
         if self.native.step(q, v, value, rate, packed, samples, nxt, sig, saturated):
             return None
         e, edot, force, tau_c, tau_o, tau, cost, gradient = self._signals
