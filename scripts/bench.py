@@ -478,6 +478,7 @@ def task_periods(kind: str, samples: int, repeats: int) -> dict:
     :data:`TASK_ARMS`, on a recorded closed loop
     (the compiled controller and plant) about the start pose: a 1 cm circle in the first and
     last world axes and a 0.1 rad turn about a tilted axis, each at 1 rad/s."""
+    from ocr.control.compiled import _target_arrays
     from ocr.control.controller_type import BuildContext
     from ocr.control.registry import build_controller
     from ocr.kinematics.tasks import OrientationTask, PoseTask, PositionTask
@@ -512,7 +513,19 @@ def task_periods(kind: str, samples: int, repeats: int) -> dict:
                        robot.q_home, task=task)
         rows = [(tk, q, v, tau, target(tk))
                 for tk, q, v, tau in zip(res.t.tolist(), res.q, res.v, res.tau, strict=True)]
-        native = cc._compiled.native
+        compiled = cc._compiled
+        native = compiled.native
+        packed = compiled.pack(cc.state)  # the recording's last state, for the bare C++ step
+        inputs = [(q, v, *(np.array(a) for a in _target_arrays(compiled._kind, tgt,
+                                                                compiled._target)))
+                  for _, q, v, _, tgt in rows]
+        outputs = (np.empty(compiled._sizes[0]), np.empty(compiled._sizes[1]),
+                   np.empty(robot.nv, dtype=bool))
+
+        def cpp_step(native=native, inputs=inputs, packed=packed, outputs=outputs):
+            step = native.step
+            for q, v, value, rate in inputs:
+                step(q, v, value, rate, packed, 100, *outputs)
 
         def replay(ctrl, rows=rows):
             def run():
@@ -527,8 +540,8 @@ def task_periods(kind: str, samples: int, repeats: int) -> dict:
             for _, q, v, tau, _ in rows:
                 kernel(q, v, tau, 1)
 
-        t = per_sample({"python": replay(py), "compiled": replay(cc), "kernel_cpp": cpp_kernel},
-                       len(rows), repeats)
+        t = per_sample({"python": replay(py), "compiled": replay(cc), "step_cpp": cpp_step,
+                        "kernel_cpp": cpp_kernel}, len(rows), repeats)
         t.update(n=robot.nv, m=task.m, samples=len(rows), speedup=t["python"] / t["compiled"],
                  kernel_ratio=t["compiled"] / t["kernel_cpp"], status=res.status)
         out[f"{name} {task_kind}"] = t
@@ -543,13 +556,15 @@ def _task_main(kind: str, quick: bool, json_path: str | None) -> int:
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     periods = task_periods(kind, samples, repeats)
     print(f"\ncontrol period of pid+g+oc on the {kind} task: Python against compiled (µs per "
-          f"1 ms period, minimum over {repeats} repeats of {samples} samples; C++ kernel = the "
-          "same Pinocchio calls from C++)")
+          f"1 ms period, minimum over {repeats} repeats of {samples} samples; C++ step = "
+          "OptimalPeriod.step called bare (no Python wrapper); C++ kernel = the same Pinocchio "
+          "calls from C++)")
     print(f"{'arm, task':<19}{'n':>3}{'m':>3}  {'python':>8}{'compiled':>10}{'speed-up':>10}"
-          f"{'C++ kern':>10}{'x kern':>8}")
+          f"{'C++ step':>10}{'C++ kern':>10}{'x kern':>8}")
     for name, b in periods.items():
         print(f"{name:<19}{b['n']:>3}{b['m']:>3}  {b['python']:8.1f}{b['compiled']:10.2f}"
-              f"{b['speedup']:10.1f}{b['kernel_cpp']:10.2f}{b['kernel_ratio']:8.2f}")
+              f"{b['speedup']:10.1f}{b['step_cpp']:10.2f}{b['kernel_cpp']:10.2f}"
+              f"{b['kernel_ratio']:8.2f}")
     load = os.getloadavg()
     print(f"load average after: {' '.join(f'{x:.2f}' for x in load)}")
     if json_path:
