@@ -156,3 +156,42 @@ def test_random_53_is_no_longer_worse_than_the_pid():
     assert ours * 10 <= pid, (ours, pid)
     assert 2.5 < run.results["pid+g+oc"].meta["guard_tripped_at"] < 3.2
     assert "guard_tripped_at" not in run.results["pid"].meta
+
+
+def _tripped(ctrl, arm, share):
+    """The controller's state just after a trip, with the null-space share ``share``."""
+    return ctrl.state._replace(guard=(share, 0.0, 0.0, 0, True))
+
+
+@pytest.mark.parametrize("name", ["panda", "planar-3dof"])
+def test_the_barrier_hand_back_keeps_the_limit_barrier_and_the_null_space_damper(name):
+    """``guard_handback = "barrier"``: once the posture spring has faded (share 0) the torque
+    still holds P (u_l − B_n q̇), the barrier and damper of a joint inside its limit band; the
+    ``"pid"`` hand-back holds none of it, ``"nullspace"`` all of τ_n."""
+    arm = robot(name)
+    lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
+    q = arm.q_home.copy()
+    q[0] = hi[0] - 0.02 * (hi[0] - lo[0])  # inside the 10 % band of joint 0
+    v = np.linspace(0.1, -0.2, arm.nv)
+    target = Target(TaskKinematics(arm).position(q) + 0.01, np.full(arm.m, 0.05))
+    tau = {}
+    for handback in ("pid", "barrier", "nullspace"):
+        ctrl = _controller(name)
+        params = ctrl.params
+        params = type(params)(**{**{f: getattr(params, f) for f in (
+            "pid", "optimal", "rule", "sample_time", "tau_max", "joint_damping", "sensitivity",
+            "clamp", "freeze", "max_tau_o", "weights")},
+            "gauss_newton": GaussNewtonGains.create(handback=handback)})
+        out = optimal_period(params, ctrl.workspace, _tripped(ctrl, arm, 0.0), 1.0, q, v, target)
+        tau[handback] = out.signals.tau_task
+    null = _controller(name).workspace.null
+    J, H = _jh(_controller(name), q)
+    proj = null.projector(J)[0]
+    u_l = null.limit_torque(q)[0]
+    assert np.abs(u_l).max() > 0  # the barrier acts
+    np.testing.assert_allclose(tau["barrier"] - tau["pid"],
+                               proj.dot(u_l - null.gains.damping * v), atol=1e-12)
+    np.testing.assert_allclose(tau["nullspace"] - tau["pid"], null.evaluate(q, v, J, H)[0],
+                               atol=1e-12)
+    with pytest.raises(GainError, match="guard_handback"):
+        GaussNewtonGains.create(handback="none")

@@ -47,7 +47,7 @@ _FIELDS = {
                       "step_scale", "damped", "cost_weight", "guarded", "guard_window"},
     PIDGains: {"kp", "kd", "ki", "integral_limit"},
     OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
-    GaussNewtonGains: {"time_constant", "damping", "ramp", "guard"},
+    GaussNewtonGains: {"time_constant", "damping", "ramp", "guard", "handback"},  # hand-back: Py
     Workspace: {"task", "propagator", "gravity", "null", "eye"},
     NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_band", "regularisation",
                      "metric"},

@@ -236,7 +236,7 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
     if work.null is not None:
         tau_n, tq_n, tv_n = work.null.evaluate(q, v, J, ks.H)
         if state.guard[-1]:  # handed back: the null-space terms fade out (_handed_back)
-            tau_n = state.guard[0] * tau_n
+            tau_n = _faded_null(p, work.null, state.guard[0], tau_n, q, v, J)
         tau_c, t_q, t_v = tau_c + tau_n, t_q + tq_n, t_v + tv_n
     if p.task_force:
         f_o = state.decision
@@ -306,6 +306,20 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
     guard = (decay * state.guard[0] if state.guard[-1] else 1.0, *guard[1:])
     return Period(tau, signals, OptimiserState(force, zero, zero.copy(), np.zeros_like(state.s_z),
                                                z, state.samples + 1, guard), gradient)
+
+
+def _faded_null(p: OptimiserParams, null: NullSpaceTerm, share: float, tau_n: np.ndarray,
+                q: np.ndarray, v: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """The null-space torque after the hand-back: ``share`` of it (``handback = "pid"``), or
+    the limit barrier and the damper P (u_l − B_n q̇) in full and ``share`` of the posture
+    spring (``"barrier"``), or all of it (``"nullspace"``)."""
+    handback = p.gauss_newton.handback
+    if handback == "nullspace":
+        return tau_n
+    if handback == "pid":
+        return share * tau_n
+    kept = null.limit_torque(q)[0] - null.gains.damping * v
+    return share * tau_n + (1.0 - share) * null.projector(J)[0].dot(kept)
 
 
 def _update(p: OptimiserParams, state: OptimiserState, t: float, J: np.ndarray,

@@ -31,7 +31,7 @@ from ocr.control.nullspace import NULL_METRICS, NullSpaceGains
 from ocr.control.optimal import SENSITIVITY_MODELS, OnlineOptimalController
 from ocr.control.sensitivity import SCHEMES
 from ocr.control.types_basic import PID_KEYS, pid_defaults, pid_gains
-from ocr.control.updates import UPDATE_RULES, GaussNewtonGains
+from ocr.control.updates import HANDBACKS, UPDATE_RULES, GaussNewtonGains
 from ocr.exceptions import GainError
 from ocr.keys import BOOL, INT, NUMBER, NUMBERS, STR, Key
 from ocr.robots.model import RobotModel
@@ -61,6 +61,9 @@ OPTIMAL_KEYS = (
     Key("guard", BOOL, "", _GN_DEFAULT.guard, "gauss-newton update: hand the loop back to the "
         "PID with gravity (F_o and the null-space terms fade, an integral takes over) once the "
         "cost I rises persistently or the sensitivities overflow"),
+    Key("guard_handback", STR, "", _GN_DEFAULT.handback, "gauss-newton update: what the "
+        "guard's hand-back keeps of the null-space terms: none (pid), the joint-limit barrier "
+        "(barrier) or all (nullspace)", choices=HANDBACKS),
     Key("gravity_feedforward", BOOL, "", False, "add the model's g(q), with ∂g/∂q in the "
         "sensitivities", "false (pid+oc), true (pid+g+oc)"),
     Key("nullspace", BOOL, "", None, "null-space posture and joint-limit terms (n > m)",
@@ -88,7 +91,7 @@ OPTIMAL_KEYS = (
 )
 """Keys of the optimal part (the ``[optimal]`` table)."""
 _FIXED = ("sensitivity", "scheme", "substeps", "clamp_tau_o")
-_GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard")
+_GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard", "guard_handback")
 _GRADIENT_KEYS = ("gamma_units",)
 
 
@@ -139,7 +142,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
     gauss_newton = None
     if t["update"] == GN:
         gauss_newton = GaussNewtonGains.create(t["time_constant"], t["lm_damping"], t["ramp"],
-                                               t.get("guard", _GN_DEFAULT.guard))
+                                               t.get("guard", _GN_DEFAULT.guard),
+                                               t.get("guard_handback", _GN_DEFAULT.handback))
     null = None
     if t.get("nullspace"):
         if robot.nv <= m:

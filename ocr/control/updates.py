@@ -48,11 +48,13 @@ from ocr.control.constants import (
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
-__all__ = ["GUARD_OFF", "GUARD_TRIPPED", "UPDATE_RULES", "GaussNewtonGains", "Guard",
+__all__ = ["GUARD_OFF", "GUARD_TRIPPED", "HANDBACKS", "UPDATE_RULES", "GaussNewtonGains", "Guard",
            "clamp_task_force",
            "gauss_newton_step", "guard_step"]
 
 UPDATE_RULES = ("gradient", "gauss-newton")
+HANDBACKS = ("pid", "barrier", "nullspace")
+"""What the guard's hand-back keeps of the null-space terms (:class:`GaussNewtonGains`)."""
 
 
 @dataclass(frozen=True)
@@ -65,27 +67,35 @@ class GaussNewtonGains:
         ramp: Ramp the rate η linearly from 0 to T_s / T_c over the first T_c.
         guard: Hand the loop back to the stabilising part when the cost rises persistently
             (:func:`guard_step`).
+        handback: What of the null-space terms the hand-back keeps (:data:`HANDBACKS`):
+            ``"pid"`` fades them all, ``"barrier"`` fades the posture spring and damper but
+            keeps the joint-limit barrier, ``"nullspace"`` keeps them all.
     """
 
     time_constant: float = TIME_CONSTANT
     damping: float = LM_DAMPING
     ramp: bool = True
     guard: bool = True
+    handback: str = "barrier"
 
     @classmethod
     def create(cls, time_constant: float = TIME_CONSTANT, damping: float = LM_DAMPING,
-               ramp: bool = True, guard: bool = True) -> GaussNewtonGains:
+               ramp: bool = True, guard: bool = True, handback: str = "barrier"
+               ) -> GaussNewtonGains:
         """Validated settings.
 
         Raises:
-            GainError: a non-positive or non-finite time constant or damping.
+            GainError: a non-positive or non-finite time constant or damping, or an unknown
+                hand-back.
         """
         tc = float(as_vector(time_constant, 1, "time_constant", sign="positive")[0])
         lam = float(as_vector(damping, 1, "damping", sign="positive")[0])
         for key, value in (("ramp", ramp), ("guard", guard)):
             if not isinstance(value, bool):
                 raise GainError(f"{key} must be true or false, got {value!r}")
-        return cls(tc, lam, ramp, guard)
+        if handback not in HANDBACKS:
+            raise GainError(f"guard_handback {handback!r} is not one of {', '.join(HANDBACKS)}")
+        return cls(tc, lam, ramp, guard, handback)
 
     def guard_window(self, sample_time: float) -> int:
         """Samples per window of the guard: GUARD_WINDOW T_c / T_s, at least 1."""
