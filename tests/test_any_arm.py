@@ -49,9 +49,10 @@ SLOW = pytest.mark.slow
                                  pytest.param("random-17-zero", marks=SLOW),
                                  pytest.param("random-22-zero", marks=[SLOW, pytest.mark.xfail(
                                      strict=True, reason="the inertia metric's regression, "
-                                     "narrowed by the guard: 0.77 mm against pid 7.07 (9.2x, "
-                                     "1.84 mm without the guard) at 3 s; 0.38 mm with the "
-                                     "kinematic projector (docs/comparison.md)")])])
+                                     "narrowed by the guard: 0.50 mm against pid 7.07 (14x) "
+                                     "but pid+g 0.44 at 3 s (0.77 with the hand-back that "
+                                     "drops the barrier, 1.84 without the guard); 0.38 mm with "
+                                     "the kinematic projector (docs/comparison.md)")])])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm)
     s = run.summaries

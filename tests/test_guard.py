@@ -120,18 +120,31 @@ def _jh(ctrl, q):
     return ks.J, ks.H
 
 
-def _arm_run(arm, duration, guard_off=False):
+def _arm_run(arm, duration, guard_off=False, handbacks=()):
+    """pid and pid+g+oc (``guard_off``: without its guard; ``handbacks``: one more pid+g+oc
+    per hand-back, named handback-HANDBACK) on ARM's default path and start."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         config = default_config(arm, controllers=("pid", "pid+g+oc"), duration=duration)
-        if guard_off:
+        if guard_off or handbacks:
             import tomllib
             data = tomllib.loads(config.text)
-            for c in data["controllers"]:
-                if c["type"] == "pid+g+oc":
-                    c["guard"] = False
-            config = parse_config(dumps_toml(data), source="guard-off")
+            ours = next(c for c in data["controllers"] if c["type"] == "pid+g+oc")
+            if guard_off:
+                ours["guard"] = False
+            data["controllers"] += [{**ours, "name": f"handback-{h}", "guard_handback": h}
+                                    for h in handbacks]
+            config = parse_config(dumps_toml(data), source="guard-variants")
         return run_experiment(config, on_divergence="stop")
+
+
+def _excess(run, name):
+    """How far the run's joints went past their limits at most [rad or m] (<= 0: inside)."""
+    from ocr.control.nullspace import bounded_joints
+
+    iq, _, lo, hi = bounded_joints(run.robot.model)
+    q = run.results[name].q[:, iq]
+    return float(np.max(np.maximum(lo - q, q - hi)))
 
 
 @pytest.mark.slow
@@ -148,14 +161,20 @@ def test_random_80_zero_completes_where_its_sensitivities_overflowed():
 
 
 @pytest.mark.slow
-def test_random_53_is_no_longer_worse_than_the_pid():
+def test_random_53_is_no_longer_worse_than_the_pid_and_stays_inside_its_limits():
     """random-53: a 0.023 N m wrist driven into its limit band, then the whip (224 mm against
-    pid's 118 mm without the guard, 4 s); the guard trips at 2.7-3.0 s."""
-    run = _arm_run("random-53", 4.0)
+    pid's 118 mm without the guard, 4 s); the guard trips at 2.7-3.0 s. The default hand-back
+    keeps the null-space limit barrier and damper: the joints stay inside their limits (1.24
+    mm); the hand-back that fades every null-space term lets joint 7 drift 0.15 rad past its
+    limit 0.2 s after the trip (1.87 mm)."""
+    run = _arm_run("random-53", 4.0, handbacks=("pid",))
     ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
     assert ours * 10 <= pid, (ours, pid)
     assert 2.5 < run.results["pid+g+oc"].meta["guard_tripped_at"] < 3.2
     assert "guard_tripped_at" not in run.results["pid"].meta
+    assert _excess(run, "pid+g+oc") <= 1e-3
+    assert _excess(run, "handback-pid") > 0.1  # the hand-back without the barrier
+    assert run.summaries["handback-pid"].worst_rms_second_half * 10 <= pid
 
 
 def _tripped(ctrl, arm, share):
