@@ -291,8 +291,8 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
     while an integral K_i z of the error, started from zero at the trip, takes over the steady
     state: F_o ← d (F_o − K_i z) + K_i z', d = 1 − T_s/T_c, K_i = K_p / GUARD_INTEGRAL_TIME
     (the default PID's integral). The null-space torque fades with the same d (its share, the
-    tripped guard's first entry, is d^k k samples after the trip). The sensitivities, no longer
-    used, are zero.
+    tripped guard's first entry, is d^k k samples after the trip), all of it or only the
+    posture spring (:func:`_faded_null`). The sensitivities, no longer used, are zero.
     """
     ki = p.pid.kp / GUARD_INTEGRAL_TIME
     decay = 1.0 - p.sample_time / p.gauss_newton.time_constant

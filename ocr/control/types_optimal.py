@@ -59,11 +59,11 @@ OPTIMAL_KEYS = (
     Key("ramp", BOOL, "", _GN_DEFAULT.ramp, "gauss-newton update: ramp the rate over the "
         "first T_c"),
     Key("guard", BOOL, "", _GN_DEFAULT.guard, "gauss-newton update: hand the loop back to the "
-        "PID with gravity (F_o and the null-space terms fade, an integral takes over) once the "
-        "cost I rises persistently or the sensitivities overflow"),
+        "PID with gravity (F_o and the null-space posture fade, an integral takes over) once "
+        "the cost I rises persistently or the sensitivities overflow"),
     Key("guard_handback", STR, "", _GN_DEFAULT.handback, "gauss-newton update: what the "
         "guard's hand-back keeps of the null-space terms: none (pid), the joint-limit barrier "
-        "(barrier) or all (nullspace)", choices=HANDBACKS),
+        "and the damper (barrier) or all (nullspace)", choices=HANDBACKS),
     Key("gravity_feedforward", BOOL, "", False, "add the model's g(q), with ∂g/∂q in the "
         "sensitivities", "false (pid+oc), true (pid+g+oc)"),
     Key("nullspace", BOOL, "", None, "null-space posture and joint-limit terms (n > m)",

@@ -28,8 +28,9 @@ whip). It also trips when the step or the sensitivities stop being finite
 (a light joint chattering in and out of saturation makes the sampled loop's linearisation
 unstable, and S overflows while the loop itself stays bounded). The guard then trips for the
 rest of the run: no more steps, F_o relaxes to zero with the time constant T_c and an integral
-of the error started at the trip takes over, and the null-space torque fades out as well: a
-bumpless transfer to the PID with gravity (:func:`ocr.control.period._handed_back`).
+of the error started at the trip takes over, and the null-space posture spring fades out as
+well while its limit barrier and damper stay (``handback``): a bumpless transfer to the PID with
+gravity that keeps the joints off their limits (:func:`ocr.control.period._handed_back`).
 """
 
 from __future__ import annotations
