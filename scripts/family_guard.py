@@ -5,6 +5,9 @@ the path and start `ocr run ARM` fits) on one plant, 4 s, with pid, pid+g and pi
 worst-axis second-half RMS [mm], when the guard tripped, and the pass and worse-than-pid counts.
 
     python scripts/family_guard.py --plant nominal --out guard.json random-0 random-53 ...
+
+``--before guard_handback=pid`` makes "before" the guard with that setting instead (any
+``[optimal]`` key; true/false and numbers are read as such): the hand-back of the first guard.
 """
 
 from __future__ import annotations
@@ -24,9 +27,9 @@ STUDY = REPO / "ocr" / "studies" / "configs" / "random-family.toml"
 LIMIT_TOLERANCE = 1e-3  # [rad or m], as scripts/family_contest.py
 
 
-def one(args: tuple[str, str]) -> dict:
-    """The four runs of one arm on one plant."""
-    arm, plant = args
+def one(args: tuple[str, str, dict]) -> dict:
+    """The four runs of one arm on one plant ("before" with the keys ``before``)."""
+    arm, plant, before = args
     warnings.simplefilter("ignore")
     from ocr.control.nullspace import bounded_joints
     from ocr.experiments.config import parse_config
@@ -41,7 +44,7 @@ def one(args: tuple[str, str]) -> dict:
     ours = dict(data["controllers"][0])
     data["controllers"] = [{"type": "pid", "name": "pid"}, {"type": "pid+g", "name": "pid+g"},
                            {**ours, "name": "after"},
-                           {**ours, "name": "before", "guard": False}]
+                           {**ours, "name": "before", **before}]
     t0 = time.time()
     run = run_experiment(parse_config(dumps_toml(data), source=arm), on_divergence="stop")
     iq, _, lo, hi = bounded_joints(run.robot.model)
@@ -69,17 +72,29 @@ def worse(row: dict, name: str) -> bool:
     return o["status"] != "completed" or (p["status"] == "completed" and o["rms"] > p["rms"])
 
 
+def _setting(text: str) -> tuple[str, object]:
+    """KEY=VALUE with VALUE read as TOML (true, 0.05) or else as a string."""
+    key, _, value = text.partition("=")
+    try:
+        return key, tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key, value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("arms", nargs="+")
     parser.add_argument("--plant", default="nominal", choices=["nominal", "realistic-1f"])
     parser.add_argument("--out", default="guard.json")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--before", action="append", default=[], metavar="KEY=VALUE",
+                        help="the 'before' controller's [optimal] keys (default guard=false)")
     args = parser.parse_args()
+    before = dict(_setting(kv) for kv in args.before) or {"guard": False}
     rows = []
     mm = lambda x: "-" if x["status"] != "completed" else f"{1e3 * x['rms']:.3g}"  # noqa: E731
     with mp.Pool(args.workers) as pool:
-        for row in pool.imap(one, [(a, args.plant) for a in args.arms]):
+        for row in pool.imap(one, [(a, args.plant, before) for a in args.arms]):
             rows.append(row)
             print(f"{row['arm']:16s} pid {mm(row['pid'])} pid+g {mm(row['pid+g'])} before "
                   f"{mm(row['before'])} after {mm(row['after'])} tripped at {row['trip']}",
