@@ -8,6 +8,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from conftest import robot
 
@@ -104,13 +105,18 @@ def test_overflowing_sensitivities_hand_the_loop_back_instead_of_a_nan_torque(na
             np.testing.assert_allclose(after.state.decision, 2.0 * (1 - 1e-3 / 0.02) ** 2
                                        + ki * after.state.z)
             assert after.state.guard[0] == pytest.approx(1 - 1e-3 / 0.02)
-            tau_n = ctrl.workspace.null.evaluate(arm.q_home, v, *_jh(ctrl, arm.q_home))[0]
+            q1 = pin.integrate(arm.model, arm.q_home, np.full(arm.nv, 0.05))  # off the rest
+            null, (J, H) = ctrl.workspace.null, _jh(ctrl, q1)
+            tau_n = null.evaluate(q1, v, J, H)[0]
+            kept = null.projector(J)[0].dot(null.limit_torque(q1)[0]
+                                            - null.gains.damping * v)  # barrier and damper
+            assert np.abs(tau_n - kept).max() > 1e-6  # the posture spring is not zero here
             full = optimal_period(ctrl.params, ctrl.workspace, out.state._replace(
-                guard=(1.0, *out.state.guard[1:])), 0.501, arm.q_home, v, target)
+                guard=(1.0, *out.state.guard[1:])), 0.501, q1, v, target)
             half = optimal_period(ctrl.params, ctrl.workspace, out.state._replace(
-                guard=(0.5, *out.state.guard[1:])), 0.501, arm.q_home, v, target)
-            np.testing.assert_allclose(full.signals.tau_task - half.signals.tau_task, 0.5 * tau_n,
-                                       atol=1e-12)
+                guard=(0.5, *out.state.guard[1:])), 0.501, q1, v, target)
+            np.testing.assert_allclose(full.signals.tau_task - half.signals.tau_task,
+                                       0.5 * (tau_n - kept), atol=1e-12)  # the spring fades
         else:
             assert not np.isfinite(out.state.decision).all()
 
