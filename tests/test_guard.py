@@ -8,6 +8,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from conftest import robot
 
@@ -104,13 +105,18 @@ def test_overflowing_sensitivities_hand_the_loop_back_instead_of_a_nan_torque(na
             np.testing.assert_allclose(after.state.decision, 2.0 * (1 - 1e-3 / 0.02) ** 2
                                        + ki * after.state.z)
             assert after.state.guard[0] == pytest.approx(1 - 1e-3 / 0.02)
-            tau_n = ctrl.workspace.null.evaluate(arm.q_home, v, *_jh(ctrl, arm.q_home))[0]
+            q1 = pin.integrate(arm.model, arm.q_home, np.full(arm.nv, 0.05))  # off the rest
+            null, (J, H) = ctrl.workspace.null, _jh(ctrl, q1)
+            tau_n = null.evaluate(q1, v, J, H)[0]
+            kept = null.projector(J)[0].dot(null.limit_torque(q1)[0]
+                                            - null.gains.damping * v)  # barrier and damper
+            assert np.abs(tau_n - kept).max() > 1e-6  # the posture spring is not zero here
             full = optimal_period(ctrl.params, ctrl.workspace, out.state._replace(
-                guard=(1.0, *out.state.guard[1:])), 0.501, arm.q_home, v, target)
+                guard=(1.0, *out.state.guard[1:])), 0.501, q1, v, target)
             half = optimal_period(ctrl.params, ctrl.workspace, out.state._replace(
-                guard=(0.5, *out.state.guard[1:])), 0.501, arm.q_home, v, target)
-            np.testing.assert_allclose(full.signals.tau_task - half.signals.tau_task, 0.5 * tau_n,
-                                       atol=1e-12)
+                guard=(0.5, *out.state.guard[1:])), 0.501, q1, v, target)
+            np.testing.assert_allclose(full.signals.tau_task - half.signals.tau_task,
+                                       0.5 * (tau_n - kept), atol=1e-12)  # the spring fades
         else:
             assert not np.isfinite(out.state.decision).all()
 
@@ -120,18 +126,31 @@ def _jh(ctrl, q):
     return ks.J, ks.H
 
 
-def _arm_run(arm, duration, guard_off=False):
+def _arm_run(arm, duration, guard_off=False, handbacks=()):
+    """pid and pid+g+oc (``guard_off``: without its guard; ``handbacks``: one more pid+g+oc
+    per hand-back, named handback-HANDBACK) on ARM's default path and start."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         config = default_config(arm, controllers=("pid", "pid+g+oc"), duration=duration)
-        if guard_off:
+        if guard_off or handbacks:
             import tomllib
             data = tomllib.loads(config.text)
-            for c in data["controllers"]:
-                if c["type"] == "pid+g+oc":
-                    c["guard"] = False
-            config = parse_config(dumps_toml(data), source="guard-off")
+            ours = next(c for c in data["controllers"] if c["type"] == "pid+g+oc")
+            if guard_off:
+                ours["guard"] = False
+            data["controllers"] += [{**ours, "name": f"handback-{h}", "guard_handback": h}
+                                    for h in handbacks]
+            config = parse_config(dumps_toml(data), source="guard-variants")
         return run_experiment(config, on_divergence="stop")
+
+
+def _excess(run, name):
+    """How far the run's joints went past their limits at most [rad or m] (<= 0: inside)."""
+    from ocr.control.nullspace import bounded_joints
+
+    iq, _, lo, hi = bounded_joints(run.robot.model)
+    q = run.results[name].q[:, iq]
+    return float(np.max(np.maximum(lo - q, q - hi)))
 
 
 @pytest.mark.slow
@@ -148,11 +167,56 @@ def test_random_80_zero_completes_where_its_sensitivities_overflowed():
 
 
 @pytest.mark.slow
-def test_random_53_is_no_longer_worse_than_the_pid():
+def test_random_53_is_no_longer_worse_than_the_pid_and_stays_inside_its_limits():
     """random-53: a 0.023 N m wrist driven into its limit band, then the whip (224 mm against
-    pid's 118 mm without the guard, 4 s); the guard trips at 2.7-3.0 s."""
-    run = _arm_run("random-53", 4.0)
+    pid's 118 mm without the guard, 4 s); the guard trips at 2.7-3.0 s. The default hand-back
+    keeps the null-space limit barrier and damper: the joints stay inside their limits (1.24
+    mm); the hand-back that fades every null-space term lets joint 7 drift 0.15 rad past its
+    limit 0.2 s after the trip (1.87 mm)."""
+    run = _arm_run("random-53", 4.0, handbacks=("pid",))
     ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
     assert ours * 10 <= pid, (ours, pid)
     assert 2.5 < run.results["pid+g+oc"].meta["guard_tripped_at"] < 3.2
     assert "guard_tripped_at" not in run.results["pid"].meta
+    assert _excess(run, "pid+g+oc") <= 1e-3
+    assert _excess(run, "handback-pid") > 0.1  # the hand-back without the barrier
+    assert run.summaries["handback-pid"].worst_rms_second_half * 10 <= pid
+
+
+def _tripped(ctrl, arm, share):
+    """The controller's state just after a trip, with the null-space share ``share``."""
+    return ctrl.state._replace(guard=(share, 0.0, 0.0, 0, True))
+
+
+@pytest.mark.parametrize("name", ["panda", "planar-3dof"])
+def test_the_barrier_hand_back_keeps_the_limit_barrier_and_the_null_space_damper(name):
+    """``guard_handback = "barrier"``: once the posture spring has faded (share 0) the torque
+    still holds P (u_l − B_n q̇), the barrier and damper of a joint inside its limit band; the
+    ``"pid"`` hand-back holds none of it, ``"nullspace"`` all of τ_n."""
+    arm = robot(name)
+    lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
+    q = arm.q_home.copy()
+    q[0] = hi[0] - 0.02 * (hi[0] - lo[0])  # inside the 10 % band of joint 0
+    v = np.linspace(0.1, -0.2, arm.nv)
+    target = Target(TaskKinematics(arm).position(q) + 0.01, np.full(arm.m, 0.05))
+    tau = {}
+    for handback in ("pid", "barrier", "nullspace"):
+        ctrl = _controller(name)
+        params = ctrl.params
+        params = type(params)(**{**{f: getattr(params, f) for f in (
+            "pid", "optimal", "rule", "sample_time", "tau_max", "joint_damping", "sensitivity",
+            "clamp", "freeze", "max_tau_o", "weights")},
+            "gauss_newton": GaussNewtonGains.create(handback=handback)})
+        out = optimal_period(params, ctrl.workspace, _tripped(ctrl, arm, 0.0), 1.0, q, v, target)
+        tau[handback] = out.signals.tau_task
+    null = _controller(name).workspace.null
+    J, H = _jh(_controller(name), q)
+    proj = null.projector(J)[0]
+    u_l = null.limit_torque(q)[0]
+    assert np.abs(u_l).max() > 0  # the barrier acts
+    np.testing.assert_allclose(tau["barrier"] - tau["pid"],
+                               proj.dot(u_l - null.gains.damping * v), atol=1e-12)
+    np.testing.assert_allclose(tau["nullspace"] - tau["pid"], null.evaluate(q, v, J, H)[0],
+                               atol=1e-12)
+    with pytest.raises(GainError, match="guard_handback"):
+        GaussNewtonGains.create(handback="none")
