@@ -84,7 +84,8 @@ endif()
 # Only the signatures libpinocchio_default instantiates are called (see src/native/): no
 # Pinocchio template is instantiated here. NOMINSIZE: nanobind's default -Os leaves Eigen's
 # small products as calls, not inlined loops (the compiled period ran about 2x slower).
-nanobind_add_module(_native NB_STATIC NOMINSIZE src/native/ocr_native.cpp src/native/period.cpp)
+nanobind_add_module(_native NB_STATIC NOMINSIZE src/native/ocr_native.cpp src/native/period.cpp
+                    src/native/pid.cpp src/native/run.cpp)
 target_link_libraries(_native PRIVATE pinocchio::pinocchio_default Boost::${OCR_BOOST_PYTHON})
 # Bit-for-bit the arithmetic of the Python RK4: no fused multiply-add contraction.
 target_compile_options(_native PRIVATE -ffp-contract=off)

@@ -44,6 +44,7 @@ class BuildContext:
             None for the robot's home.
         task: The task the controller tracks (:mod:`ocr.kinematics.tasks`), or None for the
             robot's position task.
+        backend: ``"auto"``, ``"python"`` or ``"compiled"`` (:mod:`ocr.backend`).
     """
 
     sample_time: float = SAMPLE_TIME
@@ -51,6 +52,7 @@ class BuildContext:
     model: pin.Model | None = None
     q0: np.ndarray | None = None
     task: Task | None = None
+    backend: str = "auto"
 
 
 COMMON_KEYS = (

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ocr.backend import requested, resolve
 from ocr.control.base import Controller, ControlSignals, Target, check_finite
 from ocr.control.constants import SAMPLE_TIME
 from ocr.control.gains import PIDGains, as_vector
-from ocr.exceptions import GainError
+from ocr.exceptions import BackendError, GainError
 from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
 from ocr.robots.model import RobotModel
@@ -36,6 +37,18 @@ class CartesianPID(Controller):
         name: Name in logs and tables (default ``"pid"``, or ``"pid+g"`` with gravity
             compensation).
         task: The task (default the robot's position task); e, ė and J come from it.
+        backend: ``"auto"`` (the compiled period inside a whole compiled run,
+            :mod:`ocr.sim.compiled_run`, when the extension is available and supports the
+            configuration, :mod:`ocr.control.compiled_pid`), ``"python"`` or ``"compiled"`` (a
+            :class:`~ocr.exceptions.BackendError` when it is unavailable or the configuration
+            is not compiled); ``OCR_BACKEND`` in the environment overrides it. :meth:`step`
+            itself is always Python.
+
+    Attributes:
+        backend: The backend of the PID's period in a whole run, ``"compiled"`` or
+            ``"python"``.
+        backend_note: Why ``"auto"`` runs the Python period although the extension is there,
+            or empty.
     """
 
     name = "pid"
@@ -43,7 +56,8 @@ class CartesianPID(Controller):
     def __init__(self, robot: RobotModel, gains: PIDGains, sample_time: float = SAMPLE_TIME,
                  torque_limit: float | np.ndarray | None = None, model: pin.Model | None = None,
                  gravity_compensation: bool = False, joint_damping: float | np.ndarray = 0.0,
-                 name: str | None = None, task: Task | None = None) -> None:
+                 name: str | None = None, task: Task | None = None,
+                 backend: str = "auto") -> None:
         if name is None and gravity_compensation:
             name = "pid+g"
         super().__init__(robot, sample_time, torque_limit, model, name, task)
@@ -55,6 +69,17 @@ class CartesianPID(Controller):
         self._damped = bool(np.any(self.joint_damping))
         self._zero = np.zeros(self.n)
         self.z = np.zeros(self.m)
+        self._backend_arg = backend
+        self.backend, self.backend_note = resolve(backend), ""
+        if self.backend == "compiled":
+            from ocr.control.compiled_pid import unsupported
+
+            why = unsupported(self)
+            if why is not None:
+                if requested(backend) == "compiled":
+                    raise BackendError(f"the compiled PID period does not support {why}; use "
+                                       "backend 'auto' or 'python'")
+                self.backend, self.backend_note = "python", f"{why} not compiled: Python period"
 
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> None:
         self.z = np.zeros(self.m)

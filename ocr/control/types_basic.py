@@ -83,7 +83,8 @@ def _make_pid(gravity: bool):
     def make(robot, t, ctx: BuildContext, name: str) -> Controller:
         return CartesianPID(robot, pid_gains(robot, t, ctx.task), ctx.sample_time,
                             ctx.torque_limit, ctx.model, gravity_compensation=gravity,
-                            joint_damping=t["joint_damping"], name=name, task=ctx.task)
+                            joint_damping=t["joint_damping"], name=name, task=ctx.task,
+                            backend=ctx.backend)
     return make
 
 

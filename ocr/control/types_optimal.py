@@ -155,7 +155,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
         sensitivity=t["sensitivity"], scheme=t["scheme"], substeps=int(t["substeps"]),
         clamp_tau_o=t["clamp_tau_o"], joint_damping=t["joint_damping"], update=t["update"],
         gauss_newton=gauss_newton, gravity_feedforward=bool(t["gravity_feedforward"]),
-        nullspace=null, q_rest=_rest(robot, t.get("rest_posture")), name=name, task=ctx.task)
+        nullspace=null, q_rest=_rest(robot, t.get("rest_posture")), name=name, task=ctx.task,
+        backend=ctx.backend)
 
 
 def _scale(t: dict[str, Any], s: float) -> dict[str, Any]:

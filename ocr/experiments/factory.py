@@ -17,10 +17,12 @@ from ocr.sim.plant import Encoder, Friction, JointLimits, Plant
 __all__ = ["describe_plant", "make_encoder", "make_plant"]
 
 
-def make_plant(robot: RobotModel, table: dict[str, Any]) -> Plant | MujocoPlant:
+def make_plant(robot: RobotModel, table: dict[str, Any], backend: str = "auto"
+               ) -> Plant | MujocoPlant:
     """The simulated robot from a ``[plant]`` table: its engine, mismatch, friction, end stops
     or MuJoCo limits, URDF damping and substeps. The controller's model is never touched: the
-    mismatch applies to the plant only.
+    mismatch applies to the plant only. ``backend`` is the Pinocchio plant's
+    (:class:`~ocr.sim.plant.Plant`).
 
     Raises:
         ConfigError: options that do not fit the engine, or MuJoCo not installed.
@@ -48,7 +50,7 @@ def make_plant(robot: RobotModel, table: dict[str, Any]) -> Plant | MujocoPlant:
     model = mismatch.apply(robot.model) if mismatch.active else robot.model
     return Plant(model, substeps=substeps, friction=friction,
                  joint_limits=JointLimits(**stops) if stops is not None else None,
-                 urdf_damping=damping)
+                 urdf_damping=damping, backend=backend)
 
 
 def make_encoder(table: dict[str, Any]) -> Encoder:

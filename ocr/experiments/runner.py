@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr._version import __version__
+from ocr.backend import BACKENDS
 from ocr.control.registry import BuildContext, controller_type
 from ocr.exceptions import AxesError, ConfigError, GainError, TrajectoryError
 from ocr.experiments.config import ExperimentConfig
@@ -116,7 +117,8 @@ def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
 
 def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                    progress: bool = False, strict: bool | None = None,
-                   on_divergence: str = "stop", max_samples: int | None = None) -> ExperimentRun:
+                   on_divergence: str = "stop", max_samples: int | None = None,
+                   backend: str | None = None) -> ExperimentRun:
     """Simulate every controller of the configuration.
 
     Args:
@@ -132,6 +134,9 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             :class:`~ocr.exceptions.DivergenceError`.
         max_samples: Cap on each run's samples (default the configuration's
             ``experiment.max_samples``, else :data:`ocr.sim.budget.MAX_SAMPLES`).
+        backend: ``"auto"``, ``"python"`` or ``"compiled"`` for the controllers, the plant and
+            the loop (:mod:`ocr.backend`); default the configuration's ``control.backend``.
+            ``OCR_BACKEND`` in the environment overrides both.
 
     Ctrl-C stops the current controller's run; what was computed is kept and the remaining
     controllers are skipped.
@@ -168,15 +173,17 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                     task=task if tracked else None)
     warn_singular_start(robot, q0)
     given = task if tracked else None  # None: the robot's position task, as before
-    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, task=given)
+    backend = _backend(config, backend)
+    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, task=given,
+                           backend=backend)
     with _where(config, "plant"):
         encoder = make_encoder(plant_table)
-        make_plant(robot, plant_table)  # checked once before any run
+        make_plant(robot, plant_table, backend)  # checked once before any run
     seed = int(plant_table.get("seed", default("plant.seed")))
     results: dict[str, SimResult] = {}
     controllers: list[dict] = []
     for spec in config.controllers:
-        plant = make_plant(robot, plant_table)
+        plant = make_plant(robot, plant_table, backend)
         ctype = controller_type(spec["type"])
         try:
             table = {"name": spec["name"], "type": spec["type"],
@@ -202,6 +209,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             if bar is not None:
                 bar.close()
         res.meta.update(_meta(config, robot, q0, table, sample_time, task))
+        res.meta["backend"] = {"requested": backend, "controller": getattr(ctrl, "backend", ""),
+                               "plant": getattr(plant, "backend", "")}
         guard_time = getattr(ctrl, "guard_time", None)
         if guard_time is not None:  # docs/method.md, the guard
             res.meta["guard_tripped_at"] = guard_time
@@ -211,8 +220,18 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     joints = JointInfo.of(robot)
     labels = labels_of(robot, task)
     summaries = {name: summarize(res, labels, joints) for name, res in results.items()}
-    effective = effective_config(config, robot, controllers, duration, task)
+    effective = effective_config(config, robot, controllers, duration, task, backend)
     return ExperimentRun(config, robot, q0, results, summaries, effective, task)
+
+
+def _backend(config: ExperimentConfig, backend: str | None) -> str:
+    """The run's backend: the argument, else ``[control] backend``; checked in one line."""
+    value = config.control.get("backend", default("control.backend")) if backend is None \
+        else backend
+    if value not in BACKENDS:
+        where = "backend" if backend is not None else f"{config.source}: [control] backend"
+        raise ConfigError(f"{where} = {value!r} must be one of {', '.join(BACKENDS)}")
+    return str(value)
 
 
 @contextlib.contextmanager
@@ -228,13 +247,15 @@ def _where(config: ExperimentConfig, table: str) -> Iterator[None]:
 
 
 def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: list[dict],
-                     duration: float, task: Task | None = None) -> str:
+                     duration: float, task: Task | None = None,
+                     backend: str | None = None) -> str:
     """The TOML of what ran: every table with the schema's defaults filled in, the robot with
     the frame, axes and locks it used, each controller with its complete gains."""
     data: dict[str, Any] = {}
     for table in ("experiment", "control", "plant", "output"):
         given = {"experiment": {**config.experiment, "name": config.name, "duration": duration},
-                 "control": config.control, "plant": config.plant,
+                 "control": config.control if backend is None
+                 else {**config.control, "backend": backend}, "plant": config.plant,
                  "output": config.output}[table]
         filled = {k.name: k.default for k in SCHEMA[table]
                   if k.default is not None and k.kind != "a table"}

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ocr.backend import BACKENDS
 from ocr.control.constants import SAMPLE_TIME
 from ocr.control.registry import COMMON_KEYS, CONTROLLERS
 from ocr.exceptions import ConfigError
@@ -64,6 +65,9 @@ SCHEMA: dict[str, tuple[Key, ...]] = {
             "between samples"),
         Key("torque_limit", NUMBERS, "N m", None, "per-joint bound, one value or one per joint",
             "the URDF's effort limits"),
+        Key("backend", STR, "", "auto", "the compiled controllers, plant and loop when "
+            "available, or pure Python (`OCR_BACKEND` overrides it; docs/performance.md)",
+            choices=BACKENDS),
     ),
     "trajectory": (),  # keys per trajectory type: ocr.sim.trajectory_spec
     "plant": (

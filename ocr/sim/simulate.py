@@ -17,6 +17,7 @@ from ocr.control.base import AnyTarget, Controller
 from ocr.exceptions import ConfigError, DivergenceError
 from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
+from ocr.sim import compiled_run
 from ocr.sim.budget import check_budget
 from ocr.sim.plant import Encoder
 from ocr.sim.protocol import SimulatedPlant
@@ -116,6 +117,16 @@ def _state_ok(q: np.ndarray, v: np.ndarray, max_velocity: float) -> bool:
     return all_finite(q, v) and max(map(abs, v.tolist())) < max_velocity
 
 
+def _runaway(max_velocity: float, t: float) -> str:
+    return (f"joint velocity ran away (|v| > {max_velocity:g} rad/s or m/s, or non-finite) at "
+            f"t = {t:.4f} s; lower the gains or the sample time")
+
+
+def _next_stop(done: int, steps: int) -> int:
+    """The sample count after which the Python loop next calls ``progress``."""
+    return min(steps, 1 if done == 0 else (done - 1) // 500 * 500 + 501)
+
+
 def simulate(
     plant: SimulatedPlant,
     controller: Controller,
@@ -161,6 +172,11 @@ def simulate(
     Ctrl-C stops the run and returns what was computed with status ``"interrupted"``. A
     non-finite value anywhere in the loop is a divergence, reported once with the time and the
     quantity (numpy's floating-point warnings are silenced inside the loop).
+
+    The loop runs compiled, in chunks (:mod:`ocr.sim.compiled_run`), when the plant, the
+    encoder, the task's log and the controller allow it, else in Python; the result's
+    ``meta["loop"]`` says which (``"compiled"`` or ``"python"``) and ``meta["loop_note"]`` why
+    Python ran (or from which sample), empty otherwise.
 
     Raises:
         ConfigError: bad arguments, or a run beyond the caps of :mod:`ocr.sim.budget`.
@@ -217,11 +233,26 @@ def simulate(
         tlog = TaskLog(task, task.data.oMf[task.frame_id].copy())
         true_log, pose_log, angle_log = log["e_true"], log["pose_d"], log["angle"]
         task_data, fid = task.data, task.frame_id
+    runner, note = (None, "a tracked task") if tracked else compiled_run.plan(
+        plant, controller, trajectory, task_position, task, encoder, max_velocity)
     start = time.perf_counter()
     floating = np.errstate(all="ignore")  # non-finite values are caught as divergence below
     floating.__enter__()
     try:
-        for k in range(steps):
+        first = 0
+        if runner is not None:  # the compiled loop, in chunks that end at the progress calls
+            q, v = q.copy(), v.copy()  # (updated in place)
+            while done < steps:
+                code, done = runner.chunk(done, _next_stop(done, steps), steps, q, v, log)
+                if code == 2:
+                    raise DivergenceError(_runaway(max_velocity, (done - 1) * dt + dt))
+                if code == 1:  # the Python loop runs this sample (an error, the guard) and on
+                    note = f"the Python loop from sample {done} (handed back by the period)"
+                    break
+                if progress is not None:
+                    progress(done, steps)
+            first = done
+        for k in range(first, steps):
             t = k * dt
             target = trajectory(t)
             if exact:
@@ -249,10 +280,7 @@ def simulate(
             if done < steps:
                 q, v = plant_step(q, v, tau, dt)
                 if not _state_ok(q, v, max_velocity):
-                    raise DivergenceError(
-                        f"joint velocity ran away (|v| > {max_velocity:g} rad/s or m/s, or "
-                        f"non-finite) at t = {t + dt:.4f} s; lower the gains or the sample time"
-                    )
+                    raise DivergenceError(_runaway(max_velocity, t + dt))
             if progress is not None and (k % 500 == 0 or done == steps):
                 progress(done, steps)
     except DivergenceError as exc:
@@ -264,5 +292,7 @@ def simulate(
     finally:
         floating.__exit__(None, None, None)
     wall = time.perf_counter() - start
+    meta = {"loop": "python" if runner is None else "compiled", "loop_note": note}
     return SimResult(controller=controller.name, wall_time=wall, status=status, message=message,
+                     meta=meta,
                      **{key: value[:done] for key, value in log.items()})  # type: ignore[arg-type]

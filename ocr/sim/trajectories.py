@@ -96,6 +96,16 @@ class PaperSine(TaskTrajectory):
         return Target(np.array([self.x0, a * s + self.y_offset]), np.array([0.0, a * w * c]),
                       np.array([0.0, -a * w * w * s]))
 
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`__call__` at K times [s], vectorised (equal to it up to numpy's vectorised
+        sin and cos, within an ulp or so)."""
+        t = np.asarray(times, dtype=float).reshape(-1)
+        a, w = self.amplitude, self.omega
+        s, c = np.sin(w * t), np.cos(w * t)
+        zero = np.zeros_like(t)
+        return (np.stack([np.full_like(t, self.x0), a * s + self.y_offset], axis=1),
+                np.stack([zero, a * w * c], axis=1), np.stack([zero, -a * w * w * s], axis=1))
+
 
 def _plane(plane: Sequence[int], m: int, what: str) -> tuple[int, int]:
     if m < 2:
@@ -131,6 +141,20 @@ class _PlanarCurve(TaskTrajectory):
             vec[a] += row[0]
             vec[b] += row[1]
         return Target(*out)
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`__call__` at K times [s], vectorised (``_curve`` takes an array of times and
+        gives rows of shape (3, 2, K); equal to the scalar calls up to numpy's vectorised sin
+        and cos, within an ulp or so)."""
+        t = np.asarray(times, dtype=float).reshape(-1)
+        rows = self._curve(t)  # type: ignore[arg-type]
+        a, b = self.plane
+        out = (np.tile(self.center, (t.size, 1)), np.zeros((t.size, self.m)),
+               np.zeros((t.size, self.m)))
+        for arr, row in zip(out, rows, strict=True):
+            arr[:, a] += row[0]
+            arr[:, b] += row[1]
+        return out
 
 
 class Circle(_PlanarCurve):

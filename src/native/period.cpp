@@ -24,6 +24,7 @@
 // library's own error.
 
 #include "common.hpp"
+#include "period.hpp"
 
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/vector.h>
@@ -71,7 +72,7 @@ bool finite(const double *x, long size) {
 
 }  // namespace
 
-class OptimalPeriod {
+class OptimalPeriod : public ControlPeriod {
 public:
   // vectors: kp, kd, ki, integral_limit (empty: none), alpha, cost_weight (K), k_o, step_scale,
   // tau_max, joint_damping; scalars: sample_time, max_tau_o, time_constant, lm_damping.
@@ -175,8 +176,8 @@ public:
     eps_ = eps;
   }
 
-  long state_size() const { return state_size_; }
-  long signal_size() const { return signal_size_; }
+  long state_size() const override { return state_size_; }
+  long signal_size() const override { return signal_size_; }
   long columns() const { return c_; }
 
   int step(In q, In v, In x_d, In xd_d, In state, long samples, Out next, Out signals,
@@ -189,17 +190,21 @@ public:
     check_size("next", next.shape(0), state_size_);
     check_size("signals", signals.shape(0), signal_size_);
     check_size("saturated", saturated.shape(0), n_);
+    return advance(q.data(), v.data(), x_d.data(), xd_d.data(), state.data(), samples,
+                   next.data(), signals.data(), saturated.data());
+  }
+
+  // step() on raw arrays of the sizes it checks (the closed loop of run.cpp calls this).
+  int advance(const double *qp, const double *vp, const double *xp, const double *xdp,
+              const double *st, long samples, double *nx, double *sg, bool *sat) override {
     const long n = n_, m = m_, c = c_;
-    const CMap qm(q.data(), nq_), vm(v.data(), n), xd(x_d.data(), m), xdd(xd_d.data(), m);
-    const double *st = state.data();
+    const CMap qm(qp, nq_), vm(vp, n), xd(xp, m), xdd(xdp, m);
     const CMap u(st, c);
     const CRMap s_q(st + c, n, c), s_v(st + c + n * c, n, c), s_z(st + c + 2 * n * c, m, c);
     const CMap z(st + c + 2 * n * c + m * c, m);
-    double *sg = signals.data();
     Map e(sg, m), edot(sg + m, m), force(sg + 2 * m, m), tau_c(sg + 3 * m, n),
         tau_o(sg + 3 * m + n, n), tau(sg + 3 * m + 2 * n, n), gradient(sg + 3 * m + 3 * n + 1, c);
     double &cost = sg[3 * m + 3 * n];
-    bool *sat = saturated.data();
 
     kinematics(qm, vm, xd, xdd, e, edot);
     const Matrix &J = J_, &N = N_;
@@ -257,7 +262,6 @@ public:
     for (long j = 0; j < n; ++j)
       if (sat[j]) d_.row(j).setZero();
 
-    double *nx = next.data();
     Map u1(nx, c), z1(nx + c + 2 * n * c + m * c, m);
     RMap s_q1(nx + c, n, c), s_v1(nx + c + n * c, n, c), s_z1(nx + c + 2 * n * c, m, c);
     z1 = z + ts_ * e;
@@ -522,7 +526,7 @@ private:
 };
 
 void register_period(nb::module_ &m) {
-  nb::class_<OptimalPeriod>(m, "OptimalPeriod")
+  nb::class_<OptimalPeriod, ControlPeriod>(m, "OptimalPeriod")
       .def(nb::init<nb::object, long, std::vector<int>, bool, std::vector<std::vector<double>>,
                     std::vector<double>, bool, bool, bool, bool, bool, int>(),
            nb::arg("model"), nb::arg("frame_id"), nb::arg("axes"), nb::arg("task_force"),

@@ -1,0 +1,180 @@
+"""A whole closed-loop run in compiled chunks: :func:`ocr.sim.simulate.simulate`'s loop in C++.
+
+``ocr._native.ClosedLoop`` (src/native/run.cpp) runs samples k0..k1 of the loop in one call:
+the controller's compiled period (the optimal controller's, :mod:`ocr.control.compiled`, or the
+PID's, :mod:`ocr.control.compiled_pid`), the log row, the compiled plant's RK4 period and the
+state check, with the Gauss-Newton guard's bookkeeping. The targets are sampled beforehand, per
+chunk (:meth:`ocr.sim.trajectories.TaskTrajectory.sample`, vectorised where the trajectory
+has it). :func:`simulate` runs it in chunks that end where the Python loop calls
+``progress``, so Ctrl-C, progress and divergence behave as in the Python loop.
+
+:func:`plan` says whether a run can go this way, and why not: it needs the compiled nominal
+plant (:class:`~ocr.sim.plant.Plant`, no friction or end stops), an exact encoder, a position
+task logged by the library's own ``task_position`` (``TaskKinematics.position`` or
+``PositionTask.measure``), and a controller whose period is compiled. Anything else runs the
+Python loop. A sample the C++ period hands back (a non-finite value, a runaway, the guard's trip)
+is run by the Python loop, and so is the rest of the run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ocr.backend import compiled_module
+from ocr.control import updates
+from ocr.control.base import Controller, ControlSignals
+from ocr.control.optimal import OnlineOptimalController
+from ocr.control.pid import CartesianPID
+from ocr.kinematics.task import TaskKinematics
+from ocr.kinematics.tasks.position import PositionTask
+from ocr.sim.plant import Encoder, Plant
+from ocr.sim.trajectories import TaskTrajectory
+
+__all__ = ["CompiledRun", "plan"]
+
+_LOGGERS = {TaskKinematics.position: lambda k: (k.model, k.frame_id, k.axes),
+            PositionTask.measure: lambda k: (k.model, k.frame_id, k.linear.axes)}
+"""The library's task-position functions the C++ log reproduces: (model, frame, axes) of each."""
+_PLANT_STEP = Plant.step
+
+
+def _logger(task_position: Callable | None, task: Any) -> tuple | None:
+    fn = task_position
+    if fn is None and task is not None and task.kind == "position":
+        fn = task.measure
+    owner, func = getattr(fn, "__self__", None), getattr(fn, "__func__", None)
+    for original, parts in _LOGGERS.items():
+        if func is original and type(owner) in (TaskKinematics, PositionTask):
+            return parts(owner)
+    return None
+
+
+def _native_period(controller: Controller) -> tuple[Any, str]:
+    """(the controller's C++ period, "") or (None, why not)."""
+    if type(controller) is OnlineOptimalController:
+        if controller.backend != "compiled" or controller._compiled is None:
+            return None, controller.backend_note or "the Python controller backend"
+        return controller._compiled.native, ""
+    if type(controller) is CartesianPID:
+        from ocr.control.compiled_pid import native_pid, unsupported
+
+        if controller.backend != "compiled":
+            return None, controller.backend_note or "the Python controller backend"
+        why = unsupported(controller)
+        if why is not None:
+            return None, f"{why} not compiled"
+        module = compiled_module()
+        assert module is not None  # (checked by plan)
+        return native_pid(module, controller), ""
+    return None, f"a {type(controller).__name__} controller (not compiled)"
+
+
+def plan(plant: Any, controller: Controller, trajectory: Callable, task_position: Callable | None,
+         task: Any, encoder: Encoder, max_velocity: float) -> tuple[CompiledRun | None, str]:
+    """(the compiled run, "") or (None, why the Python loop runs)."""
+    module = compiled_module()
+    if module is None:
+        return None, "the compiled backend is unavailable"
+    if not hasattr(module, "ClosedLoop"):
+        return None, "an extension built before the compiled loop (rebuild it)"
+    if type(plant) is not Plant:
+        return None, f"a {type(plant).__name__} plant"
+    if plant._native is None or type(plant).step is not _PLANT_STEP:
+        return None, plant.backend_note or "the Python plant backend"
+    if not encoder.exact:
+        return None, "a non-exact encoder"
+    if task is not None and task.kind != "position":
+        return None, f"a {task.kind} task"
+    logger = _logger(task_position, task)
+    if logger is None:
+        return None, "a task_position other than the library's"
+    if logger[0].nq != plant.model.nq or logger[0].nv != plant.model.nv:
+        return None, "a task_position on a model of another size"
+    native, why = _native_period(controller)
+    if native is None:
+        return None, why
+    return CompiledRun(module, native, plant, controller, trajectory, logger, max_velocity), ""
+
+
+class CompiledRun:
+    """One run's compiled loop and the controller's state it keeps in step (built by
+    :func:`plan`)."""
+
+    def __init__(self, module: Any, native: Any, plant: Plant, controller: Controller,
+                 trajectory: Callable, logger: tuple, max_velocity: float) -> None:
+        self.controller: Any = controller  # (this module keeps both controllers' state)
+        self.trajectory, self.dt = trajectory, controller.sample_time
+        optimal = isinstance(controller, OnlineOptimalController)
+        params = controller.params if isinstance(controller, OnlineOptimalController) else None
+        window = params.guard_window if params is not None and params.guarded else 0
+        model, frame, axes = logger
+        self.loop = module.ClosedLoop(native, plant._native, model, int(frame),
+                                      [int(a) for a in axes], float(self.dt),
+                                      float(max_velocity), int(window),
+                                      float(updates.GUARD_GROWTH), int(updates.GUARD_RISES))
+        self.optimal, self.m, self.n = optimal, controller.m, controller.n
+        self.previous = np.zeros(native.state_size)
+        self.signals = np.zeros(native.signal_size)
+
+    def _load(self) -> tuple[np.ndarray, int, np.ndarray]:
+        """The controller's state: (packed, samples, guard as 5 floats)."""
+        ctrl = self.controller
+        if not self.optimal:
+            return np.array(ctrl.z, dtype=float), 0, np.zeros(5)
+        packed = ctrl._packed
+        if packed is None:
+            state = ctrl._state
+            packed, samples, guard = ctrl._compiled.pack(state), state.samples, state.guard
+        else:
+            packed, samples, guard = packed.copy(), ctrl._samples, ctrl._guard
+        return packed, int(samples), np.array(guard, dtype=float)
+
+    def _store(self, state: np.ndarray, samples: int, guard: np.ndarray,
+               saturated: np.ndarray) -> None:
+        """The controller's state after the chunk's samples, as its own step leaves it."""
+        ctrl, sig, m, n = self.controller, self.signals, self.m, self.n
+        parts = [sig[:m], sig[m:2 * m], sig[2 * m:3 * m], sig[3 * m:3 * m + n],
+                 sig[3 * m + n:3 * m + 2 * n], sig[3 * m + 2 * n:3 * m + 3 * n]]
+        e, edot, force, tau_task, tau_o, tau = (p.copy() for p in parts)
+        cost = float(sig[3 * m + 3 * n])
+        if not self.optimal:
+            ctrl.z = state
+            ctrl._signals = ControlSignals(e, edot, force, tau_task, ctrl._zero, tau,
+                                           saturated, 0.0)
+            return
+        as_guard = (float(guard[0]), float(guard[1]), float(guard[2]), int(guard[3]),
+                    bool(guard[4]))
+        ctrl._signals = ControlSignals(e, edot, force, tau_task, tau_o, tau, saturated, cost)
+        ctrl._gradient = sig[3 * m + 3 * n + 1:].copy()
+        ctrl._packed, ctrl._samples, ctrl._guard, ctrl._state = state, samples, as_guard, None
+        # (the guard of the sample's state is the chunk's last: only its sensitivities are read)
+        ctrl._sample_packed = (self.previous.copy(), samples - 1, as_guard)
+        ctrl._sample_state = None
+
+    def chunk(self, k0: int, k1: int, steps: int, q: np.ndarray, v: np.ndarray,
+              log: dict[str, np.ndarray]) -> tuple[int, int]:
+        """Samples k0..k1 into ``log`` (q, v updated in place): (code, done) as
+        ``ClosedLoop.run``, or (1, k0) when the trajectory gave targets of another shape."""
+        times = np.arange(k0, k1) * self.dt
+        if isinstance(self.trajectory, TaskTrajectory):
+            x, xd, _ = self.trajectory.sample(times)
+        else:
+            targets = [self.trajectory(float(t)) for t in times]
+            x = np.array([tg.x for tg in targets], dtype=float)
+            xd = np.array([tg.xd for tg in targets], dtype=float)
+        if np.shape(x) != (k1 - k0, self.m) or np.shape(xd) != (k1 - k0, self.m):
+            return 1, k0
+        log["x_d"][k0:k1], log["xd_d"][k0:k1] = x, xd
+        state, samples, guard = self._load()
+        flat = {key: value.reshape(-1) for key, value in log.items()}
+        code, done = self.loop.run(
+            k0, k1, steps, samples, q, v, state, self.previous, guard, self.signals,
+            flat["x_d"], flat["xd_d"], flat["t"], flat["q"], flat["v"], flat["x"], flat["e"],
+            flat["edot"], flat["tau"], flat["tau_task"], flat["tau_o"], flat["saturated"],
+            flat["cost"])
+        if done > k0:  # (the C++ commits a sample's state only once its row is logged)
+            self._store(state, samples + (done - k0), guard, log["saturated"][done - 1].copy())
+        return int(code), int(done)

@@ -1,0 +1,97 @@
+"""Benchmarks of the whole run in compiled chunks (issue 21, ocr.sim.compiled_run), for
+scripts/bench.py: simulate() wall time per controller type on the Python backend and compiled
+(the loop in C++), real-time factors, and the compiled closed-loop period against the same
+Pinocchio calls made from C++ (the optimal period's ``kernel`` and the plant's 4 x substeps
+``aba``, each repeated in C++ on recorded states, so no Python call is in the bound).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from ocr.control.controller_type import BuildContext
+from ocr.control.registry import build_controller
+from ocr.kinematics import TaskKinematics
+from ocr.robots import load_robot
+from ocr.sim import Plant, simulate
+from ocr.sim.trajectory_spec import make_trajectory
+
+KINDS = ("pid", "pid+g", "pid+oc", "pid+g+oc")
+KERNEL_REPEATS = 20
+
+
+def _setup(name: str, kind: str, backend: str, substeps: int):
+    robot = load_robot(name)
+    ctrl = build_controller(robot, {"type": kind}, BuildContext(backend=backend))
+    plant = Plant(robot.model, substeps, backend=backend)
+    kin = TaskKinematics(robot, plant.model)
+    trajectory = make_trajectory({"type": "circle", "radius": 0.05, "omega": 1.0}, robot.m,
+                                 kin.position(robot.q_home))
+    return robot, ctrl, plant, kin, trajectory
+
+
+def _kernel(ctrl, plant, res, substeps: int) -> float:
+    """The C++ kernel of one closed-loop period [µs]: the period's Pinocchio calls and the
+    plant's 4 x substeps aba, repeated in C++ on 50 recorded states."""
+    compiled = getattr(ctrl, "_compiled", None)
+    if compiled is None:
+        return float("nan")
+    native, plant_native = compiled.native, plant._native
+    picks = np.linspace(0, len(res.t) - 1, 50).astype(int)
+    start = time.perf_counter()
+    for k in picks:
+        q, v, tau = res.q[k], res.v[k], res.tau[k]
+        native.kernel(q, v, tau, KERNEL_REPEATS)
+        plant_native.kernel(q, v, tau, 4 * substeps * KERNEL_REPEATS)
+    return (time.perf_counter() - start) / (len(picks) * KERNEL_REPEATS) * 1e6
+
+
+def whole_runs(name: str, duration: float, repeats: int, substeps: int = 4,
+               kinds: tuple[str, ...] = KINDS) -> dict:
+    """Per controller type on ``name`` (a 5 cm circle, 1 kHz): the simulate() wall time [s] on
+    the Python backend and compiled (best of ``repeats``, interleaved), the speed-up, the
+    real-time factors, µs per sample, the C++ kernel per sample and the ratio."""
+    out: dict = {}
+    for kind in kinds:
+        walls: dict[str, list[float]] = {"python": [], "compiled": []}
+        loops, status, res = set(), set(), None
+        for _ in range(repeats):
+            for backend in ("python", "compiled"):
+                robot, ctrl, plant, kin, trajectory = _setup(name, kind, backend, substeps)
+                res = simulate(plant, ctrl, trajectory, duration, robot.q_home,
+                               task_position=kin.position, on_divergence="stop")
+                walls[backend].append(res.wall_time)
+                status.add(res.status)
+                if backend == "compiled":
+                    loops.add(res.meta["loop"])
+                    kernel_args = (ctrl, plant, res)
+        samples = len(res.t) if res is not None else 0
+        row = {"samples": samples, "status": sorted(status), "loop": sorted(loops)}
+        for backend, values in walls.items():
+            row[backend] = min(values)
+            row[backend + "_median"] = statistics.median(values)
+            row[backend + "_rtf"] = duration / min(values)
+        row["speedup"] = row["python"] / row["compiled"]
+        row["us_per_sample"] = row["compiled"] / samples * 1e6
+        row["kernel_cpp"] = _kernel(*kernel_args, substeps)
+        row["kernel_ratio"] = row["us_per_sample"] / row["kernel_cpp"]
+        out[kind] = row
+    return out
+
+
+def print_whole_runs(results: dict, duration: float) -> None:
+    """The table of :func:`whole_runs` per arm."""
+    print(f"\nwhole run (simulate, {duration:g} s at 1 kHz, 5 cm circle; best of repeats): the "
+          "Python backend against the compiled loop; C++ kern = the period's Pinocchio calls "
+          "+ the plant's aba from C++ per sample")
+    print(f"{'arm':<11}{'controller':<10}{'python s':>9}{'rtf':>7}{'compiled s':>11}{'rtf':>8}"
+          f"{'speed-up':>9}{'µs/sample':>10}{'C++ kern':>9}{'x kern':>7}  loop")
+    for arm, by in results.items():
+        for kind, r in by.items():
+            print(f"{arm:<11}{kind:<10}{r['python']:9.3f}{r['python_rtf']:7.1f}"
+                  f"{r['compiled']:11.4f}{r['compiled_rtf']:8.1f}{r['speedup']:9.1f}"
+                  f"{r['us_per_sample']:10.2f}{r['kernel_cpp']:9.2f}{r['kernel_ratio']:7.2f}"
+                  f"  {','.join(r['loop'])}")

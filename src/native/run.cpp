@@ -1,0 +1,212 @@
+// ClosedLoop: samples k0..k1 of ocr.sim.simulate's loop in one call, for a controller period
+// (ControlPeriod: the optimal controller's or the PID's) on the compiled nominal plant
+// (PlantRK4) with an exact encoder. Per sample k, as the Python loop: t = k dt, the period at
+// the true (q, v) and the target row k (sampled beforehand), the log row k (t, q, v, the task
+// position at q on the log's model, e, edot, tau, tau_task, tau_o, saturated, cost), then, unless
+// k is the run's last sample, the plant over one period and the state check (finite, every
+// |v_i| < max_velocity).
+//
+// The Gauss-Newton guard (ocr.control.updates.guard_step) runs here on the period's cost when
+// guard_window > 0; a sample whose period asks for Python (period.hpp), whose guard trips, or
+// (guarded) whose next state is not finite ends the call before its log row: the Python loop
+// reruns it (the library's error, or the hand-back of ocr.control.period._handed_back).
+//
+// run() returns (0, k1), (1, k) for that hand-over at sample k, or (2, k + 1) when the state
+// after sample k failed the check (its row is logged; q, v hold the failed state).
+
+#include "period.hpp"
+#include "plant.hpp"
+
+#include <nanobind/stl/pair.h>
+#include <nanobind/stl/vector.h>
+
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace ocr_native {
+
+namespace {
+
+using Vec = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Bools = nb::ndarray<bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+bool all_finite(const double *x, long size) {
+  for (long i = 0; i < size; ++i)
+    if (!std::isfinite(x[i])) return false;
+  return true;
+}
+
+void need(const char *name, std::size_t got, long want) {
+  if (static_cast<long>(got) < want)
+    throw nb::value_error((std::string(name) + " has " + std::to_string(got) +
+                           " entries, needs " + std::to_string(want)).c_str());
+}
+
+}  // namespace
+
+class ClosedLoop {
+public:
+  // guard: window (samples; <= 0: no guard), growth, rises (ocr.control.constants).
+  ClosedLoop(nb::object period, nb::object plant, nb::object log_model, long frame_id,
+             std::vector<int> axes, double dt, double max_velocity, long window, double growth,
+             long rises)
+      : period_obj_(period), plant_obj_(plant), log_obj_(log_model),
+        period_(nb::cast<ControlPeriod &>(period)), plant_(nb::cast<PlantRK4 &>(plant)),
+        log_model_(model_from_python(log_model)), log_data_(log_model_),
+        frame_(static_cast<pinocchio::FrameIndex>(frame_id)), axes_(axes), dt_(dt),
+        max_velocity_(max_velocity), window_(window), growth_(growth), rises_(rises) {
+    nq_ = plant_.nq();
+    n_ = plant_.nv();
+    m_ = static_cast<long>(axes_.size());
+    if (log_model_.nq != nq_ || log_model_.nv != n_)
+      throw nb::value_error("the log's model and the plant's differ in size");
+    if (frame_id < 0 || frame_id >= static_cast<long>(log_model_.nframes))
+      throw nb::value_error("frame_id out of range");
+    for (int a : axes_)
+      if (a < 0 || a > 2) throw nb::value_error("axes are world axes 0, 1, 2");
+    state_size_ = period_.state_size();
+    signal_size_ = period_.signal_size();
+    if (signal_size_ < 3 * m_ + 3 * n_ + 1)
+      throw nb::value_error("the period's signals are smaller than the common layout");
+    next_.assign(static_cast<std::size_t>(state_size_), 0.0);
+    sig_.assign(static_cast<std::size_t>(signal_size_), 0.0);
+    sat_.reset(new bool[static_cast<std::size_t>(n_)]);
+  }
+
+  // Samples k0..k1 of a run of `steps`; q, v, state, guard (5) are read and updated in place,
+  // previous (state_size) and last_signals (signal_size) receive the state and the signals of
+  // the last sample run; the logs are the flattened (K, .) arrays of ocr.sim.simulate.
+  std::pair<int, long> run(long k0, long k1, long steps, long samples, Vec q, Vec v, Vec state,
+                           Vec previous, Vec guard, Vec last_signals, CVec x_d, CVec xd_d,
+                           Vec t_log, Vec q_log, Vec v_log, Vec x_log, Vec e_log,
+                           Vec edot_log, Vec tau_log, Vec task_log, Vec tau_o_log,
+                           Bools sat_log, Vec cost_log) {
+    const long n = n_, m = m_, nq = nq_;
+    check_size("q", q.shape(0), nq);
+    check_size("v", v.shape(0), n);
+    check_size("state", state.shape(0), state_size_);
+    check_size("previous", previous.shape(0), state_size_);
+    check_size("guard", guard.shape(0), 5);
+    check_size("last_signals", last_signals.shape(0), signal_size_);
+    if (k0 < 0 || k1 < k0 || k1 > steps) throw nb::value_error("bad sample range");
+    need("x_d", x_d.shape(0), k1 * m);
+    need("xd_d", xd_d.shape(0), k1 * m);
+    need("t", t_log.shape(0), k1);
+    need("q log", q_log.shape(0), k1 * nq);
+    need("v log", v_log.shape(0), k1 * n);
+    need("x log", x_log.shape(0), k1 * m);
+    need("e log", e_log.shape(0), k1 * m);
+    need("edot log", edot_log.shape(0), k1 * m);
+    need("tau log", tau_log.shape(0), k1 * n);
+    need("tau_task log", task_log.shape(0), k1 * n);
+    need("tau_o log", tau_o_log.shape(0), k1 * n);
+    need("saturated log", sat_log.shape(0), k1 * n);
+    need("cost log", cost_log.shape(0), k1);
+    double *qp = q.data(), *vp = v.data(), *st = state.data(), *g = guard.data();
+    const double *sg = sig_.data();
+    const long S = state_size_;
+    for (long k = k0; k < k1; ++k) {
+      if (period_.advance(qp, vp, x_d.data() + k * m, xd_d.data() + k * m, st, samples,
+                          next_.data(), sig_.data(), sat_.get()))
+        return {1, k};
+      const double cost = sg[3 * m + 3 * n];
+      double gn[5] = {g[0], g[1], g[2], g[3], g[4]};
+      if (window_ > 0) {
+        guard_step(gn, cost, samples);
+        if (gn[4] != 0.0 || !all_finite(next_.data(), S)) return {1, k};
+      }
+      t_log.data()[k] = static_cast<double>(k) * dt_;
+      std::copy(qp, qp + nq, q_log.data() + k * nq);
+      std::copy(vp, vp + n, v_log.data() + k * n);
+      const Eigen::Map<const Eigen::VectorXd> qm(qp, nq);
+      pinocchio::forwardKinematics(log_model_, log_data_, Eigen::Ref<const Eigen::VectorXd>(qm));
+      const pinocchio::SE3 &placement =
+          pinocchio::updateFramePlacement(log_model_, log_data_, frame_);
+      for (long i = 0; i < m; ++i) x_log.data()[k * m + i] = placement.translation()[axes_[i]];
+      std::copy(sg, sg + m, e_log.data() + k * m);
+      std::copy(sg + m, sg + 2 * m, edot_log.data() + k * m);
+      std::copy(sg + 3 * m, sg + 3 * m + n, task_log.data() + k * n);
+      std::copy(sg + 3 * m + n, sg + 3 * m + 2 * n, tau_o_log.data() + k * n);
+      std::copy(sg + 3 * m + 2 * n, sg + 3 * m + 3 * n, tau_log.data() + k * n);
+      std::copy(sat_.get(), sat_.get() + n, sat_log.data() + k * n);
+      cost_log.data()[k] = cost;
+      std::copy(st, st + S, previous.data());
+      std::copy(next_.begin(), next_.end(), st);
+      std::copy(gn, gn + 5, g);
+      std::copy(sig_.begin(), sig_.end(), last_signals.data());
+      ++samples;
+      if (k + 1 < steps) {
+        plant_.advance(qp, vp, sg + 3 * m + 2 * n, dt_, qp, vp);
+        if (!state_ok(qp, vp)) return {2, k + 1};
+      }
+    }
+    return {0, k1};
+  }
+
+private:
+  // ocr.control.updates.guard_step: (total, previous, record, rises, tripped) in place.
+  void guard_step(double *g, double cost, long samples) const {
+    if (g[4] != 0.0) return;
+    g[0] += cost;
+    if ((samples + 1) % window_) return;
+    const double mean = g[0] / static_cast<double>(window_);
+    const double rises = g[1] > 0.0 && mean > growth_ * g[1] ? g[3] + 1.0 : 0.0;
+    const bool tripped = rises >= static_cast<double>(rises_) && mean > g[2];
+    g[0] = 0.0;
+    g[2] = std::max(g[2], mean);
+    g[1] = mean;
+    g[3] = rises;
+    g[4] = tripped ? 1.0 : 0.0;
+  }
+
+  // ocr.sim.simulate._state_ok.
+  bool state_ok(const double *q, const double *v) const {
+    if (!all_finite(q, nq_) || !all_finite(v, n_)) return false;
+    double top = 0.0;
+    for (long j = 0; j < n_; ++j) top = std::max(top, std::abs(v[j]));
+    return top < max_velocity_;
+  }
+
+  nb::object period_obj_, plant_obj_, log_obj_;  // kept alive
+  ControlPeriod &period_;
+  PlantRK4 &plant_;
+  pinocchio::Model &log_model_;
+  pinocchio::Data log_data_;
+  pinocchio::FrameIndex frame_;
+  std::vector<int> axes_;
+  double dt_, max_velocity_;
+  long window_;
+  double growth_;
+  long rises_;
+  long nq_ = 0, n_ = 0, m_ = 0, state_size_ = 0, signal_size_ = 0;
+  std::vector<double> next_, sig_;
+  std::unique_ptr<bool[]> sat_;
+};
+
+void register_run(nb::module_ &m) {
+  nb::class_<ControlPeriod>(m, "ControlPeriod", "The base of the compiled control periods.");
+  nb::class_<ClosedLoop>(m, "ClosedLoop")
+      .def(nb::init<nb::object, nb::object, nb::object, long, std::vector<int>, double, double,
+                    long, double, long>(),
+           nb::arg("period"), nb::arg("plant"), nb::arg("log_model"), nb::arg("frame_id"),
+           nb::arg("axes"), nb::arg("dt"), nb::arg("max_velocity"), nb::arg("guard_window"),
+           nb::arg("guard_growth"), nb::arg("guard_rises"))
+      .def("run", &ClosedLoop::run, nb::arg("k0"), nb::arg("k1"), nb::arg("steps"),
+           nb::arg("samples"), nb::arg("q"), nb::arg("v"), nb::arg("state"),
+           nb::arg("previous"), nb::arg("guard"), nb::arg("last_signals"), nb::arg("x_d"),
+           nb::arg("xd_d"), nb::arg("t"), nb::arg("q_log"), nb::arg("v_log"), nb::arg("x"),
+           nb::arg("e"), nb::arg("edot"), nb::arg("tau"), nb::arg("tau_task"),
+           nb::arg("tau_o"), nb::arg("saturated"), nb::arg("cost"),
+           "Samples k0..k1 of the closed loop: (0, k1), (1, k) Python reruns sample k, or "
+           "(2, k + 1) the state after sample k failed the check.");
+}
+
+}  // namespace ocr_native

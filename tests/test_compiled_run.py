@@ -1,0 +1,301 @@
+"""The whole run in compiled chunks (issue 21, ocr.sim.compiled_run): simulate()'s compiled loop
+against the Python loop on the paper arm, planar-3dof, panda and kinova (nq != nv) for pid,
+pid+g, pid+oc (the gradient rule) and pid+g+oc (Gauss-Newton, the guard on, the null space on
+redundant arms), with saturation; the guard's trip handed to the Python loop; progress, Ctrl-C
+(a real SIGINT) and divergence as in the Python loop; the fallbacks with their reasons; the
+compiled PID period against the Python PID; the experiment key ``[control] backend``.
+
+Tests that need the extension skip when it is absent, and fail under CI (which builds it).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import robot
+
+from ocr.control.controller_type import BuildContext
+from ocr.control.registry import build_controller
+from ocr.exceptions import ConfigError, DivergenceError
+from ocr.kinematics import TaskKinematics
+from ocr.sim.plant import Encoder, Plant
+from ocr.sim.simulate import simulate
+from ocr.sim.trajectory_spec import make_trajectory
+
+ARMS = ["paper-arm", "planar-3dof", "panda", "kinova"]
+TYPES = ["pid", "pid+g", "pid+oc", "pid+g+oc"]
+RTOL = 1e-9
+"""Per sample, relative to the sample's largest entry. The two backends' periods agree per sample to
+1e-12 (tests/test_compiled_period.py, tests/test_compiled_pid.py) but not to the bit (Eigen's
+products round differently from BLAS's); a closed loop feeds those last-bit differences back for
+1000 samples, and they grow: to 7e-11 at worst measured (the paper arm's tau_o, pid+g+oc), 2e-12
+on the torques. The loop itself is held to the bit against the Python loop over the same
+compiled periods (test_the_compiled_run_is_the_compiled_period_called_from_python_to_the_bit)."""
+REPO = Path(__file__).resolve().parents[1]
+FIELDS = ("t", "q", "v", "x", "x_d", "xd_d", "e", "edot", "tau", "tau_task", "tau_o", "cost")
+BOUND = 0.12
+"""Torque bound as a share of the effort limits: every case saturates on some samples."""
+
+
+@pytest.fixture(autouse=True)
+def _no_forced_backend(monkeypatch):
+    """These tests choose the backend themselves, also in CI's OCR_BACKEND=python pass."""
+    monkeypatch.delenv("OCR_BACKEND", raising=False)
+
+
+def _setup(name: str, kind: str, backend: str, bound: float | None = BOUND, **keys):
+    arm = robot(name)
+    table = {"type": kind, **({"update": "gradient"} if kind == "pid+oc" else {}), **keys}
+    limit = None if bound is None else (bound * np.asarray(arm.effort_limit)).tolist()
+    ctrl = build_controller(arm, table, BuildContext(torque_limit=limit, backend=backend))
+    plant = Plant(arm.model, substeps=2, backend=backend)
+    kin = TaskKinematics(arm, plant.model)
+    x0 = kin.position(arm.q_home)
+    trajectory = make_trajectory({"type": "circle", "radius": 0.04, "omega": 4.0}, arm.m, x0)
+    return arm, ctrl, plant, kin, trajectory
+
+
+def _run(name: str, kind: str, backend: str, duration: float = 1.0, wrap: bool = False,
+         **kwargs):
+    arm, ctrl, plant, kin, trajectory = _setup(name, kind, backend, **kwargs)
+    position = (lambda q: kin.position(q)) if wrap else kin.position  # noqa: E731
+    res = simulate(plant, ctrl, trajectory, duration, arm.q_home, task_position=position,
+                   on_divergence="stop")
+    return res, ctrl
+
+
+def _agree(a: np.ndarray, b: np.ndarray, what: str, rtol: float = RTOL) -> None:
+    """Each sample's arrays agree within rtol relative to the sample's largest entry."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape, f"{what}: shapes {a.shape} != {b.shape}"
+    a2, b2 = a.reshape(len(a), -1), b.reshape(len(b), -1)
+    scale = np.max(np.abs(a2), axis=1)
+    diff = np.max(np.abs(a2 - b2), axis=1)
+    rel = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), diff)
+    k = int(np.argmax(rel)) if rel.size else 0
+    assert not rel.size or rel[k] <= rtol, \
+        f"{what}: relative difference {rel[k]:.3g} > {rtol:g} at sample {k}"
+
+
+def _same(py, cc, what: str, rtol: float = RTOL) -> None:
+    assert (py.status, py.message) == (cc.status, cc.message), what
+    assert len(py.t) == len(cc.t), what
+    for f in FIELDS:
+        _agree(getattr(py, f), getattr(cc, f), f"{what} {f}", rtol)
+    np.testing.assert_array_equal(py.saturated, cc.saturated, err_msg=what)
+
+
+@pytest.mark.parametrize("kind", TYPES)
+@pytest.mark.parametrize("name", ARMS)
+def test_the_compiled_run_equals_the_python_loop(compiled, name, kind):
+    """(Under this bound the guard trips on panda's and kinova's pid+g+oc at 0.399 s: the Python
+    loop runs from that sample on, as it must.)"""
+    py, ref = _run(name, kind, "python")
+    cc, ctrl = _run(name, kind, "compiled")
+    assert py.meta["loop"] == "python" and cc.meta["loop"] == "compiled", cc.meta
+    trip = getattr(ref, "guard_time", None)
+    assert getattr(ctrl, "guard_time", None) == trip
+    handed = "" if trip is None else \
+        f"the Python loop from sample {round(trip / 1e-3)} (handed back by the period)"
+    assert cc.meta["loop_note"] == handed, cc.meta
+    _same(py, cc, f"{name} {kind}")
+    assert py.status == "completed" and len(py.t) == 1001
+    assert py.saturated.any(axis=1).sum() >= 10, "saturation should act"
+
+
+@pytest.mark.parametrize("kind", TYPES)
+def test_the_compiled_run_is_the_compiled_period_called_from_python_to_the_bit(compiled, kind):
+    """The loop in C++ against the Python loop over the same compiled period and plant (a
+    task_position of the user's own runs the Python loop): equal to the last bit (the PID's
+    Python step is numpy, not the C++: within rounding)."""
+    loop, _ = _run("kinova", kind, "compiled", wrap=True)
+    cc, ctrl = _run("kinova", kind, "compiled")
+    assert loop.meta == {"loop": "python",
+                         "loop_note": "a task_position other than the library's"}
+    if kind.endswith("oc"):
+        for f in FIELDS + ("saturated",):
+            np.testing.assert_array_equal(getattr(loop, f), getattr(cc, f), err_msg=f)
+    else:
+        _same(loop, cc, kind)
+
+
+def test_the_controller_is_left_as_its_own_steps_leave_it(compiled):
+    """After a compiled run the controller's state, signals and sensitivities are those of the
+    same run stepped from Python: it can be inspected, or stepped on."""
+    for kind in ("pid+g", "pid+g+oc"):
+        ref, a = _run("panda", kind, "compiled", duration=0.3, wrap=True)
+        res, b = _run("panda", kind, "compiled", duration=0.3)
+        np.testing.assert_array_equal(a.signals.saturated, b.signals.saturated)
+        if kind == "pid+g":  # (the Python PID's numpy against the C++: within rounding)
+            for x, y in ((a.signals.tau, b.signals.tau), (a.z, b.z), (a.signals.e, b.signals.e)):
+                _agree(x[None], y[None], "pid+g")
+            continue
+        np.testing.assert_array_equal(a.signals.tau, b.signals.tau)
+        for x, y in zip(a.state[:5], b.state[:5], strict=True):
+            np.testing.assert_array_equal(x, y)
+        assert a.state.samples == b.state.samples == 301 and a.state.guard == b.state.guard
+        np.testing.assert_array_equal(a.gradient, b.gradient)
+        for x, y in zip(a.sample_sensitivities, b.sample_sensitivities, strict=True):
+            np.testing.assert_array_equal(x, y)
+        q, v = res.q[-1], res.v[-1]
+        target = make_trajectory({"type": "circle", "radius": 0.04, "omega": 4.0}, 3,
+                                 TaskKinematics(a.robot).position(a.robot.q_home))(0.301)
+        np.testing.assert_array_equal(a.step(0.301, q, v, target), b.step(0.301, q, v, target))
+
+
+def test_a_guard_trip_hands_the_rest_of_the_run_to_the_python_loop(compiled, monkeypatch):
+    """The guard made to trip on the first rise of the cost (GUARD_RISES = 1, any growth): the
+    compiled loop stops before the sample it trips on, the Python loop runs it (the hand-back)
+    and the rest; the run equals the Python backend's."""
+    from ocr.control import updates
+
+    monkeypatch.setattr(updates, "GUARD_RISES", 1)
+    monkeypatch.setattr(updates, "GUARD_GROWTH", 1.0)
+    py, a = _run("panda", "pid+g+oc", "python")
+    cc, b = _run("panda", "pid+g+oc", "compiled")
+    assert a.guard_time is not None and 0.05 < a.guard_time < 0.95, a.guard_time
+    assert a.guard_time == b.guard_time and b.guard_tripped
+    k = round(a.guard_time / 1e-3)
+    assert cc.meta["loop"] == "compiled"
+    assert cc.meta["loop_note"].startswith(f"the Python loop from sample {k} ")
+    _same(py, cc, "guard trip")
+
+
+def test_progress_and_the_chunks_are_the_python_loops(compiled):
+    calls: dict[str, list] = {}
+    for backend in ("python", "compiled"):
+        arm, ctrl, plant, kin, trajectory = _setup("paper-arm", "pid+oc", backend)
+        seen: list = []
+        simulate(plant, ctrl, trajectory, 1.2345, arm.q_home, task_position=kin.position,
+                 progress=lambda k, n, seen=seen: seen.append((k, n)))
+        calls[backend] = seen
+    assert calls["python"] == calls["compiled"]
+    assert calls["python"][:3] == [(1, 1235), (501, 1235), (1001, 1235)]
+
+
+def test_a_divergence_stops_or_raises_as_in_the_python_loop(compiled):
+    """A tiny max_velocity: the state check fails after the same sample, with the same text."""
+    out = {}
+    for backend in ("python", "compiled"):
+        arm, ctrl, plant, kin, trajectory = _setup("panda", "pid+g+oc", backend)
+        res = simulate(plant, ctrl, trajectory, 1.0, arm.q_home, task_position=kin.position,
+                       on_divergence="stop", max_velocity=0.05)
+        out[backend] = res
+        with pytest.raises(DivergenceError, match="joint velocity ran away"):
+            arm, ctrl, plant, kin, trajectory = _setup("panda", "pid+g+oc", backend)
+            simulate(plant, ctrl, trajectory, 1.0, arm.q_home, task_position=kin.position,
+                     max_velocity=0.05)
+    py, cc = out["python"], out["compiled"]
+    assert py.status == "diverged" and 1 < len(py.t) < 1001
+    assert cc.meta["loop"] == "compiled"
+    _same(py, cc, "diverged")
+
+
+@pytest.mark.parametrize("what", ["encoder", "plant", "controller", "task_position"])
+def test_what_is_not_compiled_runs_the_python_loop_with_its_reason(compiled, what):
+    arm, ctrl, plant, kin, trajectory = _setup("paper-arm", "pid", "compiled")
+    kwargs: dict = {"task_position": kin.position}
+    if what == "encoder":
+        kwargs["encoder"] = Encoder(counts_per_rev=4096)
+        reason = "a non-exact encoder"
+    elif what == "plant":
+        plant = Plant(arm.model, substeps=2, backend="python")
+        reason = "the Python plant backend"
+    elif what == "controller":
+        ctrl = build_controller(arm, {"type": "osc"})
+        reason = "a OperationalSpaceController controller (not compiled)"
+    else:
+        kwargs["task_position"] = lambda q: kin.position(q)  # noqa: E731
+        reason = "a task_position other than the library's"
+    res = simulate(plant, ctrl, trajectory, 0.05, arm.q_home, **kwargs)
+    assert res.meta == {"loop": "python", "loop_note": reason}
+
+
+def test_without_the_extension_the_python_loop_runs(monkeypatch):
+    """As an install without a compiler: everything on Python, the reason recorded."""
+    import ocr.backend as ocr_backend
+
+    monkeypatch.setattr(ocr_backend, "_load", lambda: (None, "not built", False))
+    arm, ctrl, plant, kin, trajectory = _setup("paper-arm", "pid+g", "auto")
+    assert ctrl.backend == plant.backend == "python"
+    res = simulate(plant, ctrl, trajectory, 0.05, arm.q_home, task_position=kin.position)
+    assert res.meta == {"loop": "python", "loop_note": "the compiled backend is unavailable"}
+    assert res.status == "completed"
+
+
+def test_ctrl_c_returns_the_samples_so_far(compiled, tmp_path):
+    """A real SIGINT to a process in a long compiled run: status "interrupted", the samples so
+    far, and the controller's state at the last of them."""
+    script = tmp_path / "run.py"
+    script.write_text(textwrap.dedent("""
+        import sys
+        import numpy as np
+        sys.path.insert(0, sys.argv[1])
+        sys.path.insert(0, sys.argv[2])
+        from test_compiled_run import _setup
+        from ocr.sim.simulate import simulate
+        arm, ctrl, plant, kin, trajectory = _setup("panda", "pid+g+oc", "compiled", bound=None)
+        def progress(k, n):
+            if k > 1000:
+                print("running", flush=True)
+        res = simulate(plant, ctrl, trajectory, 600.0, arm.q_home, task_position=kin.position,
+                       progress=progress)
+        print(res.status, len(res.t), res.meta["loop"], ctrl.state.samples, flush=True)
+        print(res.message, flush=True)
+    """), encoding="utf-8")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env.pop("OCR_BACKEND", None)
+    proc = subprocess.Popen([sys.executable, str(script), str(REPO), str(REPO / "tests")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "running", proc.stderr.read() if proc.stderr else ""
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    lines = [line for line in out.splitlines() if line != "running"]
+    status, samples, loop, state_samples = lines[0].split()
+    assert (status, loop) == ("interrupted", "compiled"), err
+    assert 1000 < int(samples) < 600_000 and int(state_samples) == int(samples)
+    assert lines[1] == "interrupted by the user (Ctrl-C)"
+
+
+def test_the_backend_key_is_validated_and_recorded(compiled, monkeypatch):
+    import tomllib
+
+    from ocr.experiments.config import parse_config
+    from ocr.experiments.presets import default_config
+    from ocr.experiments.runner import run_experiment
+    from ocr.experiments.toml_writer import dumps_toml
+
+    data = tomllib.loads(default_config("paper-arm", controllers=("pid", "pid+oc"),
+                                        duration=0.05).text)
+    for value, loop in (("python", "python"), ("compiled", "compiled"), ("auto", "compiled")):
+        data["control"]["backend"] = value
+        run = run_experiment(parse_config(dumps_toml(data), source="t.toml"))
+        for res in run.results.values():
+            assert res.meta["loop"] == loop
+            assert res.meta["backend"]["requested"] == value
+            assert res.meta["backend"]["controller"] == loop
+        assert f'backend = "{value}"' in run.effective
+    run = run_experiment(parse_config(dumps_toml(data), source="t.toml"), backend="python")
+    assert all(r.meta["loop"] == "python" for r in run.results.values())
+    assert 'backend = "python"' in run.effective
+    monkeypatch.setenv("OCR_BACKEND", "python")  # still forces it
+    run = run_experiment(parse_config(dumps_toml(data), source="t.toml"), backend="compiled")
+    assert all(r.meta["loop"] == "python" for r in run.results.values())
+    monkeypatch.delenv("OCR_BACKEND")
+    data["control"]["backend"] = "fast"
+    with pytest.raises(ConfigError) as info:
+        parse_config(dumps_toml(data), source="t.toml")
+    assert "\n" not in str(info.value) and "backend" in str(info.value)
+    assert "'auto', 'python', 'compiled'" in str(info.value)
+    with pytest.raises(ConfigError, match="backend = 'fast' must be one of"):
+        run_experiment(parse_config(dumps_toml({**data, "control": {}}), source="t.toml"),
+                       backend="fast")
