@@ -49,12 +49,17 @@ def _kernel(ctrl, plant, res, substeps: int) -> float:
     return (time.perf_counter() - start) / (len(picks) * KERNEL_REPEATS) * 1e6
 
 
-def whole_runs(name: str, duration: float, repeats: int, substeps: int = 4,
+def whole_runs(name: str, duration: float, repeats: int, substeps: int | None = None,
                kinds: tuple[str, ...] = KINDS) -> dict:
-    """Per controller type on ``name`` (a 5 cm circle, 1 kHz): the simulate() wall time [s] on
-    the Python backend and compiled (best of ``repeats``, interleaved), the speed-up, the
-    real-time factors, µs per sample, the C++ kernel per sample and the ratio."""
-    out: dict = {}
+    """Per controller type on ``name`` (a 5 cm circle, 1 kHz, the plant substeps of ``ocr run``'s
+    generated configuration unless given): the simulate() wall time [s] on the Python backend
+    and compiled (best of ``repeats``, interleaved), the speed-up, the real-time factors, µs per
+    sample, the C++ kernel per sample and the ratio."""
+    if substeps is None:
+        from ocr.experiments.presets import default_config
+
+        substeps = int(default_config(name).plant["substeps"])
+    out: dict = {"substeps": substeps}
     for kind in kinds:
         walls: dict[str, list[float]] = {"python": [], "compiled": []}
         loops, status, res = set(), set(), None
@@ -84,13 +89,16 @@ def whole_runs(name: str, duration: float, repeats: int, substeps: int = 4,
 
 def print_whole_runs(results: dict, duration: float) -> None:
     """The table of :func:`whole_runs` per arm."""
-    print(f"\nwhole run (simulate, {duration:g} s at 1 kHz, 5 cm circle; best of repeats): the "
-          "Python backend against the compiled loop; C++ kern = the period's Pinocchio calls "
-          "+ the plant's aba from C++ per sample")
+    steps = ", ".join(f"{arm} {by['substeps']}" for arm, by in results.items())
+    print(f"\nwhole run (simulate, {duration:g} s at 1 kHz, 5 cm circle, plant substeps {steps}; "
+          "best of repeats): the Python backend against the compiled loop; C++ kern = the "
+          "period's Pinocchio calls + the plant's aba from C++ per sample (optimal periods)")
     print(f"{'arm':<11}{'controller':<10}{'python s':>9}{'rtf':>7}{'compiled s':>11}{'rtf':>8}"
           f"{'speed-up':>9}{'µs/sample':>10}{'C++ kern':>9}{'x kern':>7}  loop")
     for arm, by in results.items():
         for kind, r in by.items():
+            if kind == "substeps":
+                continue
             print(f"{arm:<11}{kind:<10}{r['python']:9.3f}{r['python_rtf']:7.1f}"
                   f"{r['compiled']:11.4f}{r['compiled_rtf']:8.1f}{r['speedup']:9.1f}"
                   f"{r['us_per_sample']:10.2f}{r['kernel_cpp']:9.2f}{r['kernel_ratio']:7.2f}"

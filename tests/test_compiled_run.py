@@ -25,7 +25,7 @@ from ocr.control.controller_type import BuildContext
 from ocr.control.registry import build_controller
 from ocr.exceptions import ConfigError, DivergenceError
 from ocr.kinematics import TaskKinematics
-from ocr.sim.plant import Encoder, Plant
+from ocr.sim.plant import Encoder, Friction, Plant
 from ocr.sim.simulate import simulate
 from ocr.sim.trajectory_spec import make_trajectory
 
@@ -126,6 +126,43 @@ def test_the_compiled_run_is_the_compiled_period_called_from_python_to_the_bit(c
         _same(loop, cc, kind)
 
 
+ENCODERS = {"counts": Encoder(counts_per_rev=2000),
+            "noise": Encoder(position_noise=1e-4, velocity_noise=1e-3),
+            "differenced": Encoder(counts_per_rev=4096, velocity_from_positions=True),
+            "all": Encoder(counts_per_rev=2000, position_noise=1e-5, velocity_noise=1e-3,
+                           velocity_from_positions=True)}
+
+
+@pytest.mark.parametrize("guard", [False, True])
+@pytest.mark.parametrize("encoder", list(ENCODERS))
+def test_an_encoder_measures_as_in_the_python_loop_to_the_bit(compiled, encoder, guard,
+                                                              monkeypatch):
+    """Quantisation, noise (drawn in Python per chunk, in the Python loop's order) and
+    differenced velocities: the compiled loop's measurements are the Python loop's, so the run
+    equals the Python loop over the same compiled periods to the bit; also when the guard trips
+    mid-run and the Python loop takes over (the noise stream and the last measurement resume
+    where the compiled loop stopped). kinova: continuous joints (nq != nv)."""
+    if guard:  # (no rise needed: the guard trips at the end of its first window, 0.099 s)
+        from ocr.control import updates
+
+        monkeypatch.setattr(updates, "GUARD_RISES", 0)
+    runs = []
+    for wrap in (True, False):
+        arm, ctrl, plant, kin, trajectory = _setup("kinova", "pid+g+oc", "compiled", bound=0.3)
+        position = (lambda q, kin=kin: kin.position(q)) if wrap else kin.position
+        res = simulate(plant, ctrl, trajectory, 0.7, arm.q_home, task_position=position,
+                       encoder=ENCODERS[encoder], seed=3, on_divergence="stop")
+        runs.append((res, ctrl))
+    (loop, a), (cc, b) = runs
+    assert loop.meta["loop"] == "python" and cc.meta["loop"] == "compiled"
+    assert (a.guard_time is not None) == guard and a.guard_time == b.guard_time
+    assert cc.meta["loop_note"].startswith("the Python loop from") == guard
+    for f in FIELDS + ("saturated",):
+        np.testing.assert_array_equal(getattr(loop, f), getattr(cc, f), err_msg=f)
+    exact, _ = _run("kinova", "pid+g+oc", "compiled", duration=0.7, bound=0.3)
+    assert not np.array_equal(exact.e, cc.e)  # (the encoder acts)
+
+
 def test_the_controller_is_left_as_its_own_steps_leave_it(compiled):
     """After a compiled run the controller's state, signals and sensitivities are those of the
     same run stepped from Python: it can be inspected, or stepped on."""
@@ -198,13 +235,13 @@ def test_a_divergence_stops_or_raises_as_in_the_python_loop(compiled):
     _same(py, cc, "diverged")
 
 
-@pytest.mark.parametrize("what", ["encoder", "plant", "controller", "task_position"])
+@pytest.mark.parametrize("what", ["friction", "plant", "controller", "task_position"])
 def test_what_is_not_compiled_runs_the_python_loop_with_its_reason(compiled, what):
     arm, ctrl, plant, kin, trajectory = _setup("paper-arm", "pid", "compiled")
     kwargs: dict = {"task_position": kin.position}
-    if what == "encoder":
-        kwargs["encoder"] = Encoder(counts_per_rev=4096)
-        reason = "a non-exact encoder"
+    if what == "friction":
+        plant = Plant(arm.model, substeps=2, friction=Friction(viscous=0.01))
+        reason = "friction not compiled: Python plant"
     elif what == "plant":
         plant = Plant(arm.model, substeps=2, backend="python")
         reason = "the Python plant backend"

@@ -98,11 +98,12 @@ def _paper_loop(controller, duration=1.0):
 
 def test_zero_optimal_part_gives_exactly_the_pid_torques():
     """Test 3: γ = 0 and τ_o = 0: identical torques, bit for bit on the Python backend (the
-    compiled period's Eigen products round differently from BLAS's: within 1e-12 there)."""
+    compiled periods' Eigen products round differently from BLAS's: within 1e-12 there; the
+    compiled PID of a whole compiled run likewise)."""
     arm = robot("paper-arm")
     pid = PIDGains.create(2, [600, 900], 90, -4.8)
     zero = OptimalGains.create(2, 2, [17, 4], [17, 4], 0.0)
-    a = _paper_loop(CartesianPID(arm, pid, torque_limit=3.5))
+    a = _paper_loop(CartesianPID(arm, pid, torque_limit=3.5, backend="python"))
     b = _paper_loop(OnlineOptimalController(arm, pid, zero, torque_limit=3.5, backend="python"))
     np.testing.assert_array_equal(a.tau, b.tau)
     np.testing.assert_array_equal(b.tau_o, 0.0)

@@ -9,9 +9,11 @@ has it). :func:`simulate` runs it in chunks that end where the Python loop calls
 ``progress``, so Ctrl-C, progress and divergence behave as in the Python loop.
 
 :func:`plan` says whether a run can go this way, and why not: it needs the compiled nominal
-plant (:class:`~ocr.sim.plant.Plant`, no friction or end stops), an exact encoder, a position
+plant (:class:`~ocr.sim.plant.Plant`, no friction or end stops), a position
 task logged by the library's own ``task_position`` (``TaskKinematics.position`` or
-``PositionTask.measure``), and a controller whose period is compiled. Anything else runs the
+``PositionTask.measure``), and a controller whose period is compiled; the encoder is any
+:class:`~ocr.sim.plant.Encoder` (its noise drawn here, in the Python loop's order: the same
+measurements). Anything else runs the
 Python loop. A sample the C++ period hands back (a non-finite value, a runaway, the guard's trip)
 is run by the Python loop, and so is the rest of the run.
 """
@@ -22,6 +24,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from ocr.backend import compiled_module
 from ocr.control import updates
@@ -73,8 +76,10 @@ def _native_period(controller: Controller) -> tuple[Any, str]:
 
 
 def plan(plant: Any, controller: Controller, trajectory: Callable, task_position: Callable | None,
-         task: Any, encoder: Encoder, max_velocity: float) -> tuple[CompiledRun | None, str]:
-    """(the compiled run, "") or (None, why the Python loop runs)."""
+         task: Any, encoder: Encoder, max_velocity: float,
+         rng: np.random.Generator) -> tuple[CompiledRun | None, str]:
+    """(the compiled run, "") or (None, why the Python loop runs); ``rng`` draws the encoder's
+    noise, in the Python loop's order."""
     module = compiled_module()
     if module is None:
         return None, "the compiled backend is unavailable"
@@ -84,8 +89,8 @@ def plan(plant: Any, controller: Controller, trajectory: Callable, task_position
         return None, f"a {type(plant).__name__} plant"
     if plant._native is None or type(plant).step is not _PLANT_STEP:
         return None, plant.backend_note or "the Python plant backend"
-    if not encoder.exact:
-        return None, "a non-exact encoder"
+    if not (encoder.exact or hasattr(module.ClosedLoop, "set_encoder")):
+        return None, "a non-exact encoder (an extension built before the compiled encoder)"
     if task is not None and task.kind != "position":
         return None, f"a {task.kind} task"
     logger = _logger(task_position, task)
@@ -96,7 +101,10 @@ def plan(plant: Any, controller: Controller, trajectory: Callable, task_position
     native, why = _native_period(controller)
     if native is None:
         return None, why
-    return CompiledRun(module, native, plant, controller, trajectory, logger, max_velocity), ""
+    run = CompiledRun(module, native, plant, controller, trajectory, logger, max_velocity)
+    if not encoder.exact:
+        run.measure_with(encoder, plant.model, rng)
+    return run, ""
 
 
 class CompiledRun:
@@ -118,12 +126,44 @@ class CompiledRun:
         self.optimal, self.m, self.n = optimal, controller.m, controller.n
         self.previous = np.zeros(native.state_size)
         self.signals = np.zeros(native.signal_size)
+        self.encoder: Encoder | None = None
+        self.rng: Any = None
+        self.measured = self._none = np.zeros(0)
+
+    def measure_with(self, encoder: Encoder, model: Any, rng: np.random.Generator) -> None:
+        """Measure through ``encoder`` (:func:`ocr.sim.simulate._measure`): quantised in C++,
+        the noise drawn here per chunk from ``rng`` in the Python loop's order (each sample's
+        position noise, then its velocity noise), so the measurements are the Python loop's."""
+        step = 2.0 * np.pi / encoder.counts_per_rev if encoder.counts_per_rev else 0.0
+        self.loop.set_encoder(model, pin.neutral(model).tolist(), float(step),
+                              bool(encoder.position_noise), bool(encoder.velocity_noise),
+                              bool(encoder.velocity_from_positions))
+        self.encoder, self.rng = encoder, rng
+        self.measured = np.zeros(model.nq + 1)  # (whether there is a previous one, its q)
+
+    @property
+    def previous_measurement(self) -> np.ndarray | None:
+        """The last sample's measured q (the Python loop's ``q_meas_prev``), or None."""
+        return self.measured[1:].copy() if self.measured.size and self.measured[0] else None
+
+    def _noise(self, samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``samples`` samples' (position, velocity) noise, flattened."""
+        enc, n = self.encoder, self.n
+        if enc is None or not (enc.position_noise or enc.velocity_noise):
+            return self._none, self._none
+        width = n * (bool(enc.position_noise) + bool(enc.velocity_noise))
+        draws = self.rng.standard_normal((samples, width))
+        position = draws[:, :n] * enc.position_noise if enc.position_noise else self._none
+        velocity = draws[:, width - n:] * enc.velocity_noise if enc.velocity_noise \
+            else self._none
+        return position.reshape(-1), velocity.reshape(-1)
 
     def _load(self) -> tuple[np.ndarray, int, np.ndarray]:
         """The controller's state: (packed, samples, guard as 5 floats)."""
         ctrl = self.controller
         if not self.optimal:
             return np.array(ctrl.z, dtype=float), 0, np.zeros(5)
+        ctrl._compiled._check_rest()  # (a rest posture moved by reset or set_rest)
         packed = ctrl._packed
         if packed is None:
             state = ctrl._state
@@ -169,12 +209,17 @@ class CompiledRun:
             return 1, k0
         log["x_d"][k0:k1], log["xd_d"][k0:k1] = x, xd
         state, samples, guard = self._load()
+        saved = None if self.rng is None else self.rng.bit_generator.state
+        position, velocity = self._noise(k1 - k0)
         flat = {key: value.reshape(-1) for key, value in log.items()}
         code, done = self.loop.run(
             k0, k1, steps, samples, q, v, state, self.previous, guard, self.signals,
             flat["x_d"], flat["xd_d"], flat["t"], flat["q"], flat["v"], flat["x"], flat["e"],
             flat["edot"], flat["tau"], flat["tau_task"], flat["tau_o"], flat["saturated"],
-            flat["cost"])
+            flat["cost"], position, velocity, self.measured)
+        if code == 1 and saved is not None:  # the Python loop draws from this sample on
+            self.rng.bit_generator.state = saved
+            self._noise(done - k0)
         if done > k0:  # (the C++ commits a sample's state only once its row is logged)
             self._store(state, samples + (done - k0), guard, log["saturated"][done - 1].copy())
         return int(code), int(done)

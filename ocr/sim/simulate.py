@@ -234,7 +234,7 @@ def simulate(
         true_log, pose_log, angle_log = log["e_true"], log["pose_d"], log["angle"]
         task_data, fid = task.data, task.frame_id
     runner, note = (None, "a tracked task") if tracked else compiled_run.plan(
-        plant, controller, trajectory, task_position, task, encoder, max_velocity)
+        plant, controller, trajectory, task_position, task, encoder, max_velocity, rng)
     start = time.perf_counter()
     floating = np.errstate(all="ignore")  # non-finite values are caught as divergence below
     floating.__enter__()
@@ -251,7 +251,7 @@ def simulate(
                     break
                 if progress is not None:
                     progress(done, steps)
-            first = done
+            first, q_meas_prev = done, runner.previous_measurement
         for k in range(first, steps):
             t = k * dt
             target = trajectory(t)

@@ -1,7 +1,8 @@
 // ClosedLoop: samples k0..k1 of ocr.sim.simulate's loop in one call, for a controller period
 // (ControlPeriod: the optimal controller's or the PID's) on the compiled nominal plant
-// (PlantRK4) with an exact encoder. Per sample k, as the Python loop: t = k dt, the period at
-// the true (q, v) and the target row k (sampled beforehand), the log row k (t, q, v, the task
+// (PlantRK4). Per sample k, as the Python loop: t = k dt, the measurement (exact, or the encoder
+// of set_encoder: ocr.sim.simulate._measure, its noise drawn beforehand in Python), the period
+// at it and the target row k (sampled beforehand), the log row k (t, q, v, the task
 // position at q on the log's model, e, edot, tau, tau_task, tau_o, saturated, cost), then, unless
 // k is the run's last sample, the plant over one period and the state check (finite, every
 // |v_i| < max_velocity).
@@ -21,6 +22,7 @@
 #include <nanobind/stl/vector.h>
 
 #include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 
 #include <algorithm>
@@ -81,6 +83,29 @@ public:
     sat_.reset(new bool[static_cast<std::size_t>(n_)]);
   }
 
+  // The encoder of ocr.sim.simulate._measure on the plant's model: the neutral configuration,
+  // the count step [rad] (0: none), whether position / velocity noise is added (drawn in Python,
+  // passed to run()), and whether v is the difference of measured positions.
+  void set_encoder(nb::object model, std::vector<double> neutral, double step,
+                   bool position_noise, bool velocity_noise, bool from_positions) {
+    enc_obj_ = model;
+    enc_model_ = &model_from_python(model);
+    if (enc_model_->nq != nq_ || enc_model_->nv != n_)
+      throw nb::value_error("the encoder's model and the plant's differ in size");
+    check_size("neutral", neutral.size(), nq_);
+    neutral_ = Eigen::Map<const Eigen::VectorXd>(neutral.data(), nq_);
+    step_ = step;
+    position_noise_ = position_noise;
+    velocity_noise_ = velocity_noise;
+    from_positions_ = from_positions;
+    angles_ = Eigen::VectorXd::Zero(n_);
+    qm_ = Eigen::VectorXd::Zero(nq_);
+    vm_ = Eigen::VectorXd::Zero(n_);
+    diff_ = Eigen::VectorXd::Zero(n_);
+    prev_ = Eigen::VectorXd::Zero(nq_);
+    qv_ = Eigen::VectorXd::Zero(nq_);
+  }
+
   // Samples k0..k1 of a run of `steps`; q, v, state, guard (5) are read and updated in place,
   // previous (state_size) and last_signals (signal_size) receive the state and the signals of
   // the last sample run; the logs are the flattened (K, .) arrays of ocr.sim.simulate.
@@ -88,7 +113,8 @@ public:
                            Vec previous, Vec guard, Vec last_signals, CVec x_d, CVec xd_d,
                            Vec t_log, Vec q_log, Vec v_log, Vec x_log, Vec e_log,
                            Vec edot_log, Vec tau_log, Vec task_log, Vec tau_o_log,
-                           Bools sat_log, Vec cost_log) {
+                           Bools sat_log, Vec cost_log, CVec position_noise,
+                           CVec velocity_noise, Vec measured) {
     const long n = n_, m = m_, nq = nq_;
     check_size("q", q.shape(0), nq);
     check_size("v", v.shape(0), n);
@@ -110,11 +136,24 @@ public:
     need("tau_o log", tau_o_log.shape(0), k1 * n);
     need("saturated log", sat_log.shape(0), k1 * n);
     need("cost log", cost_log.shape(0), k1);
+    const bool encoded = enc_model_ != nullptr;
+    if (encoded) {
+      check_size("measured", measured.shape(0), nq + 1);
+      if (position_noise_) need("position noise", position_noise.shape(0), (k1 - k0) * n);
+      if (velocity_noise_) need("velocity noise", velocity_noise.shape(0), (k1 - k0) * n);
+    }
     double *qp = q.data(), *vp = v.data(), *st = state.data(), *g = guard.data();
     const double *sg = sig_.data();
     const long S = state_size_;
     for (long k = k0; k < k1; ++k) {
-      if (period_.advance(qp, vp, x_d.data() + k * m, xd_d.data() + k * m, st, samples,
+      const double *qs = qp, *vs = vp;
+      if (encoded) {
+        measure(qp, vp, measured.data(), position_noise.data() + (k - k0) * n,
+                velocity_noise.data() + (k - k0) * n);
+        qs = qm_.data();
+        vs = vm_.data();
+      }
+      if (period_.advance(qs, vs, x_d.data() + k * m, xd_d.data() + k * m, st, samples,
                           next_.data(), sig_.data(), sat_.get()))
         return {1, k};
       const double cost = sg[3 * m + 3 * n];
@@ -142,6 +181,10 @@ public:
       std::copy(next_.begin(), next_.end(), st);
       std::copy(gn, gn + 5, g);
       std::copy(sig_.begin(), sig_.end(), last_signals.data());
+      if (encoded) {  // the previous measurement, for the next sample (or the Python loop)
+        measured.data()[0] = 1.0;
+        std::copy(qm_.data(), qm_.data() + nq, measured.data() + 1);
+      }
       ++samples;
       if (k + 1 < steps) {
         plant_.advance(qp, vp, sg + 3 * m + 2 * n, dt_, qp, vp);
@@ -152,6 +195,33 @@ public:
   }
 
 private:
+  // ocr.sim.simulate._measure at (q, v); measured = (whether there is a previous measurement,
+  // its q); the noise rows of this sample.
+  void measure(const double *q, const double *v, const double *measured, const double *pn,
+               const double *vn) {
+    const long n = n_, nq = nq_;
+    for (long j = 0; j < nq; ++j) qv_[j] = q[j];
+    pinocchio::difference(*enc_model_, neutral_, qv_, angles_);
+    if (step_ > 0.0)
+      for (long j = 0; j < n; ++j) angles_[j] = std::nearbyint(angles_[j] / step_) * step_;
+    if (position_noise_)
+      for (long j = 0; j < n; ++j) angles_[j] = angles_[j] + pn[j];
+    pinocchio::integrate(*enc_model_, neutral_, angles_, qm_);
+    if (from_positions_) {
+      if (measured[0] != 0.0) {
+        for (long j = 0; j < nq; ++j) prev_[j] = measured[1 + j];
+        pinocchio::difference(*enc_model_, prev_, qm_, diff_);
+        for (long j = 0; j < n; ++j) vm_[j] = diff_[j] / dt_;
+      } else {
+        vm_.setZero();
+      }
+    } else {
+      for (long j = 0; j < n; ++j) vm_[j] = v[j];
+    }
+    if (velocity_noise_)
+      for (long j = 0; j < n; ++j) vm_[j] = vm_[j] + vn[j];
+  }
+
   // ocr.control.updates.guard_step: (total, previous, record, rises, tripped) in place.
   void guard_step(double *g, double cost, long samples) const {
     if (g[4] != 0.0) return;
@@ -189,6 +259,12 @@ private:
   long nq_ = 0, n_ = 0, m_ = 0, state_size_ = 0, signal_size_ = 0;
   std::vector<double> next_, sig_;
   std::unique_ptr<bool[]> sat_;
+  // The encoder (set_encoder; none: the exact measurement).
+  nb::object enc_obj_;
+  pinocchio::Model *enc_model_ = nullptr;
+  double step_ = 0.0;
+  bool position_noise_ = false, velocity_noise_ = false, from_positions_ = false;
+  Eigen::VectorXd neutral_, angles_, qm_, vm_, diff_, prev_, qv_;
 };
 
 void register_run(nb::module_ &m) {
@@ -204,9 +280,13 @@ void register_run(nb::module_ &m) {
            nb::arg("previous"), nb::arg("guard"), nb::arg("last_signals"), nb::arg("x_d"),
            nb::arg("xd_d"), nb::arg("t"), nb::arg("q_log"), nb::arg("v_log"), nb::arg("x"),
            nb::arg("e"), nb::arg("edot"), nb::arg("tau"), nb::arg("tau_task"),
-           nb::arg("tau_o"), nb::arg("saturated"), nb::arg("cost"),
+           nb::arg("tau_o"), nb::arg("saturated"), nb::arg("cost"), nb::arg("position_noise"),
+           nb::arg("velocity_noise"), nb::arg("measured"),
            "Samples k0..k1 of the closed loop: (0, k1), (1, k) Python reruns sample k, or "
-           "(2, k + 1) the state after sample k failed the check.");
+           "(2, k + 1) the state after sample k failed the check.")
+      .def("set_encoder", &ClosedLoop::set_encoder, nb::arg("model"), nb::arg("neutral"),
+           nb::arg("step"), nb::arg("position_noise"), nb::arg("velocity_noise"),
+           nb::arg("from_positions"), "Measure through this encoder (default: exact).");
 }
 
 }  // namespace ocr_native
