@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ocr.backend import BACKENDS
 from ocr.exceptions import ConfigError
 from ocr.experiments.schema import default
 from ocr.robots.model import RobotModel
@@ -14,7 +15,7 @@ from ocr.sim.mismatch import Mismatch
 from ocr.sim.mujoco_plant import MujocoPlant
 from ocr.sim.plant import Encoder, Friction, JointLimits, Plant
 
-__all__ = ["describe_plant", "make_encoder", "make_plant"]
+__all__ = ["describe_plant", "make_encoder", "make_plant", "run_backend"]
 
 
 def make_plant(robot: RobotModel, table: dict[str, Any], backend: str = "auto"
@@ -84,3 +85,17 @@ def describe_plant(table: dict[str, Any]) -> str:
     if table.get("encoder"):
         parts.append("encoder")
     return f"{engine} ({', '.join(parts)})"
+
+
+def run_backend(control: dict[str, Any], source: str, backend: str | None = None) -> str:
+    """The run's backend: ``backend``, else the ``[control]`` table's ``backend`` (of the file
+    ``source``); checked, in one line.
+
+    Raises:
+        ConfigError: not one of :data:`ocr.backend.BACKENDS`.
+    """
+    value = control.get("backend", default("control.backend")) if backend is None else backend
+    if value not in BACKENDS:
+        where = "backend" if backend is not None else f"{source}: [control] backend"
+        raise ConfigError(f"{where} = {value!r} must be one of {', '.join(BACKENDS)}")
+    return str(value)

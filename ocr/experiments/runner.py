@@ -15,11 +15,10 @@ import numpy as np
 import pinocchio as pin
 
 from ocr._version import __version__
-from ocr.backend import BACKENDS
 from ocr.control.registry import BuildContext, controller_type
 from ocr.exceptions import AxesError, ConfigError, GainError, TrajectoryError
 from ocr.experiments.config import ExperimentConfig
-from ocr.experiments.factory import make_encoder, make_plant
+from ocr.experiments.factory import make_encoder, make_plant, run_backend
 from ocr.experiments.schema import SCHEMA, default
 from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
@@ -173,7 +172,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                     task=task if tracked else None)
     warn_singular_start(robot, q0)
     given = task if tracked else None  # None: the robot's position task, as before
-    backend = _backend(config, backend)
+    backend = run_backend(config.control, config.source, backend)
     context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, task=given,
                            backend=backend)
     with _where(config, "plant"):
@@ -222,16 +221,6 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     summaries = {name: summarize(res, labels, joints) for name, res in results.items()}
     effective = effective_config(config, robot, controllers, duration, task, backend)
     return ExperimentRun(config, robot, q0, results, summaries, effective, task)
-
-
-def _backend(config: ExperimentConfig, backend: str | None) -> str:
-    """The run's backend: the argument, else ``[control] backend``; checked in one line."""
-    value = config.control.get("backend", default("control.backend")) if backend is None \
-        else backend
-    if value not in BACKENDS:
-        where = "backend" if backend is not None else f"{config.source}: [control] backend"
-        raise ConfigError(f"{where} = {value!r} must be one of {', '.join(BACKENDS)}")
-    return str(value)
 
 
 @contextlib.contextmanager
