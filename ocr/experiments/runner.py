@@ -18,7 +18,7 @@ from ocr._version import __version__
 from ocr.control.registry import BuildContext, controller_type
 from ocr.exceptions import AxesError, ConfigError, GainError, TrajectoryError
 from ocr.experiments.config import ExperimentConfig
-from ocr.experiments.factory import make_encoder, make_plant
+from ocr.experiments.factory import make_encoder, make_plant, run_backend
 from ocr.experiments.schema import SCHEMA, default
 from ocr.experiments.summary import RunSummary, summarize
 from ocr.experiments.toml_writer import dumps_toml
@@ -116,7 +116,8 @@ def initial_configuration(robot: RobotModel, table: dict) -> np.ndarray:
 
 def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                    progress: bool = False, strict: bool | None = None,
-                   on_divergence: str = "stop", max_samples: int | None = None) -> ExperimentRun:
+                   on_divergence: str = "stop", max_samples: int | None = None,
+                   backend: str | None = None) -> ExperimentRun:
     """Simulate every controller of the configuration.
 
     Args:
@@ -132,6 +133,9 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             :class:`~ocr.exceptions.DivergenceError`.
         max_samples: Cap on each run's samples (default the configuration's
             ``experiment.max_samples``, else :data:`ocr.sim.budget.MAX_SAMPLES`).
+        backend: ``"auto"``, ``"python"`` or ``"compiled"`` for the controllers, the plant and
+            the loop (:mod:`ocr.backend`); default the configuration's ``control.backend``.
+            ``OCR_BACKEND`` in the environment overrides both.
 
     Ctrl-C stops the current controller's run; what was computed is kept and the remaining
     controllers are skipped.
@@ -168,15 +172,17 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
                     task=task if tracked else None)
     warn_singular_start(robot, q0)
     given = task if tracked else None  # None: the robot's position task, as before
-    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, task=given)
+    backend = run_backend(config.control, config.source, backend)
+    context = BuildContext(sample_time, control.get("torque_limit"), q0=q0, task=given,
+                           backend=backend)
     with _where(config, "plant"):
         encoder = make_encoder(plant_table)
-        make_plant(robot, plant_table)  # checked once before any run
+        make_plant(robot, plant_table, backend)  # checked once before any run
     seed = int(plant_table.get("seed", default("plant.seed")))
     results: dict[str, SimResult] = {}
     controllers: list[dict] = []
     for spec in config.controllers:
-        plant = make_plant(robot, plant_table)
+        plant = make_plant(robot, plant_table, backend)
         ctype = controller_type(spec["type"])
         try:
             table = {"name": spec["name"], "type": spec["type"],
@@ -202,6 +208,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             if bar is not None:
                 bar.close()
         res.meta.update(_meta(config, robot, q0, table, sample_time, task))
+        res.meta["backend"] = {"requested": backend, "controller": getattr(ctrl, "backend", ""),
+                               "plant": getattr(plant, "backend", "")}
         guard_time = getattr(ctrl, "guard_time", None)
         if guard_time is not None:  # docs/method.md, the guard
             res.meta["guard_tripped_at"] = guard_time
@@ -211,7 +219,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
     joints = JointInfo.of(robot)
     labels = labels_of(robot, task)
     summaries = {name: summarize(res, labels, joints) for name, res in results.items()}
-    effective = effective_config(config, robot, controllers, duration, task)
+    effective = effective_config(config, robot, controllers, duration, task, backend)
     return ExperimentRun(config, robot, q0, results, summaries, effective, task)
 
 
@@ -228,13 +236,15 @@ def _where(config: ExperimentConfig, table: str) -> Iterator[None]:
 
 
 def effective_config(config: ExperimentConfig, robot: RobotModel, controllers: list[dict],
-                     duration: float, task: Task | None = None) -> str:
+                     duration: float, task: Task | None = None,
+                     backend: str | None = None) -> str:
     """The TOML of what ran: every table with the schema's defaults filled in, the robot with
     the frame, axes and locks it used, each controller with its complete gains."""
     data: dict[str, Any] = {}
     for table in ("experiment", "control", "plant", "output"):
         given = {"experiment": {**config.experiment, "name": config.name, "duration": duration},
-                 "control": config.control, "plant": config.plant,
+                 "control": config.control if backend is None
+                 else {**config.control, "backend": backend}, "plant": config.plant,
                  "output": config.output}[table]
         filled = {k.name: k.default for k in SCHEMA[table]
                   if k.default is not None and k.kind != "a table"}
