@@ -31,7 +31,7 @@ from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift
 from ocr.studies.results_csv import ResultsFile, read_results
 from ocr.studies.study import MAX_RUNS, RunSpec, Study
 
-__all__ = ["METRIC_COLUMNS", "TIMING_COLUMNS", "StudyResult", "default_out", "execute_run",
+__all__ = ["METRIC_COLUMNS", "ROTATION_COLUMNS", "TIMING_COLUMNS", "StudyResult", "default_out", "execute_run",
            "read_results",
            "result_columns", "run_study"]
 
@@ -49,12 +49,29 @@ METRIC_COLUMNS = (
       for f in record._fields),
 )
 """Columns after the run id, index and varied parameters (see docs/studies.md)."""
+ROTATION_COLUMNS = tuple(f"{stat}_{a}{half}" for a in ("rx", "ry", "rz", "angle")
+                         for stat in ("rms", "max") for half in ("", "_2nd_half"))
+"""Columns a study with an orientation or pose task adds after the linear axes' ones: per
+rotational axis and for the rotation angle ``|log(R_d Rᵀ)|``, the RMS and largest |error| [rad]
+over the run and over its second half (an axis the task does not track is left empty)."""
 RESULTS_FILE, STUDY_FILE, RUNS_DIR = "results.csv", "study.toml", "runs"
 
 
-def result_columns(study: Study) -> list[str]:
-    """The CSV header of a study: ``run_id``, ``index``, the varied parameters, the metrics."""
-    return ["run_id", "index", *study.param_columns, *METRIC_COLUMNS]
+def _turns(run: RunSpec) -> bool:
+    """Whether a run's task has rotational axes (an orientation or pose task)."""
+    return str(run.config().robot.get("task", "position")) in ("orientation", "pose")
+
+
+def result_columns(study: Study, runs: list[RunSpec] | None = None) -> list[str]:
+    """The CSV header of a study: ``run_id``, ``index``, the varied parameters, the metrics
+    (with :data:`ROTATION_COLUMNS` after the linear axes' when any of its runs, default all of
+    them, has an orientation or pose task; a position study's header is unchanged)."""
+    runs = study.runs() if runs is None else runs
+    metrics = list(METRIC_COLUMNS)
+    if any(_turns(run) for run in runs):
+        at = metrics.index(_AXIS_COLUMNS[-1]) + 1
+        metrics[at:at] = ROTATION_COLUMNS
+    return ["run_id", "index", *study.param_columns, *metrics]
 
 
 def _cell(value: Any) -> str:
@@ -86,6 +103,9 @@ def _metrics(summary: RunSummary, result, robot) -> dict[str, Any]:
         for a, stats in summary.error.items():
             for stat, attr in zip(("rms", "max"), stat_names, strict=True):
                 row[f"{stat}_{a}{half}"] = getattr(stats, attr)
+        if summary.rotation_angle is not None:  # [rad], an orientation or pose task
+            for stat, attr in zip(("rms", "max"), stat_names, strict=True):
+                row[f"{stat}_angle{half}"] = getattr(summary.rotation_angle, attr)
     tau_rms = [v for v in summary.torque_rms if v is not None]
     peaks = [v for v in summary.torque_peak if v is not None]
     row["tau_rms_max"] = max(tau_rms, default=None)
@@ -275,7 +295,7 @@ def _run_in_folder(study: Study, out: Path, runs: list[RunSpec], identity: Study
         # Check the folder and open (and check) the CSV first: a folder holding another
         # study's results is refused before anything in it is touched.
         write_copy = check_study_folder(out, identity, RESULTS_FILE, STUDY_FILE)
-        store = ResultsFile(out / RESULTS_FILE, result_columns(study))
+        store = ResultsFile(out / RESULTS_FILE, result_columns(study, runs))
     except BaseException:
         lock.release()
         raise
