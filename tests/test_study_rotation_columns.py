@@ -79,3 +79,13 @@ def test_pose_study_row_has_rotational_columns(tmp_path):
     assert max(rms) <= float(row["rms_angle"]) * (1 + 1e-9) + 1e-15
     assert float(row["rms_angle"]) <= math.sqrt(sum(r * r for r in rms)) * (1 + 1e-6) + 1e-15
     assert float(row["rms_angle"]) > 0.0
+
+
+def test_gain_scale_on_a_pose_study_scales_the_pose_defaults():
+    text = POSE.replace('controller = ["pid+g"]',
+                        'controller = ["pid+g"]\n"controller.gain_scale" = [1.0, 2.0]')
+    one, two = (run.config().controllers[0] for run in
+                parse_study(text, source="pose.toml").runs())
+    assert len(one["kp"]) == len(two["kp"]) == 6  # x y z rx ry rz, not the position task's 3
+    assert two["kp"] == pytest.approx([4.0 * k for k in one["kp"]], rel=1e-12)
+    assert two["kd"] == pytest.approx([2.0 * k for k in one["kd"]], rel=1e-12)

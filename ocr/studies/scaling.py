@@ -40,13 +40,17 @@ def _robot(robot_table: str):
 
 
 def scaled_gains(data: dict, ctrl: dict, scale: float, source: str) -> dict:
-    """The run's controller with its main gains scaled (its complete table on the arm: shared
-    tables merged, defaults filled)."""
-    from ocr.experiments.runner import initial_configuration
+    """The run's controller with its main gains scaled (its complete table on the arm and its
+    task: shared tables merged, defaults filled; an orientation or pose task's rotational gains
+    too)."""
+    from ocr.experiments.runner import build_task, initial_configuration
 
     config = parse_config(dumps_toml(data), source=source)
     spec = config.controllers[0]
     ctype = CONTROLLERS[spec["type"]]
     robot = _robot(json.dumps(config.robot, sort_keys=True))
     q0 = initial_configuration(robot, config.robot)
-    return {"name": spec["name"], "type": spec["type"], **ctype.scaled(robot, spec, scale, q0)}
+    task = build_task(config, robot) if config.robot.get("task", "position") != "position" \
+        else None
+    return {"name": spec["name"], "type": spec["type"],
+            **ctype.scaled(robot, spec, scale, q0, task)}
