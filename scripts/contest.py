@@ -17,6 +17,14 @@ Stages (each a resumable study under ``--out``; rerunning skips what is done):
 
 ``python scripts/contest.py --workers 2`` runs everything (about 40 min on 2 cores);
 ``python scripts/contest_report.py`` then writes the tables and figure of docs/comparison.md.
+
+``--task pose`` is the pose contest (docs/comparison.md, "The pose contest"): the arms with at
+least six joints (:data:`POSE_ARMS`) on a pose task (``x y z rx ry rz``) along the default path
+of ``ocr run ARM --task pose`` (the circle fitted with the whole pose, the start orientation
+held), :data:`POSE_CONTESTANTS` on :data:`POSE_PLANTS`, scored on the same weighed worst axis
+(a radian as 0.1 m). It does not repeat a run: the tuned stage runs only the controllers whose
+chosen factor is not 1 and only on the plants besides the nominal one (those rows are the
+defaults' and the tuning's, :func:`tuned_rows`). ``--scales`` sets a smaller budget.
 """
 
 from __future__ import annotations
@@ -31,14 +39,15 @@ from pathlib import Path
 import numpy as np
 
 from ocr.control.registry import CONTROLLERS
-from ocr.experiments.presets import fit_circle
+from ocr.experiments.presets import default_config, fit_circle
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
 from ocr.kinematics.tasks import ROTATION_SCALE
-from ocr.robots import ROBOTS, load_robot
+from ocr.robots import ROBOTS, RobotRef, load_robot
 from ocr.sim.reach import check_reachable, estimate_workspace
 from ocr.sim.trajectory_spec import make_trajectory
 from ocr.studies import parse_study, run_study
+from ocr.studies.scaling import scaled_gains
 
 REPO = Path(__file__).resolve().parents[1]
 ARMS = ["paper-arm", "planar-3dof", "planar-7", *(a for a in ROBOTS
@@ -75,6 +84,35 @@ of its effort (per rad/s for the viscous part): the same plant on an arm whose j
 stronger than 1 N m (every bundled arm's), and a movable weak wrist on a random arm."""
 SCALES = [0.25, 0.5, 2.0, 4.0]
 """Tuning factors besides 1 (the defaults): the same budget of five runs per arm and controller."""
+POSE_ARMS = ["panda", "ur5", "ur10", "kinova", "z1", "xarm7"]
+"""The pose contest's arms: the bundled ones with at least six joints that the pose task's
+issue names (ur3 and talos_arm have six too)."""
+POSE_CONTESTANTS = ["pid", "pid+g", "pid+g+oc", "osc", "ik+pd"]
+POSE_PLANTS = ["nominal", "realistic-1", "realistic-2", "mujoco"]
+TASK = {"kind": "position"}
+"""The contest's task (``--task``); :func:`configure` sets it with the arms, contestants and
+plants."""
+
+
+def configure(task: str, arms: list[str] | None = None, controllers: list[str] | None = None,
+              scales: list[float] | None = None) -> None:
+    """Select the contest (module state shared with scripts/contest_report.py): ``"position"``
+    (every arm, controller and plant) or ``"pose"`` (:data:`POSE_ARMS` ...), a subset of the
+    arms or contestant labels, the tuning factors besides 1."""
+    TASK["kind"] = task
+    if task == "pose":
+        ARMS[:] = POSE_ARMS
+        for label in [k for k in CONTESTANTS if k not in POSE_CONTESTANTS]:
+            del CONTESTANTS[label]
+        for name in [k for k in PLANTS if k not in POSE_PLANTS]:
+            del PLANTS[name]
+    if arms:
+        ARMS[:] = arms
+    if controllers:
+        for label in [k for k in CONTESTANTS if k not in controllers]:
+            del CONTESTANTS[label]
+    if scales:
+        SCALES[:] = scales
 
 
 def contestants() -> dict[str, dict]:
@@ -97,8 +135,14 @@ def _tilted(robot, x_start: np.ndarray, radius: float, duration: float) -> dict 
 
 
 def paths(duration: float) -> dict[tuple[str, str], dict]:
-    """(arm, path) → trajectory table."""
-    out = {}
+    """(arm, path) → trajectory table (a pose contest's: ``{"robot": ..., "trajectory": ...}``,
+    the tables of ``ocr run ARM --task pose``, the start posture included)."""
+    out: dict[tuple[str, str], dict] = {}
+    if TASK["kind"] == "pose":
+        for arm in ARMS:
+            config = default_config(RobotRef.create(arm, task="pose"), duration=duration)
+            out[(arm, "circle")] = {"robot": config.robot, "trajectory": config.trajectory}
+        return out
     for arm in ARMS:
         robot = load_robot(arm)
         x_start = TaskKinematics(robot).position(robot.q_home)
@@ -119,6 +163,7 @@ def _base(duration: float) -> dict:
 
 def _case_group(cases: dict[tuple[str, str], dict]) -> list[dict]:
     return [{"label": f"{arm}/{path}", "robot": {"name": arm}, "trajectory": table}
+            if "trajectory" not in table else {"label": f"{arm}/{path}", **table}
             for (arm, path), table in cases.items()]
 
 
@@ -177,6 +222,7 @@ def run(args: argparse.Namespace) -> None:
                        workers=args.workers, progress=not args.quiet)
     choice = choose(defaults.rows, tuning.rows)
     (out / "choice.json").write_text(json.dumps(choice, indent=1, sort_keys=True) + "\n")
+    pose = TASK["kind"] == "pose"
     for arm in ARMS:
         arm_cases = {k: v for k, v in cases.items() if k[0] == arm}
         if not arm_cases:
@@ -185,12 +231,22 @@ def run(args: argparse.Namespace) -> None:
         tables = []
         for label, table in people.items():
             entry = choice[arm][label]
+            if pose and entry["scale"] == 1.0:
+                continue  # the defaults' rows (tuned_rows)
+            if pose:  # the pose task's defaults at the case's start, scaled
+                (case,) = arm_cases.values()
+                data = {**_base(args.duration), **case, "controllers": [table]}
+                tables.append(scaled_gains(data, table, entry["scale"], f"{arm}/{label}"))
+                continue
             ctype = CONTROLLERS[table["type"]]
             given = {k: v for k, v in table.items() if k not in ("name", "type")}
             gains = ctype.scaled(robot, given, entry["scale"])
             tables.append({"name": table["name"], "type": table["type"], **gains})
+        if not tables:
+            continue
+        plants = [p for p in PLANTS if p != "nominal"] if pose else PLANTS
         text = study_text(f"contest-tuned-{arm}", f"tuned gains on {arm}", args.duration,
-                          arm_cases, tables, PLANTS)
+                          arm_cases, tables, plants)
         run_study(parse_study(text, source=f"contest-tuned-{arm}"), out / "tuned" / arm,
                   workers=args.workers, progress=not args.quiet)
 
@@ -218,6 +274,25 @@ def choose(defaults: list[dict], tuning: list[dict]) -> dict:
     return out
 
 
+def tuned_rows(out: Path, arm: str, choice: dict) -> list[dict]:
+    """The rows of the tuned gains on one arm: the tuned study's, and in a pose contest (which
+    does not repeat a run) the defaults' of the controllers left at 1 and the tuning's nominal
+    rows at the chosen factor."""
+    rows = _rows(out / "tuned" / arm / "results.csv")
+    if TASK["kind"] != "pose":
+        return rows
+    names = {t["name"]: label for label, t in contestants().items()}
+    picked = {name: choice.get(arm, {}).get(label, {}).get("scale", 1.0)
+              for name, label in names.items()}
+    mine = [r for r in _rows(out / "defaults" / "results.csv") if r["case"].startswith(f"{arm}/")]
+    rows += [r for r in mine if r["controller"] in picked and picked[r["controller"]] == 1.0]
+    rows += [r for r in _rows(out / "tuning" / "results.csv")
+             if r["case"].startswith(f"{arm}/") and r["controller"] in picked
+             and picked[r["controller"]] != 1.0
+             and float(r["controller.gain_scale"]) == picked[r["controller"]]]
+    return rows
+
+
 def _rows(path: Path) -> list[dict]:
     if not path.is_file():
         return []
@@ -241,6 +316,23 @@ def cell(rows: list[dict]) -> dict:
     }
 
 
+def add_task_options(parser: argparse.ArgumentParser) -> None:
+    """``--task``, ``--controllers`` and ``--scales`` (shared with contest_report.py)."""
+    parser.add_argument("--task", choices=("position", "pose"), default="position")
+    parser.add_argument("--controllers", help="comma-separated subset of the contestants")
+    parser.add_argument("--scales", help="comma-separated tuning factors besides 1 "
+                        f"(default {','.join(f'{s:g}' for s in SCALES)})")
+
+
+def configure_from(args: argparse.Namespace) -> None:
+    """:func:`configure` from the parsed options."""
+    def split(text):
+        return [a.strip() for a in text.split(",") if a.strip()] if text else None
+
+    configure(args.task, split(args.arms), split(args.controllers),
+              [float(s) for s in split(args.scales)] if args.scales else None)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/contest")
@@ -248,11 +340,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--quiet", action="store_true")
     parser.add_argument("--arms", help="comma-separated subset of the arms (a quick check)")
+    add_task_options(parser)
     args = parser.parse_args(argv)
-    if args.arms:
-        ARMS[:] = [a.strip() for a in args.arms.split(",") if a.strip()]
+    configure_from(args)
     run(args)
-    print(f"done; write the report with `python scripts/contest_report.py --out {args.out}`")
+    print(f"done; write the report with `python scripts/contest_report.py --out {args.out}"
+          f"{' --task pose' if args.task == 'pose' else ''}`")
     return 0
 
 
