@@ -198,6 +198,15 @@ def worst(row: dict, scale: float = ROTATION_SCALE) -> float | None:
     return max(values) if values and row["status"] == "completed" else None
 
 
+def worst_of(row: dict, unit: str) -> float | None:
+    """Worst second-half RMS over the linear (``"m"``) or rotational (``"rad"``) axes of a
+    completed row, in that unit; None when it has none."""
+    letters = ("x", "y", "z") if unit == "m" else ("rx", "ry", "rz")
+    values = [_float(row, f"rms_{a}_2nd_half") for a in letters]
+    values = [v for v in values if v is not None]
+    return max(values) if values and row["status"] == "completed" else None
+
+
 def feasible(row: dict, budget: float) -> bool:
     """Completed, no joint limit crossed, within the torque budget."""
     if row["status"] != "completed" or worst(row) is None:
@@ -301,14 +310,20 @@ def _rows(path: Path) -> list[dict]:
 
 
 def cell(rows: list[dict]) -> dict:
-    """Pooled figures of the rows of one arm x controller x plant kind (paths and seeds)."""
+    """Pooled figures of the rows of one arm x controller x plant kind (paths and seeds):
+    ``rms`` the worst weighed axis [m], ``lin`` / ``rot`` the worst linear [m] / rotational
+    [rad] axis (None: not every run completed, or the task has none)."""
     done = [r for r in rows if r["status"] == "completed"]
     errs = [worst(r) for r in done]
+    kinds = {u: [worst_of(r, u) for r in done] for u in ("m", "rad")}
+    kinds = {u: max(v) if v and None not in v and len(done) == len(rows) else None
+             for u, v in kinds.items()}
     margins = [_float(r, "limit_margin") for r in rows]
     margins = [m for m in margins if m is not None]
     return {
         "runs": len(rows), "diverged": sum(r["status"] != "completed" for r in rows),
         "rms": max(errs) if errs and len(done) == len(rows) else None,
+        "lin": kinds["m"], "rot": kinds["rad"],
         "tau": max((_float(r, "tau_rms_max") or 0.0) for r in done) if done else None,
         "sat": statistics.fmean(_float(r, "saturation_fraction") or 0.0 for r in done)
         if done else None,

@@ -2,6 +2,8 @@
 
 Every number in the document comes from ``results/contest``: ``python scripts/contest_report.py
 [--out results/contest]`` rewrites the generated block and the figure after the studies.
+``--task pose --out results/pose-contest`` (with the contest's ``--scales``) rewrites the pose
+contest's blocks instead (``<!-- posecontest:NAME -->``; no figure).
 """
 
 from __future__ import annotations
@@ -11,7 +13,18 @@ import json
 import re
 from pathlib import Path
 
-from contest import ARMS, REPO, _rows, cell, contestants
+from contest import (
+    ARMS,
+    REPO,
+    SCALES,
+    TASK,
+    _rows,
+    add_task_options,
+    cell,
+    configure_from,
+    contestants,
+    tuned_rows,
+)
 
 KINDS = {"nominal": ("nominal",), "realistic": ("realistic-1", "realistic-2"),
          "mujoco": ("mujoco",)}
@@ -27,8 +40,10 @@ def collect(out: Path) -> dict:
     names = {t["name"]: label for label, t in people.items()}
     table: dict = {}
     defaults = _rows(out / "defaults" / "results.csv")
+    choice = json.loads((out / "choice.json").read_text()) if (out / "choice.json").is_file() \
+        else {}
     for column, rows_of in (("defaults", lambda arm: defaults),
-                            ("tuned", lambda arm: _rows(out / "tuned" / arm / "results.csv"))):
+                            ("tuned", lambda arm: tuned_rows(out, arm, choice))):
         for arm in ARMS:
             rows = [r for r in rows_of(arm) if r["case"].startswith(f"{arm}/")]
             for name, label in names.items():
@@ -141,6 +156,113 @@ def figure(out: Path, path: Path) -> None:
     plt.close(fig)
 
 
+def _pair(c: dict) -> str:
+    """A pose cell: worst linear axis [mm] / worst rotational axis [mrad], and its flags."""
+    if c["runs"] == 0:
+        return "-"
+    if c["lin"] is None or c["rot"] is None:
+        return f"{c['diverged']} of {c['runs']} diverged"
+    text = f"{_mm(c['lin'])} / {_mm(c['rot'])}"
+    if c["margin"] is not None and c["margin"] < 0:
+        text += f" (past limits, {c['margin']:+.2f} rad)"
+    return text
+
+
+def pose_tables(out: Path) -> str:
+    """Per plant kind, one table: arms x controllers, defaults and tuned (with the factor)."""
+    table = collect(out)
+    choice = json.loads((out / "choice.json").read_text()) if (out / "choice.json").is_file() \
+        else {}
+    labels = list(contestants())
+    arms = [a for a in ARMS if table[(a, labels[0], "defaults", "nominal")]["runs"]]
+    lines = []
+    for kind, plants in KINDS.items():
+        lines += [f"**{kind}** ({', '.join(plants)}{'; the worse seed' if len(plants) > 1 else ''})"
+                  ": defaults → tuned (factor)", "",
+                  "| arm | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+        for arm in arms:
+            cells = []
+            for label in labels:
+                pick = choice.get(arm, {}).get(label, {})
+                note = "" if pick.get("feasible", True) else ", none feasible"
+                d, t = table[(arm, label, "defaults", kind)], table[(arm, label, "tuned", kind)]
+                cells.append(f"{_pair(d)} → {_pair(t)} (×{pick.get('scale', 1.0):g}{note})")
+            lines.append(f"| {arm} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def pose_targets(out: Path, label: str = "pid+g+oc") -> str:
+    """The issue's targets for one contestant per arm and plant kind (defaults, then tuned):
+    pid's worst linear / rotational axis over its, below pid+g on both, inside the limits."""
+    table = collect(out)
+    lines = ["| arm | gains | plant | pid / ours: linear | rotational | below pid+g: linear | "
+             "rotational | limit margin [rad] |", "|---|---|---|---|---|---|---|---|"]
+    for arm in ARMS:
+        for column in ("defaults", "tuned"):
+            for kind in KINDS:
+                mine = table[(arm, label, column, kind)]
+                if not mine["runs"]:
+                    continue
+                cells = []
+                for ref in ("pid", "pid+g"):
+                    theirs = table.get((arm, ref, column, kind), {"lin": None, "rot": None})
+                    for unit in ("lin", "rot"):
+                        a, b = theirs[unit], mine[unit]
+                        if a is None or b is None:
+                            cells.append("-")
+                        elif ref == "pid":
+                            cells.append(f"{a / b:.0f}×" + ("" if a / b >= 10 else " ✗"))
+                        else:
+                            cells.append("yes" if b < a else f"no ({_mm(b)} vs {_mm(a)}) ✗")
+                m = mine["margin"]
+                div = f" ({mine['diverged']} diverged)" if mine["diverged"] else ""
+                lines.append(f"| {arm} | {column} | {kind} | {' | '.join(cells)} | "
+                             f"{'-' if m is None else f'{m:+.2f}'}"
+                             f"{' ✗' if m is not None and m < 0 else ''}{div} |")
+    return "\n".join(lines)
+
+
+def pose_best(out: Path, label: str = "pid+g+oc") -> str:
+    """Per arm and plant kind (tuned gains): the best contestant on the weighed worst axis
+    among those that completed every run inside the limits, and ours against it."""
+    table = collect(out)
+    lines = ["| arm | " + " | ".join(KINDS) + " |", "|---|" + "---|" * len(KINDS)]
+    for arm in ARMS:
+        cells = []
+        for kind in KINDS:
+            ok = [(table[(arm, lab, "tuned", kind)]["rms"], lab) for lab in contestants()
+                  if table[(arm, lab, "tuned", kind)]["rms"] is not None
+                  and (table[(arm, lab, "tuned", kind)]["margin"] or 0.0) >= 0.0]
+            mine = table[(arm, label, "tuned", kind)]["rms"]
+            if not ok:
+                cells.append("-")
+                continue
+            best, who = min(ok)
+            rank = 1 + sum(v < (mine if mine is not None else float("inf")) for v, _ in ok)
+            cells.append(f"{who} ({_mm(best)} mm weighed)" + (
+                "" if who == label else
+                f"; ours {'-' if mine is None else f'{mine / best:.3g}× it'}, #{rank}"))
+        lines.append(f"| {arm} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_pose_report(out: Path, docs: Path) -> None:
+    """Rewrite the pose contest's generated blocks of docs/comparison.md."""
+    doc = docs / "comparison.md"
+    text = doc.read_text(encoding="utf-8")
+    for name, block in (("tables", pose_tables(out)), ("targets", pose_targets(out)),
+                        ("best", pose_best(out))):
+        marker = f"<!-- posecontest:{name} -->"
+        if marker not in text:
+            raise SystemExit(f"{doc} has no {marker} marker")
+        text = re.sub(rf"({re.escape(marker)}\n).*?(<!-- /posecontest -->)",
+                      lambda m, b=block: m.group(1) + b + "\n" + m.group(2), text,
+                      flags=re.DOTALL)
+    doc.write_text(text, encoding="utf-8")
+    print(f"wrote {doc} (pose contest, factors 1 and {', '.join(f'{s:g}' for s in SCALES)})")
+
+
 def write_report(out: Path, docs: Path) -> None:
     """Rewrite the generated block of docs/comparison.md and its figure."""
     doc = docs / "comparison.md"
@@ -159,7 +281,10 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description="docs/comparison.md from the contest's CSVs")
     parser.add_argument("--out", default="results/contest", help="the contest's folder")
     parser.add_argument("--arms", help="comma-separated subset of the arms")
+    add_task_options(parser)
     args = parser.parse_args()
-    if args.arms:
-        ARMS[:] = [a.strip() for a in args.arms.split(",") if a.strip()]
-    write_report(Path(args.out), REPO / "docs")
+    configure_from(args)
+    if TASK["kind"] == "pose":
+        write_pose_report(Path(args.out), REPO / "docs")
+    else:
+        write_report(Path(args.out), REPO / "docs")

@@ -13,6 +13,12 @@ The arms: ``random-0`` ... ``random-{count-1}`` from their bent homes, and ``ran
 moves. A run passes (the issue's targets) when ``pid+g+oc`` completed, is at least 10x below
 ``pid``'s worst-axis second-half RMS, below ``pid+g``'s, and no joint went past its limits by
 more than 1e-3 rad or m.
+
+``--task pose --min-joints 6`` is the pose task's contest on the family (docs/comparison.md,
+"Random arms on the pose task"): the first ``--count`` bent-home arms with at least six joints,
+each on the path ``ocr run ARM --task pose`` fits (its circle with the start orientation held),
+scored on the worst linear axis [m] and the worst rotational axis [rad] separately: a pass is
+at least 10x below ``pid`` on both, below ``pid+g`` on both, and inside the limits.
 """
 
 from __future__ import annotations
@@ -24,11 +30,11 @@ import warnings
 from collections import Counter
 from pathlib import Path
 
-from contest import PLANTS, REPO, _rows, worst
+from contest import PLANTS, REPO, _rows, worst, worst_of
 
 from ocr.experiments.presets import default_config
 from ocr.experiments.toml_writer import dumps_toml
-from ocr.robots import ROBOTS
+from ocr.robots import ROBOTS, RobotRef
 from ocr.robots.random_arm import random_arm, random_family
 from ocr.studies import parse_study, run_study
 
@@ -42,6 +48,23 @@ GROUPS = {
 """The rows of the pass-rate table."""
 LIMIT_TOLERANCE = 1e-3
 """[rad or m] past a joint limit (the run reports' threshold)."""
+TASK = {"kind": "position"}
+"""The family contest's task (``--task``)."""
+POSE_CLASSES = ("did not complete", "worse than pid", "past a joint limit",
+                "under 10x pid (position)", "under 10x pid (rotation)",
+                "above pid+g (position)", "above pid+g (rotation)")
+"""The pose task's failure classes, in the order they are tested."""
+
+
+def pose_arms(count: int, min_joints: int) -> list[str]:
+    """The first ``count`` arms of the family (bent homes) with at least ``min_joints``
+    joints."""
+    out, seed = [], 0
+    while len(out) < count:
+        if len(random_arm(seed).kinds) >= min_joints:
+            out.append(f"random-{seed}")
+        seed += 1
+    return out
 
 
 def arms(count: int, bundled: bool = False) -> list[str]:
@@ -52,13 +75,17 @@ def arms(count: int, bundled: bool = False) -> list[str]:
 
 
 def cases(names: list[str], duration: float) -> list[dict]:
-    """One case per arm: the path and start posture `ocr run ARM` chooses."""
+    """One case per arm: the path and start posture `ocr run ARM` chooses (`ocr run ARM
+    --task pose` in a pose contest: its robot table whole)."""
     out = []
+    pose = TASK["kind"] == "pose"
     for name in names:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            config = default_config(name, duration=duration)
-        robot = {"name": name, **{k: v for k, v in config.robot.items() if k == "q0"}}
+            config = default_config(RobotRef.create(name, task="pose") if pose else name,
+                                    duration=duration)
+        robot = config.robot if pose else {
+            "name": name, **{k: v for k, v in config.robot.items() if k == "q0"}}
         out.append({"label": name, "robot": robot, "trajectory": config.trajectory})
     return out
 
@@ -70,7 +97,7 @@ def study_text(names: list[str], duration: float, controllers: list[str],
             "plant_kind": [{"label": p, **PLANTS[p]} for p in plants]}
     base = {"experiment": {"duration": duration}, "control": {"sample_time": 1e-3},
             "plant": {"substeps": 2}, "robot": {"name": names[0]}}
-    return dumps_toml({"name": "random-family",
+    return dumps_toml({"name": "random-family-pose" if TASK["kind"] == "pose" else "random-family",
                        "description": "random arms x controllers x plants, defaults",
                        "base": base, "grid": grid})
 
@@ -80,9 +107,34 @@ def _past_limits(row: dict) -> bool:
     return margin not in ("", None) and float(margin) < -LIMIT_TOLERANCE
 
 
+def pose_verdict(mine: dict, pid: dict, pidg: dict | None) -> str:
+    """"pass" or the first of :data:`POSE_CLASSES` that applies to pid+g+oc's row."""
+    ours = {u: worst_of(mine, u) for u in ("m", "rad")}
+    theirs = {u: worst_of(pid, u) for u in ("m", "rad")}
+    gravity = {u: worst_of(pidg, u) if pidg is not None else None for u in ("m", "rad")}
+    if None in ours.values():
+        return "did not complete"
+    if any(theirs[u] is not None and ours[u] > theirs[u] for u in ours):
+        return "worse than pid"
+    if _past_limits(mine):
+        return "past a joint limit"
+    for unit, kind in (("m", "position"), ("rad", "rotation")):
+        if theirs[unit] is not None and ours[unit] * 10 > theirs[unit]:
+            return f"under 10x pid ({kind})"
+    for unit, kind in (("m", "position"), ("rad", "rotation")):
+        if gravity[unit] is not None and ours[unit] > gravity[unit]:
+            return f"above pid+g ({kind})"
+    return "pass"
+
+
 def verdicts(rows: list[dict]) -> dict[tuple[str, str], str]:
     """(arm, plant) -> "pass" or the failure class of pid+g+oc."""
     by = {(r["case"], r["plant_kind"], r["controller"]): r for r in rows}
+    if TASK["kind"] == "pose":
+        return {(arm, plant): pose_verdict(by[(arm, plant, "pid+g+oc")], by[(arm, plant, "pid")],
+                                           by.get((arm, plant, "pid+g")))
+                for arm, plant in sorted({(r["case"], r["plant_kind"]) for r in rows})
+                if (arm, plant, "pid+g+oc") in by and (arm, plant, "pid") in by}
     out = {}
     for arm, plant in sorted({(r["case"], r["plant_kind"]) for r in rows}):
         mine, pid, pidg = (by.get((arm, plant, c)) for c in ("pid+g+oc", "pid", "pid+g"))
@@ -112,8 +164,44 @@ def best_other(rows: list[dict], arm: str, plant: str) -> tuple[str, float] | No
     return (min(done)[1], min(done)[0]) if done else None
 
 
+def pose_summary(rows: list[dict]) -> str:
+    """Markdown of a pose contest: pass rate and failure classes per plant, then every arm's
+    worst linear [mm] / rotational [mrad] axis per controller with its verdict."""
+    found = verdicts(rows)
+    lines = ["| plant | arms | pass | " + " | ".join(POSE_CLASSES) + " |",
+             "|---|---|---|" + "---|" * len(POSE_CLASSES)]
+    for plant in sorted({p for _, p in found}, key=FAMILY_PLANTS.index):
+        counts = Counter(v for (a, p), v in found.items() if p == plant)
+        total = sum(counts.values())
+        lines.append(f"| {plant} | {total} | {counts['pass']} ({counts['pass'] / total:.0%}) | "
+                     + " | ".join(str(counts[k]) for k in POSE_CLASSES) + " |")
+    controllers = [c for c in CONTROLLERS if any(r["controller"] == c for r in rows)]
+    lines += ["", "| arm | joints | plant | " + " | ".join(controllers) + " | verdict |",
+              "|---|---|---|" + "---|" * len(controllers) + "---|"]
+    by = {(r["case"], r["plant_kind"], r["controller"]): r for r in rows}
+
+    def both(r):
+        if r is None:
+            return "-"
+        lin, rot = worst_of(r, "m"), worst_of(r, "rad")
+        if lin is None or rot is None:
+            return r["status"]
+        return (f"{1e3 * lin:.3g} / {1e3 * rot:.3g}"
+                + (" (past limits)" if _past_limits(r) else ""))
+
+    for (arm, plant), verdict in sorted(found.items(),
+                                        key=lambda k: (int(k[0][0].split("-")[1]), k[0][1])):
+        joints = by[(arm, plant, "pid+g+oc")]["n"]
+        lines.append(f"| {arm} | {joints} | {plant} | "
+                     + " | ".join(both(by.get((arm, plant, c))) for c in controllers)
+                     + f" | {verdict} |")
+    return "\n".join(lines)
+
+
 def summary(rows: list[dict]) -> str:
     """Markdown: pass rates per plant, failure classes, and the arms where ours loses."""
+    if TASK["kind"] == "pose":
+        return pose_summary(rows)
     found = verdicts(rows)
     lines = ["| arms | plant | runs | pass | did not complete | worse than pid | past a limit | "
              "under 10x pid | above pid+g |", "|---|---|---|---|---|---|---|---|---|"]
@@ -152,7 +240,8 @@ def report(out: Path) -> None:
     doc = REPO / "docs" / "comparison.md"
     text = doc.read_text(encoding="utf-8")
     block = summary(_rows(out / "results.csv"))
-    begin, end = "<!-- family-begin -->", "<!-- family-end -->"
+    word = "family-pose" if TASK["kind"] == "pose" else "family"
+    begin, end = f"<!-- {word}-begin -->", f"<!-- {word}-end -->"
     if begin not in text:
         raise SystemExit(f"{doc} has no {begin} marker")
     text = re.sub(f"{begin}.*?{end}", lambda _: f"{begin}\n{block}\n{end}", text, flags=re.S)
@@ -171,13 +260,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bundled", action="store_true", help="the bundled arms as well")
     parser.add_argument("--report", action="store_true", help="only rewrite the docs block")
     parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--task", choices=("position", "pose"), default="position")
+    parser.add_argument("--min-joints", type=int, default=6,
+                        help="a pose contest's arms: at least this many joints")
     args = parser.parse_args(argv)
+    TASK["kind"] = args.task
     out = Path(args.out)
     if not args.report:
         out.mkdir(parents=True, exist_ok=True)
         study = out / "study.toml"
+        names = (pose_arms(args.count, args.min_joints) if args.task == "pose"
+                 else arms(args.count, args.bundled))
         if not study.exists():
-            study.write_text(study_text(arms(args.count, args.bundled), args.duration,
+            study.write_text(study_text(names, args.duration,
                                         args.controllers.split(","), args.plants.split(",")),
                              encoding="utf-8")
         try:

@@ -31,9 +31,8 @@ from ocr.studies.metrics import JointLimitMargin, Manipulability, NullSpaceDrift
 from ocr.studies.results_csv import ResultsFile, read_results
 from ocr.studies.study import MAX_RUNS, RunSpec, Study
 
-__all__ = ["METRIC_COLUMNS", "ROTATION_COLUMNS", "TIMING_COLUMNS", "StudyResult", "default_out", "execute_run",
-           "read_results",
-           "result_columns", "run_study"]
+__all__ = ["METRIC_COLUMNS", "ROTATION_COLUMNS", "TIMING_COLUMNS", "StudyResult", "default_out",
+           "execute_run", "read_results", "result_columns", "run_study"]
 
 TIMING_COLUMNS = ("run_time", "wall_time", "real_time_factor")
 """Columns that depend on the machine (everything else is deterministic)."""
