@@ -56,15 +56,15 @@ POSE_CLASSES = ("did not complete", "worse than pid", "past a joint limit",
 """The pose task's failure classes, in the order they are tested."""
 
 
-def pose_arms(count: int, min_joints: int) -> list[str]:
+def pose_arms(count: int, min_joints: int, offset: int = 0) -> list[str]:
     """The first ``count`` arms of the family (bent homes) with at least ``min_joints``
-    joints."""
+    joints, after the first ``offset`` of them."""
     out, seed = [], 0
-    while len(out) < count:
+    while len(out) < count + offset:
         if len(random_arm(seed).kinds) >= min_joints:
             out.append(f"random-{seed}")
         seed += 1
-    return out
+    return out[offset:]
 
 
 def arms(count: int, bundled: bool = False) -> list[str]:
@@ -235,11 +235,11 @@ def summary(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def report(out: Path) -> None:
-    """Rewrite the generated block of docs/comparison.md from the study's CSV."""
+def report(folders: list[Path]) -> None:
+    """Rewrite the generated block of docs/comparison.md from the studies' CSVs."""
     doc = REPO / "docs" / "comparison.md"
     text = doc.read_text(encoding="utf-8")
-    block = summary(_rows(out / "results.csv"))
+    block = summary([r for out in folders for r in _rows(out / "results.csv")])
     word = "family-pose" if TASK["kind"] == "pose" else "family"
     begin, end = f"<!-- {word}-begin -->", f"<!-- {word}-end -->"
     if begin not in text:
@@ -263,13 +263,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task", choices=("position", "pose"), default="position")
     parser.add_argument("--min-joints", type=int, default=6,
                         help="a pose contest's arms: at least this many joints")
+    parser.add_argument("--offset", type=int, default=0,
+                        help="a pose contest's arms: after the first OFFSET (a second sample "
+                        "in another --out; --report takes the folders comma-separated)")
     args = parser.parse_args(argv)
     TASK["kind"] = args.task
     out = Path(args.out)
     if not args.report:
         out.mkdir(parents=True, exist_ok=True)
         study = out / "study.toml"
-        names = (pose_arms(args.count, args.min_joints) if args.task == "pose"
+        names = (pose_arms(args.count, args.min_joints, args.offset) if args.task == "pose"
                  else arms(args.count, args.bundled))
         if not study.exists():
             study.write_text(study_text(names, args.duration,
@@ -284,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
             return 130
         print(summary(_rows(out / "study" / "results.csv")))
         return 0
-    report(out / "study")
+    report([Path(p) / "study" for p in args.out.split(",")])
     return 0
 
 
