@@ -176,8 +176,9 @@ def pose_summary(rows: list[dict]) -> str:
         lines.append(f"| {plant} | {total} | {counts['pass']} ({counts['pass'] / total:.0%}) | "
                      + " | ".join(str(counts[k]) for k in POSE_CLASSES) + " |")
     controllers = [c for c in CONTROLLERS if any(r["controller"] == c for r in rows)]
-    lines += ["", "| arm | joints | plant | " + " | ".join(controllers) + " | verdict |",
-              "|---|---|---|" + "---|" * len(controllers) + "---|"]
+    lines += ["", "| arm | joints | plant | " + " | ".join(controllers)
+              + " | pid+g+oc saturated [%] | verdict |",
+              "|---|---|---|" + "---|" * len(controllers) + "---|---|"]
     by = {(r["case"], r["plant_kind"], r["controller"]): r for r in rows}
 
     def both(r):
@@ -191,10 +192,11 @@ def pose_summary(rows: list[dict]) -> str:
 
     for (arm, plant), verdict in sorted(found.items(),
                                         key=lambda k: (int(k[0][0].split("-")[1]), k[0][1])):
-        joints = by[(arm, plant, "pid+g+oc")]["n"]
-        lines.append(f"| {arm} | {joints} | {plant} | "
+        mine = by[(arm, plant, "pid+g+oc")]
+        sat = mine.get("saturation_fraction", "")
+        lines.append(f"| {arm} | {mine['n']} | {plant} | "
                      + " | ".join(both(by.get((arm, plant, c))) for c in controllers)
-                     + f" | {verdict} |")
+                     + f" | {'-' if sat == '' else f'{100 * float(sat):.0f}'} | {verdict} |")
     return "\n".join(lines)
 
 
