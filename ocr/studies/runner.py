@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ocr.exceptions import DivergenceError, OcrError, ResultsError
+from ocr.experiments.config import tomllib
 from ocr.experiments.summary import RunSummary, axis_unit
 from ocr.safe_paths import open_no_follow
 from ocr.studies.executors import Executor, make_executor
@@ -57,8 +58,10 @@ RESULTS_FILE, STUDY_FILE, RUNS_DIR = "results.csv", "study.toml", "runs"
 
 
 def _turns(run: RunSpec) -> bool:
-    """Whether a run's task has rotational axes (an orientation or pose task)."""
-    return str(run.config().robot.get("task", "position")) in ("orientation", "pose")
+    """Whether a run's task has rotational axes (an orientation or pose task); read from the
+    run's TOML without validating it again."""
+    robot = tomllib.loads(run.config_text).get("robot", {})
+    return str(robot.get("task", "position")) in ("orientation", "pose")
 
 
 def result_columns(study: Study, runs: list[RunSpec] | None = None) -> list[str]:
