@@ -101,8 +101,7 @@ def test_ctrl_c_returns_the_samples_so_far(compiled, tmp_path):
     script.write_text(textwrap.dedent("""
         import sys
         import numpy as np
-        sys.path.insert(0, sys.argv[1])
-        sys.path.insert(0, sys.argv[2])
+        sys.path.insert(0, sys.argv[1])  # the tests folder only: ocr is the installed one
         from test_compiled_run import _setup
         from ocr.sim.simulate import simulate
         arm, ctrl, plant, kin, trajectory = _setup("panda", "pid+g+oc", "compiled", bound=None)
@@ -114,9 +113,10 @@ def test_ctrl_c_returns_the_samples_so_far(compiled, tmp_path):
         print(res.status, len(res.t), res.meta["loop"], ctrl.state.samples, flush=True)
         print(res.message, flush=True)
     """), encoding="utf-8")
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    env.pop("OCR_BACKEND", None)
-    proc = subprocess.Popen([sys.executable, str(script), str(REPO), str(REPO / "tests")],
+    # Not the checkout on the path: under CI the compiled extension is in the installed package,
+    # and the checkout's ocr/ has none (the run would be refused, as it was once).
+    env = {k: v for k, v in os.environ.items() if k != "OCR_BACKEND"}
+    proc = subprocess.Popen([sys.executable, str(script), str(REPO / "tests")], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert proc.stdout is not None
