@@ -8,8 +8,11 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 
+#include <Eigen/Core>
+
 #include <cstddef>
 #include <string>
+#include <vector>
 
 namespace ocr_native {
 
@@ -31,6 +34,12 @@ inline void check_size(const char *name, std::size_t got, long want) {
   if (static_cast<long>(got) != want)
     throw nb::value_error((std::string(name) + " has " + std::to_string(got) + " entries, "
                            "expected " + std::to_string(want)).c_str());
+}
+
+// A parameter vector from Python, checked to have `size` entries (its name in the error).
+inline Eigen::VectorXd as_vector(const std::vector<double> &x, long size, const char *name) {
+  check_size(name, x.size(), size);
+  return Eigen::Map<const Eigen::VectorXd>(x.data(), size);
 }
 
 void register_period(nb::module_ &m);

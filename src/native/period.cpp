@@ -60,11 +60,6 @@ using CMap = Eigen::Map<const Vector>;
 using RMap = Eigen::Map<RowMatrix>;
 using CRMap = Eigen::Map<const RowMatrix>;
 
-Vector as_vector(const std::vector<double> &x, long size, const char *name) {
-  check_size(name, x.size(), size);
-  return Eigen::Map<const Vector>(x.data(), size);
-}
-
 bool finite(const double *x, long size) {
   for (long i = 0; i < size; ++i)
     if (!std::isfinite(x[i])) return false;

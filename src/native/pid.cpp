@@ -27,11 +27,6 @@ using In = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>
 using Out = nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using BoolOut = nb::ndarray<bool, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 
-Vector pid_vector(const std::vector<double> &x, long size, const char *name) {
-  check_size(name, x.size(), size);
-  return Eigen::Map<const Vector>(x.data(), size);
-}
-
 }  // namespace
 
 class PidPeriod : public ControlPeriod {
@@ -51,13 +46,13 @@ public:
     for (int a : axes_)
       if (a < 0 || a > 2) throw nb::value_error("axes are world axes 0, 1, 2");
     check_size("vectors", vectors.size(), 6);
-    kp_ = pid_vector(vectors[0], m_, "kp");
-    kd_ = pid_vector(vectors[1], m_, "kd");
-    ki_ = pid_vector(vectors[2], m_, "ki");
+    kp_ = as_vector(vectors[0], m_, "kp");
+    kd_ = as_vector(vectors[1], m_, "kd");
+    ki_ = as_vector(vectors[2], m_, "ki");
     limited_ = !vectors[3].empty();
-    if (limited_) limit_ = pid_vector(vectors[3], m_, "integral_limit");
-    bound_ = pid_vector(vectors[4], n_, "tau_max");
-    damping_ = pid_vector(vectors[5], n_, "joint_damping");
+    if (limited_) limit_ = as_vector(vectors[3], m_, "integral_limit");
+    bound_ = as_vector(vectors[4], n_, "tau_max");
+    damping_ = as_vector(vectors[5], n_, "joint_damping");
     damped_ = (damping_.array() != 0.0).any();
     jac6_ = Eigen::Matrix<double, 6, Eigen::Dynamic>::Zero(6, n_);
     J_ = Eigen::MatrixXd::Zero(m_, n_);
