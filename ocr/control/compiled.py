@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from ocr.control.base import ControlSignals, Target
+from ocr.control.base import AnyTarget, ControlSignals
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NULL_METRICS, GravityTerm, NullSpaceGains, NullSpaceTerm
 from ocr.control.period import OptimiserParams, OptimiserState, Period, Workspace, optimal_period
@@ -273,7 +273,7 @@ class CompiledPeriod:
                               packed[z], samples, guard)
 
     def step(self, packed: np.ndarray, samples: int, q: np.ndarray, v: np.ndarray,
-             target: Target, guard: Guard = GUARD_OFF
+             target: AnyTarget, guard: Guard = GUARD_OFF
              ) -> tuple[np.ndarray, ControlSignals, np.ndarray, np.ndarray, Guard] | None:
         """One period from a packed state: (τ, signals, ∂I/∂u, the next state packed, the next
         guard state), or None when the sample must be rerun by the Python period: it raises
@@ -299,7 +299,7 @@ class CompiledPeriod:
         return tau_arr, signals, sig[gradient], nxt, guard
 
     def __call__(self, state: OptimiserState, t: float, q: np.ndarray, v: np.ndarray,
-                 target: Target, packed: np.ndarray | None = None
+                 target: AnyTarget, packed: np.ndarray | None = None
                  ) -> tuple[Period, np.ndarray | None]:
         """One period (as :func:`~ocr.control.period.optimal_period`) and the next state packed
         (None when the Python period ran the sample).

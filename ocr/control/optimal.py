@@ -14,8 +14,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ocr.backend import compiled_module, requested, resolve
-from ocr.control.base import Controller, Target, check_posture, task_jacobian
+from ocr.backend import loaded_module, requested, resolve
+from ocr.control.base import AnyTarget, Controller, check_posture, task_jacobian
 from ocr.control.compiled import CompiledPeriod, unsupported
 from ocr.control.constants import MAX_TAU_O, SAMPLE_TIME
 from ocr.control.gains import OptimalGains, PIDGains, as_vector
@@ -23,7 +23,7 @@ from ocr.control.nullspace import GravityTerm, NullSpaceGains, NullSpaceTerm
 from ocr.control.period import OptimiserParams, OptimiserState, Workspace, optimal_period
 from ocr.control.pid import check_pid_size
 from ocr.control.sensitivity import SensitivityPropagator
-from ocr.control.updates import UPDATE_RULES, GaussNewtonGains
+from ocr.control.updates import GUARD_OFF, UPDATE_RULES, GaussNewtonGains, Guard
 from ocr.exceptions import BackendError, GainError
 from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
@@ -140,6 +140,9 @@ class OnlineOptimalController(Controller):
             GravityTerm(self.model) if gravity_feedforward else None, null)
         """The evaluators of the period (the task, sensitivities, gravity, null space)."""
         self._rest_from_start = q_rest is None
+        self._state: OptimiserState | None = None  # None: held packed by the compiled period
+        self._sample_state: OptimiserState | None = None
+        self._samples, self._guard = 0, GUARD_OFF  # the packed state's sample count and guard
         self.state = OptimiserState.initial(self.params, self._start)
         """The optimiser's state at the next sample."""
         self._gradient = np.zeros(cols)
@@ -155,8 +158,10 @@ class OnlineOptimalController(Controller):
         (``ocr.control.compiled`` is imported with this module, not here: it records the
         functions it is the image of before any caller can replace one, so a patch made and
         undone before the first controller does not leave the whole process on Python.)"""
-        self.backend, self.backend_note, self._compiled = resolve(self._backend_arg), "", None
-        self._packed = self._sample_packed = None
+        self.backend, self.backend_note = resolve(self._backend_arg), ""
+        self._compiled: CompiledPeriod | None = None
+        self._packed: np.ndarray | None = None
+        self._sample_packed: tuple[np.ndarray, int, Guard] | None = None
         if self.backend == "compiled":
             why = unsupported(self.params, self.workspace)
             if why is not None:
@@ -165,7 +170,7 @@ class OnlineOptimalController(Controller):
                                        "use backend 'auto' or 'python'")
                 self.backend, self.backend_note = "python", f"{why} not compiled: Python period"
             else:
-                self._compiled = CompiledPeriod(compiled_module(), self.params, self.workspace)
+                self._compiled = CompiledPeriod(loaded_module(), self.params, self.workspace)
 
     def __getstate__(self) -> dict:
         self.state, self._sample_state = self.state, self._sample  # materialised
@@ -195,6 +200,7 @@ class OnlineOptimalController(Controller):
     def state(self) -> OptimiserState:
         """The optimiser's state at the next sample."""
         if self._state is None:  # held packed by the compiled period: its views, on demand
+            assert self._compiled is not None and self._packed is not None
             self._state = self._compiled.unpack(self._packed, self._samples, self._guard)
         return self._state
 
@@ -206,15 +212,16 @@ class OnlineOptimalController(Controller):
     def _sample(self) -> OptimiserState:
         """The state at the last sample (before its period's update)."""
         if self._sample_state is None:
+            assert self._compiled is not None and self._sample_packed is not None
             self._sample_state = self._compiled.unpack(*self._sample_packed)
         return self._sample_state
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: Target) -> np.ndarray:
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, target: AnyTarget) -> np.ndarray:
         compiled = self._compiled
         if compiled is not None:
             packed = self._packed
             if packed is None:  # a state set from outside, or the first sample
-                state = self._state
+                state = self.state
                 packed, samples, guard = compiled.pack(state), state.samples, state.guard
             else:
                 samples, guard = self._samples, self._guard

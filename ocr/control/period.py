@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ocr.control.base import ControlSignals, Target, check_finite, saturate
+from ocr.control.base import AnyTarget, ControlSignals, check_finite, saturate
 from ocr.control.constants import GUARD_INTEGRAL_TIME, MAX_TAU_O
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import GravityTerm, NullSpaceTerm
@@ -202,7 +202,7 @@ def advice(params: OptimiserParams, work: Workspace) -> str:
 
 
 def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t: float,
-                   q: np.ndarray, v: np.ndarray, target: Target) -> Period:
+                   q: np.ndarray, v: np.ndarray, target: AnyTarget) -> Period:
     """One period: the torque to hold over [t, t + T_s) and the optimiser's next state.
 
     Args:
