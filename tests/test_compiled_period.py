@@ -32,6 +32,7 @@ from ocr.control.gains import PIDGains
 from ocr.exceptions import BackendError, DivergenceError
 from ocr.kinematics import TaskKinematics
 from ocr.kinematics.tasks import PoseTask, PositionTask
+from ocr.sim.plant import Plant
 
 ARMS = ["paper-arm", "planar-3dof", "panda", "kinova"]
 RTOL = 1e-12
@@ -265,6 +266,25 @@ def test_a_compiled_controller_pickles_and_continues_alike(compiled):
     assert again.backend == "compiled" and again._compiled is not None
     for t, q, v, target in samples[10:]:
         np.testing.assert_array_equal(ctrl.step(t, q, v, target), again.step(t, q, v, target))
+    np.testing.assert_array_equal(ctrl.s_q, again.s_q)
+
+
+def test_a_python_controller_and_plant_pickle_and_continue_alike():
+    """The Python backend's RK4 keeps its stages as views of one buffer: unpickled, they must
+    share it again (pickled views come back as copies, and the sensitivities and the plant
+    then advance from stale stages: found when a pickled Python plant stepped wrongly)."""
+    ctrl = _pid_oc("kinova", update="gauss-newton", gravity_feedforward=True, backend="python")
+    plant = Plant(ctrl.robot.model, substeps=2, backend="python")
+    samples = list(_samples(ctrl.robot, 20))
+    for t, q, v, target in samples[:10]:
+        ctrl.step(t, q, v, target)
+    again, plant2 = pickle.loads(pickle.dumps(ctrl)), pickle.loads(pickle.dumps(plant))
+    assert again.backend == plant2.backend == "python"
+    for t, q, v, target in samples[10:]:
+        tau = ctrl.step(t, q, v, target)
+        np.testing.assert_array_equal(tau, again.step(t, q, v, target))
+        for a, b in zip(plant.step(q, v, tau, 1e-3), plant2.step(q, v, tau, 1e-3), strict=True):
+            np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(ctrl.s_q, again.s_q)
 
 

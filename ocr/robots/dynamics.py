@@ -61,6 +61,17 @@ class RK4:
         self._key: tuple[float, int] | None = None
         self._scales: tuple[np.ndarray, ...] = ()
 
+    def __getstate__(self) -> dict:
+        # The stages are views of one buffer: pickle the buffer, rebuild the views (pickled
+        # views would come back as copies, and the stages would no longer share memory).
+        return {"model": self.model, "extra": self.extra, "buffer": self._buffer,
+                "q0": self._q0}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["model"], state["extra"])  # type: ignore[misc]
+        self._buffer[...] = state["buffer"]
+        self._q0[...] = state["q0"]
+
     def load(self, q: np.ndarray, v: np.ndarray, x_extra: np.ndarray | None = None,
              v_extra: np.ndarray | None = None) -> None:
         """Set the state: configuration (nq,), velocity (nv,), and the extra blocks (any shape
