@@ -134,15 +134,15 @@ def test_inputs_of_other_layouts_and_shapes(compiled):
         cc.step(q, v, np.zeros(arm.nv + 1), 1e-3)
 
 
-def test_plant_options_that_are_not_compiled_run_in_python(compiled):
-    """Friction and end stops: that plant runs in Python, with a note, whatever was asked."""
+def test_plant_options_are_compiled(compiled):
+    """Friction and end stops run in the compiled plant (tests/test_compiled_plant_torques.py
+    compares them with the Python plant's); an inactive friction is no friction."""
     model = robot("paper-arm").model
-    for kwargs, words in (({"friction": Friction(viscous=0.1)}, "friction"),
-                          ({"joint_limits": JointLimits()}, "end stops")):
+    for kwargs in ({"friction": Friction(viscous=0.1)}, {"joint_limits": JointLimits()}):
         plant = Plant(model, backend="compiled", **kwargs)
-        assert plant.backend == "python"
-        assert words in plant.backend_note
-    assert Plant(model, friction=Friction(viscous=0.0)).backend == "compiled"  # inactive
+        assert (plant.backend, plant.backend_note) == ("compiled", "")
+    inactive = Plant(model, friction=Friction(viscous=0.0), backend="compiled")
+    assert inactive.friction is None and not inactive._native.has_friction
     assert Plant(model).backend_note == ""
 
 

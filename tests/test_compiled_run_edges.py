@@ -20,7 +20,7 @@ from test_compiled_run import _same, _setup
 
 from ocr.control.registry import build_controller
 from ocr.exceptions import ConfigError, DivergenceError
-from ocr.sim.plant import Friction, Plant
+from ocr.sim.plant import Plant
 from ocr.sim.simulate import simulate
 
 REPO = Path(__file__).resolve().parents[1]
@@ -62,14 +62,11 @@ def test_a_divergence_stops_or_raises_as_in_the_python_loop(compiled):
     _same(py, cc, "diverged")
 
 
-@pytest.mark.parametrize("what", ["friction", "plant", "controller", "task_position"])
+@pytest.mark.parametrize("what", ["plant", "controller", "task_position"])
 def test_what_is_not_compiled_runs_the_python_loop_with_its_reason(compiled, what):
     arm, ctrl, plant, kin, trajectory = _setup("paper-arm", "pid", "compiled")
     kwargs: dict = {"task_position": kin.position}
-    if what == "friction":
-        plant = Plant(arm.model, substeps=2, friction=Friction(viscous=0.01))
-        reason = "friction not compiled: Python plant"
-    elif what == "plant":
+    if what == "plant":
         plant = Plant(arm.model, substeps=2, backend="python")
         reason = "the Python plant backend"
     elif what == "controller":

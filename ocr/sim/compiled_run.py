@@ -8,8 +8,8 @@ chunk (:meth:`ocr.sim.trajectories.TaskTrajectory.sample`, vectorised where the 
 has it). :func:`simulate` runs it in chunks that end where the Python loop calls
 ``progress``, so Ctrl-C, progress and divergence behave as in the Python loop.
 
-:func:`plan` says whether a run can go this way, and why not: it needs the compiled nominal
-plant (:class:`~ocr.sim.plant.Plant`, no friction or end stops), a position
+:func:`plan` says whether a run can go this way, and why not: it needs the compiled plant
+(:class:`~ocr.sim.plant.Plant`, friction and end stops included), a position
 task logged by the library's own ``task_position`` (``TaskKinematics.position`` or
 ``PositionTask.measure``), and a controller whose period is compiled; the encoder is any
 :class:`~ocr.sim.plant.Encoder` (its noise drawn here, in the Python loop's order: the same

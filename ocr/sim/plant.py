@@ -4,10 +4,10 @@ The controller's torque is held over each control period (zero-order hold) and t
 ``substeps`` RK4 steps per period. Friction acts inside the integration; measurement effects
 (encoder quantisation, noise) act on what the controller is shown, never on the true state.
 
-The nominal plant (no friction, no end stops) has a compiled period (:mod:`ocr.backend`): the
-``substeps`` RK4 steps in one C++ call, with the Python RK4's arithmetic, in its order. A plant
-with friction or end stops runs in Python whatever the backend asked for (``backend_note`` says
-so).
+The plant has a compiled period (:mod:`ocr.backend`): the ``substeps`` RK4 steps in one C++
+call, with the Python RK4's arithmetic, in its order, friction and end stops included (they agree
+with Python's to rounding: C++'s ``tanh`` is not numpy's). An extension built before friction
+was compiled runs such a plant in Python (``backend_note`` says so).
 """
 
 from __future__ import annotations
@@ -98,16 +98,26 @@ class JointLimits:
         if not (self.stiffness > 0 and self.damping >= 0):
             raise ConfigError("joint_limits needs stiffness > 0 and damping >= 0")
 
-    def torque_function(self, model: pin.Model
-                        ) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
-        """``τ(q, v)`` of the stops for a model, or None when it has no bounded joint."""
+    def stops(self, model: pin.Model
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The bounded joints of a model: (configuration indices, velocity indices, lower and
+        upper limits), each of shape (b,), or None when it has none (continuous joints have no
+        stops)."""
         bounded = [j for j in range(1, model.njoints)
                    if model.joints[j].nq == model.joints[j].nv]
         if not bounded:
             return None
-        iq = np.array([model.joints[j].idx_q for j in bounded])
-        iv = np.array([model.joints[j].idx_v for j in bounded])
-        lower, upper = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
+        iq = np.array([model.joints[j].idx_q for j in bounded], dtype=np.int64)
+        iv = np.array([model.joints[j].idx_v for j in bounded], dtype=np.int64)
+        return iq, iv, model.lowerPositionLimit[iq].copy(), model.upperPositionLimit[iq].copy()
+
+    def torque_function(self, model: pin.Model
+                        ) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+        """``τ(q, v)`` of the stops for a model, or None when it has no bounded joint."""
+        stops = self.stops(model)
+        if stops is None:
+            return None
+        iq, iv, lower, upper = stops
         k, d, n = self.stiffness, self.damping, model.nv
 
         def torque(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -167,8 +177,7 @@ class Plant:
             off by default (Pinocchio's ABA ignores it), and results are then unchanged.
         backend: ``"auto"`` (the compiled period when it is available), ``"python"`` or
             ``"compiled"`` (a :class:`~ocr.exceptions.BackendError` when it is unavailable);
-            ``OCR_BACKEND`` in the environment overrides it. Friction and end stops are not
-            compiled: such a plant runs in Python.
+            ``OCR_BACKEND`` in the environment overrides it.
 
     Attributes:
         backend: The backend that runs :meth:`step`, ``"compiled"`` or ``"python"``.
@@ -191,6 +200,7 @@ class Plant:
             else:
                 friction = Friction(viscous=tuple(viscous))
         self.friction = friction if friction is not None and friction.active else None
+        self.joint_limits = joint_limits
         self._stops = None if joint_limits is None else joint_limits.torque_function(model)
         self._rk4 = RK4(model)
         self._backend_arg = backend
@@ -199,22 +209,40 @@ class Plant:
     def _attach_backend(self) -> None:
         """Choose the backend of :meth:`step` and build the compiled period if it is that."""
         self.backend, self.backend_note, self._native = resolve(self._backend_arg), "", None
-        if self.backend == "compiled" and (self.friction is not None or self._stops is not None):
-            options = " and ".join(name for name, on in (("friction", self.friction),
-                                                         ("end stops", self._stops))
-                                   if on is not None)
-            self.backend, self.backend_note = "python", f"{options} not compiled: Python plant"
-        if self.backend == "compiled":
-            self._native = loaded_module().PlantRK4(self.model, self.substeps)
-            self._q_out, self._v_out = np.zeros(self.model.nq), np.zeros(self.model.nv)
+        if self.backend != "compiled":
+            return
+        module = loaded_module()
+        extras = (self.friction is not None or self._stops is not None)
+        if extras and not hasattr(module.PlantRK4, "set_friction"):
+            self.backend = "python"
+            self.backend_note = ("friction and end stops need a newer extension (rebuild it): "
+                                 "Python plant")
+            return
+        native = module.PlantRK4(self.model, self.substeps)
+        n = self.model.nv
+        if self.friction is not None:
+            f = self.friction
+            native.set_friction(np.broadcast_to(np.asarray(f.viscous, float), (n,)).copy(),
+                                np.broadcast_to(np.asarray(f.coulomb, float), (n,)).copy(),
+                                float(f.v_eps))
+        if self._stops is not None and self.joint_limits is not None:
+            stops = self.joint_limits.stops(self.model)
+            assert stops is not None
+            native.set_stops(*stops, float(self.joint_limits.stiffness),
+                             float(self.joint_limits.damping))
+        self._native = native
+        self._q_out, self._v_out = np.zeros(self.model.nq), np.zeros(n)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["_native"] = None  # rebuilt on unpickling (it holds a pointer to the model)
+        state["_stops"] = None  # a closure: rebuilt from joint_limits
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        limits = state.get("joint_limits")
+        self._stops = None if limits is None else limits.torque_function(self.model)
         if state.get("backend") == "compiled":
             self._attach_backend()
 

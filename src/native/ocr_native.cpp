@@ -1,6 +1,7 @@
 // ocr._native: the compiled backend of ocr (issue 21).
 //
-// PlantRK4 advances the nominal plant (Pinocchio's ABA under a torque held over the period) by
+// PlantRK4 advances the plant (Pinocchio's ABA under a torque held over the period, with joint
+// friction and end stops when they are set) by
 // one control period in `substeps` classical RK4 steps, in one call, writing into preallocated
 // arrays. It is the C++ image of ocr.robots.dynamics.RK4 with ocr.robots.dynamics.forward_dynamics:
 // the same stages, the same operations in the same order (compiled with -ffp-contract=off), and
@@ -48,6 +49,13 @@ NB_MODULE(_native, m) {
            "Write (q, v) after dt with tau held into q_out, v_out.")
       .def("kernel", &PlantRK4::kernel, nb::arg("q"), nb::arg("v"), nb::arg("tau"),
            nb::arg("calls"), "Only `calls` ABA evaluations at (q, v, tau) (benchmarks).")
+      .def("set_friction", &PlantRK4::set_friction, nb::arg("viscous"), nb::arg("coulomb"),
+           nb::arg("v_eps"), "Joint friction inside every RK4 stage (ocr.sim.plant.Friction).")
+      .def("set_stops", &PlantRK4::set_stops, nb::arg("iq"), nb::arg("iv"), nb::arg("lower"),
+           nb::arg("upper"), nb::arg("stiffness"), nb::arg("damping"),
+           "End stops on the listed joints (ocr.sim.plant.JointLimits).")
+      .def_prop_ro("has_friction", &PlantRK4::has_friction)
+      .def_prop_ro("has_stops", &PlantRK4::has_stops)
       .def_prop_ro("nq", &PlantRK4::nq)
       .def_prop_ro("nv", &PlantRK4::nv)
       .def_prop_ro("substeps", &PlantRK4::substeps);

@@ -9,6 +9,9 @@
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 
+#include <cmath>
+#include <vector>
+
 namespace ocr_native {
 
 
@@ -40,11 +43,47 @@ public:
     q0_ = Vector::Zero(nq_);
     qs_ = Vector::Zero(nq_);
     tau_ = Vector::Zero(nv_);
+    extra_ = Vector::Zero(nv_);
+    applied_ = Vector::Zero(nv_);
   }
 
   int nq() const { return nq_; }
   int nv() const { return nv_; }
   int substeps() const { return substeps_; }
+  bool has_friction() const { return friction_; }
+  bool has_stops() const { return !stop_iq_.empty(); }
+
+  // Joint friction τ_f = -viscous ⊙ v - coulomb ⊙ tanh(v / v_eps) inside every RK4 stage (the
+  // image of ocr.sim.plant.Friction.torque), viscous and coulomb of shape (nv,).
+  void set_friction(In viscous, In coulomb, double v_eps) {
+    check_size("viscous", viscous.shape(0), nv_);
+    check_size("coulomb", coulomb.shape(0), nv_);
+    if (!(v_eps > 0)) throw nb::value_error("friction v_eps must be > 0");
+    viscous_ = Eigen::Map<const Vector>(viscous.data(), nv_);
+    coulomb_ = Eigen::Map<const Vector>(coulomb.data(), nv_);
+    v_eps_ = v_eps;
+    friction_ = true;
+  }
+
+  // End stops (the image of ocr.sim.plant.JointLimits.torque_function): on the joints whose
+  // configuration index is iq[i] and velocity index iv[i], τ = -stiffness (q - upper) -
+  // damping v above `upper`, likewise below `lower`, zero between.
+  void set_stops(nb::ndarray<const long long, nb::ndim<1>, nb::c_contig, nb::device::cpu> iq,
+                 nb::ndarray<const long long, nb::ndim<1>, nb::c_contig, nb::device::cpu> iv,
+                 In lower, In upper, double stiffness, double damping) {
+    const std::size_t n = iq.shape(0);
+    if (iv.shape(0) != n || lower.shape(0) != n || upper.shape(0) != n)
+      throw nb::value_error("end stops: iq, iv, lower and upper must have one entry per joint");
+    stop_iq_.assign(iq.data(), iq.data() + n);
+    stop_iv_.assign(iv.data(), iv.data() + n);
+    for (std::size_t i = 0; i < n; ++i)
+      if (stop_iq_[i] < 0 || stop_iq_[i] >= nq_ || stop_iv_[i] < 0 || stop_iv_[i] >= nv_)
+        throw nb::value_error("end stops: a joint index is outside the model");
+    lower_.assign(lower.data(), lower.data() + n);
+    upper_.assign(upper.data(), upper.data() + n);
+    stiffness_ = stiffness;
+    damping_ = damping;
+  }
 
   // (q, v) after dt with tau held, written into q_out (nq,) and v_out (nv,).
   void step(In q, In v, In tau, double dt, Out q_out, Out v_out) {
@@ -96,8 +135,27 @@ private:
 
   void rates(int i) {
     const Vector &q = stage_q(i);
-    a_[i] = pinocchio::aba(model_, data_, CRef(q), CRef(v_[i]), CRef(tau_),
+    if (!friction_ && stop_iq_.empty()) {
+      a_[i] = pinocchio::aba(model_, data_, CRef(q), CRef(v_[i]), CRef(tau_),
+                             pinocchio::Convention::LOCAL);
+      return;
+    }
+    joint_torques(q, v_[i]);
+    for (int j = 0; j < nv_; ++j) applied_[j] = tau_[j] + extra_[j];  // tau + extra(q, v)
+    a_[i] = pinocchio::aba(model_, data_, CRef(q), CRef(v_[i]), CRef(applied_),
                            pinocchio::Convention::LOCAL);
+  }
+
+  // extra_ = friction(v) + stops(q, v), in the Python plant's order.
+  void joint_torques(const Vector &q, const Vector &v) {
+    for (int j = 0; j < nv_; ++j)
+      extra_[j] = friction_ ? -viscous_[j] * v[j] - coulomb_[j] * std::tanh(v[j] / v_eps_) : 0.0;
+    for (std::size_t i = 0; i < stop_iq_.size(); ++i) {
+      const double qs = q[stop_iq_[i]], vs = v[stop_iv_[i]];
+      const double over = qs > upper_[i] ? -stiffness_ * (qs - upper_[i]) - damping_ * vs : 0.0;
+      const double under = qs < lower_[i] ? -stiffness_ * (qs - lower_[i]) - damping_ * vs : 0.0;
+      extra_[stop_iv_[i]] = extra_[stop_iv_[i]] + (over + under);
+    }
   }
 
   // y_to = y_0 + s * k_from, blockwise: x_to = x_0 + s v_from, v_to = v_0 + s a_from.
@@ -144,7 +202,12 @@ private:
   int substeps_, nq_ = 0, nv_ = 0;
   bool flat_ = true;
   Vector x_[4], v_[4], a_[4];
-  Vector q0_, qs_, tau_;
+  Vector q0_, qs_, tau_, extra_, applied_;
+  bool friction_ = false;
+  Vector viscous_, coulomb_;
+  double v_eps_ = 1e-3, stiffness_ = 0.0, damping_ = 0.0;
+  std::vector<long long> stop_iq_, stop_iv_;
+  std::vector<double> lower_, upper_;
 };
 
 
