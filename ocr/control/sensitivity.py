@@ -14,7 +14,9 @@ to rounding. The finite-difference reference differentiates that step map numeri
 
 Both schemes run on :class:`ocr.robots.dynamics.RK4`, the integrator the plant uses: the state
 and the sensitivities are one second-order system ``(q, S_q)`` with velocities ``(v, S_v)``,
-integrated on stacked, preallocated stages.
+integrated on stacked, preallocated stages. The cheaper schemes (``"heun"``, ``"rk4-frozen"``,
+``"euler"``: 2, 1 and 1 ``computeABADerivatives`` per period instead of 4) are in
+:mod:`ocr.control.schemes`.
 """
 
 from __future__ import annotations
@@ -22,11 +24,16 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from ocr.control import schemes
 from ocr.robots.dynamics import RK4, rk4_step
 
 __all__ = ["SCHEMES", "SensitivityPropagator"]
 
-SCHEMES = ("rk4", "finite-difference")
+SCHEMES = ("rk4", *schemes.LOW_ORDER, "finite-difference")
+"""The sensitivity schemes: the analytic RK4 (the default), the cheaper ones of
+:mod:`ocr.control.schemes`, and the finite-difference reference."""
+_LOW_ORDER = {"heun": schemes.heun_step, "rk4-frozen": schemes.frozen_step,
+              "euler": schemes.euler_step}
 
 
 class SensitivityPropagator:
@@ -34,9 +41,10 @@ class SensitivityPropagator:
 
     Args:
         model: The controller's Pinocchio model.
-        scheme: ``"rk4"`` (analytic, the default) or ``"finite-difference"`` (reference mode,
-            for tests and benchmarks only: 6n RK4 state steps per period).
-        substeps: RK4 steps per period.
+        scheme: ``"rk4"`` (analytic, the default), ``"heun"``, ``"rk4-frozen"`` or
+            ``"euler"`` (cheaper: :mod:`ocr.control.schemes`), or ``"finite-difference"``
+            (reference mode, for tests and benchmarks only: 6n RK4 state steps per period).
+        substeps: Integration steps per period.
         columns: Columns of S (the size of the decision variable), default n.
     """
 
@@ -64,6 +72,9 @@ class SensitivityPropagator:
         """
         if self.scheme == "finite-difference":
             return self._step_fd(q, v, tau, s_q, s_v, d, dt)
+        if self.scheme in _LOW_ORDER:
+            return _LOW_ORDER[self.scheme](self.model, self.data, q, v, tau, s_q, s_v, d, dt,
+                                           self.substeps)
         model, data, n, c = self.model, self.data, self.model.nv, self.columns
         derivatives = pin.computeABADerivatives
 
