@@ -150,6 +150,22 @@ def test_compiled_period_equals_the_python_one(compiled, name, case, bound):
         assert count >= SAMPLES // 20, f"{name} {case}: saturated on {count} samples only"
 
 
+# The cheaper sensitivity schemes (ocr.control.schemes): on every arm with saturation, and with
+# 2 substeps (the Lie-group restart between substeps on kinova) and the null space.
+SCHEME_CASES = ([(a, "gn+g", 0.15) for a in ARMS] + [("kinova", "gradient+g+limit", 0.15),
+                                                      ("panda", "gn+g+null", 0.15)])
+
+
+@pytest.mark.parametrize("scheme", ["heun", "rk4-frozen",
+                                    pytest.param("euler", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(("name", "case", "bound"), SCHEME_CASES)
+def test_compiled_period_equals_the_python_one_with_a_cheaper_scheme(compiled, name, case,
+                                                                     bound, scheme):
+    limit = bound * np.asarray(robot(name).effort_limit, dtype=float)
+    count = _compare(name, case, torque_limit=limit, scheme=scheme)
+    assert count >= SAMPLES // 20, f"{name} {case}: saturated on {count} samples only"
+
+
 def _pid_oc(name: str, **kwargs) -> OnlineOptimalController:
     arm = robot(name)
     pid = kwargs.pop("pid", None) or default_pid_gains(arm)

@@ -14,7 +14,8 @@ evaluators' types and options. Today that is:
   second-order terms of the Python classes; the target's rotation and angular velocity);
 - either update rule (``"gradient"`` or ``"gauss-newton"``, ramp or not), with or without the
   clamp, ``freeze``, ``max_tau_o``;
-- ``sensitivity = "closed-loop"`` or ``"reduced"``, the analytic RK4 scheme with any number of
+- ``sensitivity = "closed-loop"`` or ``"reduced"``, the analytic RK4 scheme or a cheaper one
+  (``"heun"``, ``"rk4-frozen"``, ``"euler"``: :mod:`ocr.control.schemes`) with any number of
   substeps;
 - PID gains with or without the integral limit, joint damping, gravity feed-forward;
 - the null-space posture and joint-limit terms (:class:`~ocr.control.nullspace.NullSpaceTerm`),
@@ -75,6 +76,9 @@ _ATTRIBUTES = {
 }
 """The instance attributes the compiled period knows of the evaluators it replaces."""
 
+_SCHEME_CODES = {"rk4": 0, "heun": 1, "rk4-frozen": 2, "euler": 3}
+"""The compiled sensitivity schemes and their codes in the C++ (OptimalPeriod.set_scheme)."""
+
 _TASK_KINDS = {PositionTask: 0, OrientationTask: 1, PoseTask: 2}
 """The compiled task types (exactly these, not subclasses) and their kind codes in the C++
 (src/native/task_kinematics.hpp)."""
@@ -82,7 +86,7 @@ _TASK_KINDS = {PositionTask: 0, OrientationTask: 1, PoseTask: 2}
 
 def _code() -> dict[str, object]:
     """The Python functions the C++ period is the image of (a patched one means Python)."""
-    from ocr.control import period, pid, updates
+    from ocr.control import period, pid, schemes, updates
     from ocr.kinematics.tasks import orientation, position, so3
 
     return {
@@ -100,6 +104,9 @@ def _code() -> dict[str, object]:
         "orientation.inv_right_jacobian_derivative": orientation.inv_right_jacobian_derivative,
         "so3.log_coefficients": so3.log_coefficients,
         "SensitivityPropagator.step": SensitivityPropagator.step,
+        "schemes.heun_step": schemes.heun_step,
+        "schemes.frozen_step": schemes.frozen_step,
+        "schemes.euler_step": schemes.euler_step,
         "GravityTerm.evaluate": GravityTerm.evaluate,
         "NullSpaceTerm.evaluate": NullSpaceTerm.evaluate,
         "NullSpaceTerm.projector": NullSpaceTerm.projector,
@@ -159,8 +166,10 @@ def unsupported(params: OptimiserParams, work: Workspace) -> str | None:
         return f"the update rule {params.rule!r}"
     if params.sensitivity not in ("closed-loop", "reduced"):
         return f"sensitivity {params.sensitivity!r}"
-    if type(prop) is not SensitivityPropagator or prop.scheme != "rk4":
-        return "a sensitivity scheme other than the analytic RK4"
+    if type(prop) is not SensitivityPropagator:
+        return f"a {type(prop).__name__}"
+    if prop.scheme not in _SCHEME_CODES:
+        return f"the {prop.scheme} sensitivity scheme"
     if prop.columns != params.columns or prop.model is not task.model:
         return "a propagator of another size or model"
     if work.gravity is not None and (type(work.gravity) is not GravityTerm
@@ -231,6 +240,7 @@ class CompiledPeriod:
             vectors, scalars, bool(p.clamp), bool(p.freeze), p.sensitivity == "closed-loop",
             bool(p.gauss_newton.ramp), work.gravity is not None, int(work.propagator.substeps))
         self.native.set_task(kind, _vector(p.weights))
+        self.native.set_scheme(_SCHEME_CODES[work.propagator.scheme])
         self._kind = kind
         self._target = (np.empty(9 if kind == 1 else 12), np.empty(3 if kind == 1 else 6))
         self._rest = None

@@ -42,6 +42,31 @@ inline Eigen::VectorXd as_vector(const std::vector<double> &x, long size, const 
   return Eigen::Map<const Eigen::VectorXd>(x.data(), size);
 }
 
+// The classical RK4 loop of a period: `substeps` steps of h = dt / substeps, each
+//   begin(s); rates(0); stage(1, 0, h/2); rates(1); stage(2, 1, h/2); rates(2);
+//   stage(3, 2, h); rates(3); combine(h/6); end(s);
+// with stage(to, from, c) forming y_to = y_0 + c k_from and combine(c) y_0 += c (k_0 + 2 k_1 +
+// 2 k_2 + k_3). The plant (plant.hpp) and the sensitivity schemes (period.cpp) supply the
+// blocks; the scalars are formed once, in this order, so every caller rounds alike.
+template <class Begin, class Rates, class Stage, class Combine, class End>
+inline void rk4_substeps(double dt, int substeps, Begin &&begin, Rates &&rates, Stage &&stage,
+                         Combine &&combine, End &&end) {
+  const double h = dt / substeps;
+  const double half = 0.5 * h, full = h, sixth = h / 6.0;
+  for (int s = 0; s < substeps; ++s) {
+    begin(s);
+    rates(0);
+    stage(1, 0, half);
+    rates(1);
+    stage(2, 1, half);
+    rates(2);
+    stage(3, 2, full);
+    rates(3);
+    combine(sixth);
+    end(s);
+  }
+}
+
 void register_period(nb::module_ &m);
 
 }  // namespace ocr_native

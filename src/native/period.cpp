@@ -2,7 +2,7 @@
 // ocr.control.compiled lists (a position, orientation or pose task on any subset of its axes,
 // task_kinematics.hpp; both update rules with their clamp, gravity feed-forward, the null-space
 // posture and limit terms with either metric, the closed-loop or reduced sensitivity, the RK4
-// scheme): one call per control period, writing into preallocated arrays.
+// scheme or a cheaper one, set_scheme): one call per control period, writing into preallocated arrays.
 //
 // The operations follow the Python period's: the task kinematics of ocr.kinematics.tasks
 // (task_kinematics.cpp: e, edot, J = -de/dq, N = -d(edot)/dq, H[c, k, i] = dJ[i, c]/dq_k, from
@@ -181,6 +181,15 @@ public:
     if (weighted_) weights_ = as_vector(weights, m_, "weights");
   }
 
+  // The sensitivity scheme (ocr.control.sensitivity.SCHEMES): 0 rk4, 1 heun, 2 rk4-frozen,
+  // 3 euler.
+  void set_scheme(int scheme) {
+    if (scheme < kRK4 || scheme > kEuler)
+      throw nb::value_error("sensitivity scheme: 0 rk4, 1 heun, 2 rk4-frozen, 3 euler");
+    scheme_ = scheme;
+    g_ = RowMatrix::Zero(n_, c_);
+  }
+
   long state_size() const override { return state_size_; }
   long signal_size() const override { return signal_size_; }
   long columns() const { return c_; }
@@ -288,7 +297,8 @@ public:
   }
 
   // The period's Pinocchio calls alone, from C++ (the benchmark's bound): the task kinematics,
-  // gravity with its derivatives when on, and 4 x substeps computeABADerivatives at (q, v, tau).
+  // gravity with its derivatives when on, and the scheme's computeABADerivatives at (q, v, tau)
+  // (4 x substeps for RK4, 2 x for Heun, 1 x for Euler, 1 for the frozen RK4).
   void kernel(In q, In v, In tau, int repeats) {
     check_size("q", q.shape(0), nq_);
     check_size("v", v.shape(0), n_);
@@ -302,7 +312,7 @@ public:
         pinocchio::computeGeneralizedGravityDerivatives(model_, grav_, CRef(qm), MRef(dg_));
         pinocchio::computeGeneralizedGravity(model_, grav_, CRef(qm));
       }
-      for (int i = 0; i < 4 * substeps_; ++i)
+      for (int i = 0; i < derivative_calls(); ++i)
         pinocchio::computeABADerivatives(model_, sens_, CRef(qm), CRef(vm), CRef(tm));
     }
   }
@@ -456,7 +466,7 @@ private:
     ve_[to] = ve_[0] + s * ae_[from];
   }
 
-  // (S_q, S_v) at the next sample: RK4 on (q, S_q) with velocities (v, S_v), tau and D held.
+  // (S_q, S_v) at the next sample, by the scheme (ocr.control.sensitivity, schemes).
   void propagate(const CMap &q, const CMap &v, const Map &tau, const CRMap &s_q,
                  const CRMap &s_v, RMap &s_q1, RMap &s_v1) {
     tau_ = tau;
@@ -467,29 +477,109 @@ private:
     v_[0] = v;
     xe_[0] = s_q;
     ve_[0] = s_v;
-    const double h = ts_ / substeps_;
-    const double half = 0.5 * h, full = h, sixth = h / 6.0;
-    for (int s = 0; s < substeps_; ++s) {
-      if (!flat_) x_[0].setZero();
-      rates(0);
-      stage(1, 0, half);
-      rates(1);
-      stage(2, 1, half);
-      rates(2);
-      stage(3, 2, full);
-      rates(3);
-      x_[0] = x_[0] + sixth * (((v_[0] + 2.0 * v_[1]) + 2.0 * v_[2]) + v_[3]);
-      xe_[0] = xe_[0] + sixth * (((ve_[0] + 2.0 * ve_[1]) + 2.0 * ve_[2]) + ve_[3]);
-      v_[0] = v_[0] + sixth * (((a_[0] + 2.0 * a_[1]) + 2.0 * a_[2]) + a_[3]);
-      ve_[0] = ve_[0] + sixth * (((ae_[0] + 2.0 * ae_[1]) + 2.0 * ae_[2]) + ae_[3]);
-      if (!flat_ && s + 1 < substeps_) {
-        pinocchio::integrate(model_, q0_, x_[0], qs_);
-        q0_ = qs_;
-      }
-    }
+    if (scheme_ == kRK4)
+      propagate_rk4();
+    else if (scheme_ == kHeun)
+      propagate_heun();
+    else if (scheme_ == kFrozen)
+      propagate_frozen(q, v);
+    else
+      propagate_euler();
     s_q1 = xe_[0];
     s_v1 = ve_[0];
   }
+
+  // RK4 on (q, S_q) with velocities (v, S_v), tau and D held (the loaded stage 0).
+  void propagate_rk4() {
+    rk4_substeps(
+        ts_, substeps_, [this](int) { if (!flat_) x_[0].setZero(); },
+        [this](int i) { rates(i); }, [this](int to, int from, double c) { stage(to, from, c); },
+        [this](double sixth) {
+          x_[0] = x_[0] + sixth * (((v_[0] + 2.0 * v_[1]) + 2.0 * v_[2]) + v_[3]);
+          xe_[0] = xe_[0] + sixth * (((ve_[0] + 2.0 * ve_[1]) + 2.0 * ve_[2]) + ve_[3]);
+          v_[0] = v_[0] + sixth * (((a_[0] + 2.0 * a_[1]) + 2.0 * a_[2]) + a_[3]);
+          ve_[0] = ve_[0] + sixth * (((ae_[0] + 2.0 * ae_[1]) + 2.0 * ae_[2]) + ae_[3]);
+        },
+        [this](int s) { next_substep(s); });
+  }
+
+  // The start of the next substep on a Lie group (none after the last).
+  void next_substep(int s) {
+    if (!flat_ && s + 1 < substeps_) {
+      pinocchio::integrate(model_, q0_, x_[0], qs_);
+      q0_ = qs_;
+    }
+  }
+
+  // Heun (explicit trapezoid) on the same system: 2 derivative calls per substep
+  // (ocr.control.schemes.heun_step).
+  void propagate_heun() {
+    const double h = ts_ / substeps_, half = 0.5 * h;
+    for (int s = 0; s < substeps_; ++s) {
+      if (!flat_) x_[0].setZero();
+      rates(0);
+      stage(1, 0, h);
+      rates(1);
+      xe_[0] = xe_[0] + half * (ve_[0] + ve_[1]);
+      ve_[0] = ve_[0] + half * (ae_[0] + ae_[1]);
+      if (s + 1 < substeps_) {
+        x_[0] = x_[0] + half * (v_[0] + v_[1]);
+        v_[0] = v_[0] + half * (a_[0] + a_[1]);
+      }
+      next_substep(s);
+    }
+  }
+
+  // Explicit Euler: 1 derivative call per substep (ocr.control.schemes.euler_step).
+  void propagate_euler() {
+    const double h = ts_ / substeps_;
+    for (int s = 0; s < substeps_; ++s) {
+      if (!flat_) x_[0].setZero();
+      rates(0);
+      xe_[0] = xe_[0] + h * ve_[0];
+      ve_[0] = ve_[0] + h * ae_[0];
+      if (s + 1 < substeps_) {
+        x_[0] = x_[0] + h * v_[0];
+        v_[0] = v_[0] + h * a_[0];
+      }
+      next_substep(s);
+    }
+  }
+
+  // RK4 on the variational equation alone with A_q, A_v, M^-1 held at (q, v, tau): one
+  // derivative call per period (ocr.control.schemes.frozen_step).
+  void propagate_frozen(const CMap &q, const CMap &v) {
+    pinocchio::computeABADerivatives(model_, sens_, CRef(q), CRef(v), CRef(tau_));
+    minv_ = sens_.Minv;
+    minv_.triangularView<Eigen::StrictlyLower>() = minv_.transpose();  // upper is filled
+    g_.noalias() = minv_ * d_;
+    const auto frozen_rates = [this](int i) {
+      ae_[i].noalias() = sens_.ddq_dq * xe_[i];
+      ae_[i].noalias() += sens_.ddq_dv * ve_[i];
+      ae_[i] += g_;
+    };
+    const auto frozen_stage = [this](int to, int from, double c) {
+      xe_[to] = xe_[0] + c * ve_[from];
+      ve_[to] = ve_[0] + c * ae_[from];
+    };
+    rk4_substeps(
+        ts_, substeps_, [](int) {}, frozen_rates, frozen_stage,
+        [this](double sixth) {
+          xe_[0] = xe_[0] + sixth * (((ve_[0] + 2.0 * ve_[1]) + 2.0 * ve_[2]) + ve_[3]);
+          ve_[0] = ve_[0] + sixth * (((ae_[0] + 2.0 * ae_[1]) + 2.0 * ae_[2]) + ae_[3]);
+        },
+        [](int) {});
+  }
+
+  // computeABADerivatives calls per period of the scheme (the benchmark's kernel).
+  int derivative_calls() const {
+    if (scheme_ == kFrozen) return 1;
+    return (scheme_ == kRK4 ? 4 : scheme_ == kHeun ? 2 : 1) * substeps_;
+  }
+
+  static constexpr int kRK4 = 0, kHeun = 1, kFrozen = 2, kEuler = 3;
+  int scheme_ = kRK4;
+  RowMatrix g_;
 
   nb::object owner_;  // the Python model, kept alive
   pinocchio::Model &model_;
@@ -541,6 +631,8 @@ void register_period(nb::module_ &m) {
            nb::arg("repeats"), "Only the period's Pinocchio calls, `repeats` times (benchmarks).")
       .def("set_task", &OptimalPeriod::set_task, nb::arg("kind"), nb::arg("weights"),
            "The task's kind (0 position, 1 orientation, 2 pose) and weights (empty: none).")
+      .def("set_scheme", &OptimalPeriod::set_scheme, nb::arg("scheme"),
+           "The sensitivity scheme: 0 rk4 (the default), 1 heun, 2 rk4-frozen, 3 euler.")
       .def_prop_ro("state_size", &OptimalPeriod::state_size)
       .def_prop_ro("signal_size", &OptimalPeriod::signal_size)
       .def_prop_ro("columns", &OptimalPeriod::columns);

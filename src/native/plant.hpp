@@ -109,33 +109,28 @@ private:
   }
 
   void integrate(double dt) {
-    const double h = dt / substeps_;
-    const double half = 0.5 * h, full = h, sixth = h / 6.0;
-    for (int s = 0; s < substeps_; ++s) {
-      if (!flat_) x_[0].setZero();
-      rates(0);
-      stage(1, 0, half);
-      rates(1);
-      stage(2, 1, half);
-      rates(2);
-      stage(3, 2, full);
-      rates(3);
-      // y + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right as in the Python RK4.
-      for (int j = 0; j < nv_; ++j) {
-        double t = v_[0][j] + 2.0 * v_[1][j];
-        t = t + 2.0 * v_[2][j];
-        t = t + v_[3][j];
-        double u = a_[0][j] + 2.0 * a_[1][j];
-        u = u + 2.0 * a_[2][j];
-        u = u + a_[3][j];
-        x_[0][j] = x_[0][j] + sixth * t;
-        v_[0][j] = v_[0][j] + sixth * u;
-      }
-      if (!flat_) {
-        pinocchio::integrate(model_, q0_, x_[0], qs_);
-        q0_ = qs_;
-      }
-    }
+    rk4_substeps(
+        dt, substeps_, [this](int) { if (!flat_) x_[0].setZero(); },
+        [this](int i) { rates(i); }, [this](int to, int from, double c) { stage(to, from, c); },
+        [this](double sixth) {
+          // y + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right as in the Python RK4.
+          for (int j = 0; j < nv_; ++j) {
+            double t = v_[0][j] + 2.0 * v_[1][j];
+            t = t + 2.0 * v_[2][j];
+            t = t + v_[3][j];
+            double u = a_[0][j] + 2.0 * a_[1][j];
+            u = u + 2.0 * a_[2][j];
+            u = u + a_[3][j];
+            x_[0][j] = x_[0][j] + sixth * t;
+            v_[0][j] = v_[0][j] + sixth * u;
+          }
+        },
+        [this](int) {
+          if (!flat_) {
+            pinocchio::integrate(model_, q0_, x_[0], qs_);
+            q0_ = qs_;
+          }
+        });
   }
 
   nb::object owner_;  // the Python model, kept alive
