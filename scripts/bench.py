@@ -42,6 +42,7 @@ Usage:
     python scripts/bench.py --quick          # under a minute; experiments shortened to 2 s, no plot
     python scripts/bench.py --json out.json  # also save every number
     python scripts/bench.py --task pose      # only the pose-task period table (panda, kinova)
+    python scripts/bench.py --schemes        # only the sensitivity schemes' whole-run table
 """
 
 from __future__ import annotations
@@ -552,6 +553,22 @@ def task_periods(kind: str, samples: int, repeats: int) -> dict:
     return out
 
 
+def _schemes_main(quick: bool, json_path: str | None) -> int:
+    """``--schemes``: the whole compiled run per sensitivity scheme only."""
+    from bench_schemes import ARMS, print_scheme_runs, scheme_runs
+
+    duration, repeats = (1.0, 2) if quick else (5.0, 3)
+    info = machine_info()
+    print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    report = {"machine": info, "schemes": {a: scheme_runs(a, duration, repeats) for a in ARMS}}
+    print_scheme_runs(report["schemes"], duration)
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if json_path:
+        Path(json_path).write_text(json.dumps(report, indent=2, default=float) + "\n")
+    return 0
+
+
 def _task_main(kind: str, quick: bool, json_path: str | None) -> int:
     """``--task``: the period table of pid+g+oc on the task only."""
     samples, repeats = (200, 3) if quick else (1000, 7)
@@ -594,10 +611,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "with, in the table and the plot")
     parser.add_argument("--task", choices=("orientation", "pose"),
                         help="only the control period of pid+g+oc on this task (panda, kinova)")
+    parser.add_argument("--schemes", action="store_true",
+                        help="only the whole compiled run per sensitivity scheme (paper-arm, "
+                        "panda; scripts/bench_schemes.py)")
     args = parser.parse_args(argv)
     quick = args.quick
     if args.task:
         return _task_main(args.task, quick, args.json)
+    if args.schemes:
+        return _schemes_main(quick, args.json)
     samples, repeats = (60, 3) if quick else (300, 9)
     fd_samples, fd_repeats = (10, 2) if quick else (50, 3)
     duration = 2.0 if quick else 20.0

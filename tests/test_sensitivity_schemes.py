@@ -97,3 +97,24 @@ def test_the_schemes_are_the_keys_choices():
     key = next(k for k in OPTIMAL_KEYS if k.name == "scheme")
     assert tuple(key.choices) == SCHEMES
     assert set(schemes.LOW_ORDER) <= set(SCHEMES)
+
+
+def test_ocr_verify_checks_the_scheme_given_or_in_the_file(tmp_path, capsys, monkeypatch):
+    from ocr.checks import schemes as checks
+    from ocr.cli import main
+
+    assert main(["verify", "planar-3dof", "--samples", "1", "--no-closed-loop",
+                 "--scheme", "rk4-frozen"]) == 0
+    out = capsys.readouterr().out
+    assert "scheme rk4-frozen: one period = the exact flow of the frozen equation" in out
+    config = tmp_path / "heun.toml"
+    config.write_text('[robot]\nname = "paper-arm"\n[[controllers]]\ntype = "pid+oc"\n'
+                      'scheme = "heun"\n[trajectory]\ntype = "hold"\n')
+    assert main(["verify", str(config), "--samples", "1", "--no-closed-loop"]) == 0
+    assert "scheme heun: one period = d(heun step map)" in capsys.readouterr().out
+    # a scheme that disagrees with its definition fails the check
+    monkeypatch.setattr(checks, "step_map_sensitivity",
+                        lambda *a, **k: tuple(1.01 * x for x in
+                                              checks.SensitivityPropagator(a[0], a[1]).step(
+                                                  *a[2:9])))
+    assert main(["verify", str(config), "--samples", "1", "--no-closed-loop"]) == 1

@@ -33,8 +33,10 @@ arms, docs/performance.md)."""
 _STATE_STEPS = {"heun": heun_state_step, "euler": euler_state_step}
 
 
-def step_map_sensitivity(model: pin.Model, scheme: str, q, v, tau, s_q, s_v, d, dt: float,
-                         substeps: int = 1, h: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+def step_map_sensitivity(model: pin.Model, scheme: str, q: np.ndarray, v: np.ndarray,
+                         tau: np.ndarray, s_q: np.ndarray, s_v: np.ndarray, d: np.ndarray,
+                         dt: float, substeps: int = 1, h: float = 1e-6
+                         ) -> tuple[np.ndarray, np.ndarray]:
     """(S_q, S_v) after one period by central differences of the scheme's state step map
     (``"heun"`` or ``"euler"``): ∂(q₁, v₁)/∂(q, v, τ) applied to (S_q, S_v, D), each (n, c)."""
     step, data, n = _STATE_STEPS[scheme], model.createData(), model.nv
@@ -51,14 +53,15 @@ def step_map_sensitivity(model: pin.Model, scheme: str, q, v, tau, s_q, s_v, d, 
             else:
                 j = 1 if k < 2 * n else 2
                 args[j] = args[j] + sign * delta
-            q1, v1 = step(model, data, *args, dt, substeps)
+            q1, v1 = step(model, data, args[0], args[1], args[2], dt, substeps)
             out.append(np.concatenate([pin.difference(model, q_ref, q1), v1]))
         phi[:, k] = (out[0] - out[1]) / (2 * h)
     s = phi[:, :n] @ s_q + phi[:, n:2 * n] @ s_v + phi[:, 2 * n:] @ d
     return s[:n], s[n:]
 
 
-def frozen_flow(model: pin.Model, q, v, tau, s_q, s_v, d, dt: float, h: float = 1e-6
+def frozen_flow(model: pin.Model, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                s_q: np.ndarray, s_v: np.ndarray, d: np.ndarray, dt: float, h: float = 1e-6
                 ) -> tuple[np.ndarray, np.ndarray]:
     """(S_q, S_v) after ``dt`` along the variational equation frozen at (q, v, τ): the
     exponential of ``[[0, I, 0], [A_q, A_v, M⁻¹], [0, 0, 0]] dt`` applied to (S_q, S_v, D), with
@@ -85,7 +88,7 @@ def frozen_flow(model: pin.Model, q, v, tau, s_q, s_v, d, dt: float, h: float = 
     return total[:n], total[n:2 * n]
 
 
-def _random_period(robot: RobotModel, rng: np.random.Generator):
+def _random_period(robot: RobotModel, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     n = robot.nv
     q = robot.integrate(robot.q_home, 0.4 * rng.standard_normal(n))
     v = rng.standard_normal(n)
@@ -136,10 +139,10 @@ def verify_scheme(robot: RobotModel, scheme: str, samples: int = 5, seed: int = 
         cmp = compare_sensitivities(robot, q0=q0, scheme=scheme, update="gauss-newton",
                                     gravity_feedforward=True,
                                     nullspace=default_nullspace_gains(robot, q=q0))
-        for label, mine, ref in (("S_q", cmp.s_q, cmp.fd_s_q), ("S_v", cmp.s_v, cmp.fd_s_v),
-                                 ("gradient", cmp.gradient, cmp.fd_gradient)):
-            err = float(np.max(np.abs(mine - ref)))
-            rel = err / max(float(np.max(np.abs(ref))), 1e-12)
+        for label, got, fd in (("S_q", cmp.s_q, cmp.fd_s_q), ("S_v", cmp.s_v, cmp.fd_s_v),
+                               ("gradient", cmp.gradient, cmp.fd_gradient)):
+            err = float(np.max(np.abs(got - fd)))
+            rel = err / max(float(np.max(np.abs(fd))), 1e-12)
             rows.append(Check(f"scheme {scheme} approximates the RK4 loop: {label}", err, rel,
                               APPROXIMATION_TOLERANCE))
     return rows

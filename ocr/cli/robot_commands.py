@@ -46,6 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-closed-loop", action="store_true",
                    help="skip the closed-loop sensitivity check (the slow one)")
+    p.add_argument("--scheme", metavar="SCHEME", help="also check a cheaper sensitivity scheme "
+                   "(heun, rk4-frozen, euler) against its own definition, and how closely it "
+                   "approximates the RK4 loop (default: an experiment file's first optimal "
+                   "controller's [optimal] scheme when it is one of those)")
     p.set_defaults(func=cmd_verify)
 
 
@@ -98,8 +102,9 @@ def default_frame_of(args: argparse.Namespace) -> str:
 
 
 def _verify_subject(args: argparse.Namespace):
-    """(robot, start posture or None, PID gains or None) from the arguments: a robot with
-    ``--q0``, or an experiment file (its robot, q0 and first controller's PID gains)."""
+    """(robot, start posture or None, PID gains or None, sensitivity scheme or None) from the
+    arguments: a robot with ``--q0``, or an experiment file (its robot, q0, first controller's
+    PID gains, first optimal controller's scheme)."""
     from ocr.experiments.runner import build_robot, initial_configuration
 
     if args.robot.endswith(".toml"):
@@ -110,18 +115,19 @@ def _verify_subject(args: argparse.Namespace):
         config = load_config(args.robot)
         robot = build_robot(config)
         q0 = initial_configuration(robot, config.robot)
-        pid = None
+        pid, scheme = None, None
         for spec in config.controllers:
             ctype = controller_type(spec["type"])
-            if "kp" in ctype.key_names and ctype.shared_tables:
+            if pid is None and "kp" in ctype.key_names and ctype.shared_tables:
                 pid = pid_gains(robot, ctype.effective(robot, spec, q0))
-                break
-        return robot, q0, pid
+            if scheme is None and "scheme" in ctype.key_names:
+                scheme = ctype.effective(robot, spec, q0).get("scheme")
+        return robot, q0, pid, scheme
     robot = robot_from_args(args)
     if not args.q0:
-        return robot, None, None
+        return robot, None, None, None
     q0 = initial_configuration(robot, {"q0": parse_floats(args.q0, "--q0", robot.nv)})
-    return robot, q0, None
+    return robot, q0, None, None
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
@@ -132,8 +138,15 @@ def cmd_verify(args: argparse.Namespace) -> int:
         verify_engines,
         verify_kinematics,
     )
+    from ocr.checks.schemes import verify_scheme
+    from ocr.control.schemes import LOW_ORDER
+    from ocr.exceptions import ConfigError
 
-    robot, q0, pid = _verify_subject(args)  # loading runs the URDF sanity checks
+    robot, q0, pid, scheme = _verify_subject(args)  # loading runs the URDF sanity checks
+    scheme = getattr(args, "scheme", None) or scheme
+    if scheme is not None and scheme not in LOW_ORDER and scheme != "rk4":
+        raise ConfigError(f"--scheme {scheme!r} is not one of {', '.join(LOW_ORDER)}; the "
+                          "default rk4 is what the closed-loop rows check")
     print(f"{robot.name}: URDF sane; nq = {robot.nq}, nv = {robot.nv}, frame {robot.frame!r}, "
           f"axes {robot.axes!r}; central finite differences at {args.samples} random states")
     if q0 is None and not args.no_closed_loop:
@@ -159,6 +172,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
         checks.append(second)
     if not args.no_closed_loop:
         checks += verify_closed_loop(robot, seed=args.seed, q0=q0, pid=pid, task=task)
+    if scheme in LOW_ORDER:  # against its own definition, and what it approximates
+        checks += verify_scheme(robot, scheme, samples=args.samples, seed=args.seed, q0=q0,
+                                closed_loop=not args.no_closed_loop)
     if mujoco_available():  # the optional second engine: M, bias and forward dynamics
         checks += verify_engines(robot, seed=args.seed)
     rows = [(c.quantity, f"{c.abs_error:.2e}", f"{c.rel_error:.2e}", f"{c.tolerance:.0e}",
@@ -185,6 +201,13 @@ def _verify_hints(failed: list[str]) -> list[str]:
         hints.append("the sensitivities disagree with the simulated loop: a joint saturating "
                      "or at its limit during the check makes it non-smooth; try another "
                      "posture (--q0) or a file with lower gains, and report it if it persists")
+    if any("approximates the RK4 loop" in q for q in failed):
+        hints.append("the cheaper sensitivity scheme is further than 1e-2 from the RK4 loop's "
+                     "sensitivities on this arm: use the default scheme (rk4), or a Heun "
+                     "scheme with more substeps")
+    if any(q.startswith("scheme ") and "one period" in q for q in failed):
+        hints.append("a sensitivity scheme disagrees with its own definition: report the arm "
+                     "(this should not happen)")
     if any("yourdfpy" in q for q in failed):
         hints.append("two URDF parsers place the frame differently: look for joints they "
                      "read differently (mimic, floating or planar joints, duplicate names)")

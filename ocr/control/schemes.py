@@ -37,7 +37,8 @@ def _advance(model: pin.Model, q: np.ndarray, dx: np.ndarray) -> np.ndarray:
     return q + dx if model.nq == model.nv else pin.integrate(model, q, dx)
 
 
-def _rates(model, data, q, v, tau, s_q, s_v, d):
+def _rates(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+           s_q: np.ndarray, s_v: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """q̈ (a copy) and Ṡ_v = A_q S_q + A_v S_v + M⁻¹ D at (q, v) with τ held."""
     dq, dv, minv = pin.computeABADerivatives(model, data, q, v, tau)
     rate = dq.dot(s_q)
@@ -46,7 +47,9 @@ def _rates(model, data, q, v, tau, s_q, s_v, d):
     return data.ddq.copy(), rate
 
 
-def heun_step(model, data, q, v, tau, s_q, s_v, d, dt, substeps=1):
+def heun_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+               tau: np.ndarray, s_q: np.ndarray, s_v: np.ndarray, d: np.ndarray, dt: float,
+               substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(S_q, S_v) after ``dt`` by Heun's method on (q, S_q) with velocities (v, S_v).
 
     Args:
@@ -71,7 +74,9 @@ def heun_step(model, data, q, v, tau, s_q, s_v, d, dt, substeps=1):
     return s_q, s_v
 
 
-def euler_step(model, data, q, v, tau, s_q, s_v, d, dt, substeps=1):
+def euler_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+               tau: np.ndarray, s_q: np.ndarray, s_v: np.ndarray, d: np.ndarray, dt: float,
+               substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(S_q, S_v) after ``dt`` by explicit Euler on (q, S_q) with velocities (v, S_v)
     (arguments as :func:`heun_step`)."""
     h = dt / int(substeps)
@@ -83,14 +88,16 @@ def euler_step(model, data, q, v, tau, s_q, s_v, d, dt, substeps=1):
     return s_q, s_v
 
 
-def frozen_step(model, data, q, v, tau, s_q, s_v, d, dt, substeps=1):
+def frozen_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+               tau: np.ndarray, s_q: np.ndarray, s_v: np.ndarray, d: np.ndarray, dt: float,
+               substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(S_q, S_v) after ``dt``: RK4 in ``substeps`` steps on the variational equation with
     A_q, A_v and M⁻¹ held at their values at (q, v, τ) (one ``computeABADerivatives``;
     arguments as :func:`heun_step`)."""
     dq, dv, minv = pin.computeABADerivatives(model, data, q, v, tau)
     g = minv.dot(d)
 
-    def rate(sq, sv):
+    def rate(sq: np.ndarray, sv: np.ndarray) -> np.ndarray:
         r = dq.dot(sq)
         r += dv.dot(sv)
         r += g
@@ -111,7 +118,9 @@ def frozen_step(model, data, q, v, tau, s_q, s_v, d, dt, substeps=1):
     return s_q, s_v
 
 
-def heun_state_step(model, data, q, v, tau, dt, substeps=1):
+def heun_state_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                    tau: np.ndarray, dt: float, substeps: int = 1
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """(q, v) after ``dt`` by Heun's method with τ held: the map ``"heun"`` differentiates."""
     h = dt / int(substeps)
     for _ in range(int(substeps)):
@@ -122,7 +131,9 @@ def heun_state_step(model, data, q, v, tau, dt, substeps=1):
     return q, v
 
 
-def euler_state_step(model, data, q, v, tau, dt, substeps=1):
+def euler_state_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
+                    tau: np.ndarray, dt: float, substeps: int = 1
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """(q, v) after ``dt`` by explicit Euler with τ held: the map ``"euler"`` differentiates."""
     h = dt / int(substeps)
     for _ in range(int(substeps)):

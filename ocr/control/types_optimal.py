@@ -84,9 +84,10 @@ OPTIMAL_KEYS = (
         "per joint", "the start posture"),
     Key("sensitivity", STR, "", "closed-loop", "sensitivity model (reduced: an ablation)",
         choices=SENSITIVITY_MODELS),
-    Key("scheme", STR, "", "rk4", "sensitivity integration (finite-difference: reference)",
-        choices=SCHEMES),
-    Key("substeps", INT, "", 1, "RK4 steps of the sensitivities per control period"),
+    Key("scheme", STR, "", "rk4", "sensitivity integration: rk4 (4 ABA derivatives per "
+        "period), heun (2), rk4-frozen (1, coefficients held at the sample), euler (1; not "
+        "recommended), finite-difference (reference)", choices=SCHEMES),
+    Key("substeps", INT, "", 1, "integration steps of the sensitivities per control period"),
     Key("clamp_tau_o", BOOL, "", True, "keep τ_o within the torque bound"),
 )
 """Keys of the optimal part (the ``[optimal]`` table)."""
