@@ -555,13 +555,23 @@ def task_periods(kind: str, samples: int, repeats: int) -> dict:
 
 def _schemes_main(quick: bool, json_path: str | None) -> int:
     """``--schemes``: the whole compiled run per sensitivity scheme only."""
-    from bench_schemes import ARMS, print_scheme_runs, scheme_runs
+    from bench_schemes import (
+        ARMS,
+        print_scheme_periods,
+        print_scheme_runs,
+        scheme_periods,
+        scheme_runs,
+    )
 
-    duration, repeats = (1.0, 2) if quick else (5.0, 3)
+    duration, repeats = (1.0, 2) if quick else (2.0, 7)
+    samples, period_repeats = (100, 5) if quick else (300, 15)
     info = machine_info()
     print("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    report = {"machine": info, "schemes": {a: scheme_runs(a, duration, repeats) for a in ARMS}}
+    report = {"machine": info,
+              "periods": {a: scheme_periods(a, samples, period_repeats) for a in ARMS},
+              "schemes": {a: scheme_runs(a, duration, repeats) for a in ARMS}}
+    print_scheme_periods(report["periods"], samples, period_repeats)
     print_scheme_runs(report["schemes"], duration)
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     if json_path:

@@ -27,8 +27,8 @@ __all__ = ["APPROXIMATION_TOLERANCE", "frozen_flow", "step_map_sensitivity", "ve
 
 APPROXIMATION_TOLERANCE = 1e-2
 """Relative difference of a cheaper scheme's closed-loop sensitivities to the finite
-differences of the RK4 loop that ``ocr verify`` accepts (measured 1e-5 to 1e-3 on the bundled
-arms, docs/performance.md)."""
+differences of the RK4 loop that ``ocr verify`` accepts (measured: at most 3.3e-4 for heun and
+rk4-frozen, 3.6e-3 for euler, on seven arms; docs/performance.md)."""
 
 _STATE_STEPS = {"heun": heun_state_step, "euler": euler_state_step}
 
