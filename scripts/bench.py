@@ -22,7 +22,8 @@ against the C++ kernels of both. The tables above time the Python backend
 (``backend="python"``). Then the whole run (scripts/bench_run.py: simulate() with the loop in
 C++, ocr.sim.compiled_run) per controller type on paper-arm and Panda, against the Python
 backend and against the C++ kernel of its period; the issue-21 target on the closed-loop
-period reads that row.
+period reads that row; and the pose task's whole run (``ocr run panda --task pose``, pid+g+oc)
+on both backends.
 
 ``--task pose`` (or ``orientation``) times only the control period of pid+g+oc (its defaults on
 that task: Gauss-Newton, gravity, the null space with the kinematic metric) on Panda and Kinova,
@@ -692,6 +693,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         report["whole_runs"] = {name: whole_runs(name, run_duration, 1 if quick else 3)
                                 for name in ("paper-arm", "panda")}
         print_whole_runs(report["whole_runs"], run_duration)
+        from bench_run import pose_runs, print_pose_runs
+
+        report["pose_runs"] = {name: pose_runs(name, run_duration, 1 if quick else 3)
+                               for name in ("panda",)}
+        print_pose_runs(report["pose_runs"], run_duration)
 
     arms, sens = report["arms"], report["sensitivities"]
     checks = {

@@ -103,3 +103,45 @@ def print_whole_runs(results: dict, duration: float) -> None:
                   f"{r['compiled']:11.4f}{r['compiled_rtf']:8.1f}{r['speedup']:9.1f}"
                   f"{r['us_per_sample']:10.2f}{r['kernel_cpp']:9.2f}{r['kernel_ratio']:7.2f}"
                   f"  {','.join(r['loop'])}")
+
+
+def pose_runs(name: str, duration: float, repeats: int, kind: str = "pid+g+oc") -> dict:
+    """``ocr run NAME --task pose --controller KIND`` (the generated pose configuration: a
+    circle holding the start orientation) through run_experiment, on the Python backend and
+    compiled (best of ``repeats``, interleaved): wall times [s], speed-up, real-time factors and
+    the loop that ran."""
+    from ocr.experiments.presets import default_config
+    from ocr.robots import RobotRef
+
+    config = default_config(RobotRef(name, task="pose"), controllers=[kind], duration=duration)
+    from ocr.experiments.runner import run_experiment
+
+    walls: dict[str, list[float]] = {"python": [], "compiled": []}
+    loops: set[str] = set()
+    samples = 0
+    for _ in range(repeats):
+        for backend in ("python", "compiled"):
+            res = run_experiment(config, duration=duration, backend=backend).results[kind]
+            walls[backend].append(res.wall_time)
+            samples = len(res.t)
+            if backend == "compiled":
+                loops.add(f"{res.meta['loop']} {res.meta['loop_note']}".strip())
+    row: dict = {"kind": kind, "samples": samples, "loop": sorted(loops)}
+    for backend, values in walls.items():
+        row[backend] = min(values)
+        row[backend + "_rtf"] = duration / min(values)
+    row["speedup"] = row["python"] / row["compiled"]
+    row["us_per_sample"] = row["compiled"] / max(samples, 1) * 1e6
+    return row
+
+
+def print_pose_runs(results: dict, duration: float) -> None:
+    """The table of :func:`pose_runs` per arm."""
+    print(f"\nwhole run on the pose task (ocr run ARM --task pose, {duration:g} s at 1 kHz; best "
+          "of repeats): the Python backend against the compiled loop")
+    print(f"{'arm':<11}{'controller':<10}{'python s':>9}{'rtf':>7}{'compiled s':>11}{'rtf':>8}"
+          f"{'speed-up':>9}{'µs/sample':>10}  loop")
+    for arm, r in results.items():
+        print(f"{arm:<11}{r['kind']:<10}{r['python']:9.3f}{r['python_rtf']:7.1f}"
+              f"{r['compiled']:11.4f}{r['compiled_rtf']:8.1f}{r['speedup']:9.1f}"
+              f"{r['us_per_sample']:10.2f}  {','.join(r['loop'])}")

@@ -1,12 +1,12 @@
 """The compiled PID period: :meth:`ocr.control.pid.CartesianPID.step` in C++, for the closed loop.
 
 ``ocr._native.PidPeriod`` (src/native/pid.cpp) is the C++ image of the Cartesian PID (``pid``
-and ``pid+g``: the position task's e, ė and J, F = K_p e + K_d ė + K_i z, τ = sat(Jᵀ F − B q̇
-[+ g(q)]), z ← z + T_s e with its clamp) for the configurations :func:`unsupported` accepts: a
-:class:`~ocr.kinematics.tasks.PositionTask` on the controller's model, the library's own
-functions (a replaced one means Python). The whole-run loop of :mod:`ocr.sim.compiled_run`
-calls it; :meth:`~ocr.control.pid.CartesianPID.step` itself stays Python (one sample's call
-costs more in the wrapper than the PID does).
+and ``pid+g``: the task's e, ė and J, F = K_p e + K_d ė + K_i z, τ = sat(Jᵀ F − B q̇ [+ g(q)]),
+z ← z + T_s e with its clamp) for the configurations :func:`unsupported` accepts: a
+:class:`~ocr.kinematics.tasks.PositionTask`, ``OrientationTask`` or ``PoseTask`` on the
+controller's model, the library's own functions (a replaced one means Python). The whole-run
+loop of :mod:`ocr.sim.compiled_run` calls it; :meth:`~ocr.control.pid.CartesianPID.step` itself
+stays Python (one sample's call costs more in the wrapper than the PID does).
 """
 
 from __future__ import annotations
@@ -19,7 +19,10 @@ import numpy as np
 
 from ocr.control import base, pid
 from ocr.control.gains import PIDGains
-from ocr.kinematics.tasks.position import PositionTask
+from ocr.kinematics.tasks import OrientationTask, PoseTask
+from ocr.kinematics.tasks.base import Task
+from ocr.kinematics.tasks.orientation import AngularPart
+from ocr.kinematics.tasks.position import LinearPart, PositionTask
 
 __all__ = ["native_pid", "unsupported"]
 
@@ -29,6 +32,8 @@ _ATTRIBUTES = {"robot", "sample_time", "model", "task", "n", "m", "tau_max", "na
 """The instance attributes of a CartesianPID the C++ period knows."""
 
 _PID_FIELDS = {"kp", "kd", "ki", "integral_limit"}
+_KINDS = {PositionTask: 0, OrientationTask: 1, PoseTask: 2}
+"""The compiled task types (exactly these) and their kind codes (src/native/task_kinematics.hpp)."""
 
 
 def _code() -> dict[str, object]:
@@ -36,7 +41,12 @@ def _code() -> dict[str, object]:
             "pid.advance_integral": pid.advance_integral, "base.saturate": base.saturate,
             "Controller._saturate": base.Controller._saturate,
             "PositionTask.first_order": PositionTask.first_order,
-            "PositionTask._kinematics": PositionTask._kinematics}
+            "PositionTask._kinematics": PositionTask._kinematics,
+            "Task._kinematics": Task._kinematics,
+            "OrientationTask.first_order": OrientationTask.first_order,
+            "PoseTask.first_order": PoseTask.first_order,
+            "AngularPart.first_order": AngularPart.first_order,
+            "LinearPart.first_order": LinearPart.first_order}
 
 
 _ORIGINAL = _code()
@@ -56,8 +66,8 @@ def unsupported(ctrl: Any) -> str | None:
             or {f.name for f in dataclasses.fields(ctrl.gains)} - _PID_FIELDS):
         return "PID gains of another type"
     task = ctrl.task
-    if type(task) is not PositionTask:
-        return f"a {type(task).__name__} (only the position task is compiled)"
+    if type(task) not in _KINDS:
+        return f"a {type(task).__name__} (the position, orientation and pose tasks are compiled)"
     if task.model is not ctrl.model:
         return "a task on another model"
     return None
@@ -69,9 +79,14 @@ def _vector(x: np.ndarray | None) -> list[float]:
 
 def native_pid(module: ModuleType, ctrl: pid.CartesianPID) -> Any:
     """The C++ period of a controller :func:`unsupported` accepts."""
+    from ocr.control.compiled import _axis_codes
+
     g, task = ctrl.gains, ctrl.task
-    assert isinstance(task, PositionTask)
     vectors = [_vector(g.kp), _vector(g.kd), _vector(g.ki), _vector(g.integral_limit),
                _vector(ctrl.tau_max), _vector(ctrl.joint_damping)]
-    return module.PidPeriod(task.model, int(task.frame_id), [int(a) for a in task.linear.axes],
-                            vectors, float(ctrl.sample_time), bool(ctrl.gravity_compensation))
+    kind = _KINDS[type(task)]
+    if kind == 0:  # (an extension built before the other kinds takes no kind)
+        return module.PidPeriod(task.model, int(task.frame_id), _axis_codes(task), vectors,
+                                float(ctrl.sample_time), bool(ctrl.gravity_compensation))
+    return module.PidPeriod(task.model, int(task.frame_id), _axis_codes(task), vectors,
+                            float(ctrl.sample_time), bool(ctrl.gravity_compensation), kind)

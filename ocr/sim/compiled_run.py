@@ -11,7 +11,8 @@ has it). :func:`simulate` runs it in chunks that end where the Python loop calls
 :func:`plan` says whether a run can go this way, and why not: it needs the compiled nominal
 plant (:class:`~ocr.sim.plant.Plant`, no friction or end stops), a position
 task logged by the library's own ``task_position`` (``TaskKinematics.position`` or
-``PositionTask.measure``), and a controller whose period is compiled; the encoder is any
+``PositionTask.measure``) or an orientation or pose task (its log: :mod:`ocr.sim.compiled_log`),
+and a controller whose period is compiled for that task; the encoder is any
 :class:`~ocr.sim.plant.Encoder` (its noise drawn here, in the Python loop's order: the same
 measurements). Anything else runs the
 Python loop. A sample the C++ period hands back (a non-finite value, a runaway, the guard's trip)
@@ -33,7 +34,9 @@ from ocr.control.optimal import OnlineOptimalController
 from ocr.control.pid import CartesianPID
 from ocr.kinematics.task import TaskKinematics
 from ocr.kinematics.tasks.position import PositionTask
+from ocr.sim import compiled_log
 from ocr.sim.plant import Encoder, Plant
+from ocr.sim.task_paths import TaskLog
 from ocr.sim.trajectories import TaskTrajectory
 
 __all__ = ["CompiledRun", "plan"]
@@ -71,15 +74,34 @@ def _native_period(controller: Controller) -> tuple[Any, str]:
             return None, f"{why} not compiled"
         module = compiled_module()
         assert module is not None  # (checked by plan)
-        return native_pid(module, controller), ""
+        try:
+            return native_pid(module, controller), ""
+        except TypeError:  # (PidPeriod without the task kind)
+            return None, "an extension built before the compiled pose PID (rebuild it)"
     return None, f"a {type(controller).__name__} controller (not compiled)"
 
 
+def _tracked(task: Any, tlog: TaskLog | None, controller: Controller, steps: int,
+             plant: Any) -> tuple[compiled_log.TrackedLog | None, str]:
+    """(the log of an orientation or pose task, "") or (None, why not)."""
+    why = compiled_log.unsupported(task)
+    if why is not None or tlog is None:
+        return None, why or "an orientation or pose task without its TaskLog"
+    if task.model.nq != plant.model.nq or task.model.nv != plant.model.nv:
+        return None, "a task on a model of another size"
+    ctask = getattr(controller, "task", None)
+    if type(ctask) is not type(task) or ctask.m != task.m:
+        return None, "a controller on another task than the logged one"
+    module = compiled_module()
+    return compiled_log.TrackedLog(task, tlog, steps, getattr(module, "log3_rows", None)), ""
+
+
 def plan(plant: Any, controller: Controller, trajectory: Callable, task_position: Callable | None,
-         task: Any, encoder: Encoder, max_velocity: float,
-         rng: np.random.Generator) -> tuple[CompiledRun | None, str]:
+         task: Any, encoder: Encoder, max_velocity: float, rng: np.random.Generator,
+         tlog: TaskLog | None = None, steps: int = 0) -> tuple[CompiledRun | None, str]:
     """(the compiled run, "") or (None, why the Python loop runs); ``rng`` draws the encoder's
-    noise, in the Python loop's order."""
+    noise, in the Python loop's order; an orientation or pose task needs the run's ``tlog`` and
+    its ``steps``."""
     module = compiled_module()
     if module is None:
         return None, "the compiled backend is unavailable"
@@ -91,9 +113,16 @@ def plan(plant: Any, controller: Controller, trajectory: Callable, task_position
         return None, plant.backend_note or "the Python plant backend"
     if not (encoder.exact or hasattr(module.ClosedLoop, "set_encoder")):
         return None, "a non-exact encoder (an extension built before the compiled encoder)"
+    tracked = None
     if task is not None and task.kind != "position":
-        return None, f"a {task.kind} task"
-    logger = _logger(task_position, task)
+        if not hasattr(module.ClosedLoop, "set_tracked"):
+            return None, "an extension built before the compiled pose log (rebuild it)"
+        tracked, why = _tracked(task, tlog, controller, steps, plant)
+        if tracked is None:
+            return None, why
+        logger: tuple | None = (task.model, task.frame_id, [0])
+    else:
+        logger = _logger(task_position, task)
     if logger is None:
         return None, "a task_position other than the library's"
     if logger[0].nq != plant.model.nq or logger[0].nv != plant.model.nv:
@@ -102,6 +131,8 @@ def plan(plant: Any, controller: Controller, trajectory: Callable, task_position
     if native is None:
         return None, why
     run = CompiledRun(module, native, plant, controller, trajectory, logger, max_velocity)
+    if tracked is not None:
+        run.track(tracked)
     if not encoder.exact:
         run.measure_with(encoder, plant.model, rng)
     return run, ""
@@ -129,6 +160,13 @@ class CompiledRun:
         self.encoder: Encoder | None = None
         self.rng: Any = None
         self.measured = self._none = np.zeros(0)
+        self.tracked: compiled_log.TrackedLog | None = None
+
+    def track(self, tracked: compiled_log.TrackedLog) -> None:
+        """Log an orientation or pose task (:mod:`ocr.sim.compiled_log`)."""
+        value, rate = compiled_log.SIZES[tracked.kind]
+        self.loop.set_tracked(int(self.m), value, rate)
+        self.tracked = tracked
 
     def measure_with(self, encoder: Encoder, model: Any, rng: np.random.Generator) -> None:
         """Measure through ``encoder`` (:func:`ocr.sim.simulate._measure`): quantised in C++,
@@ -199,6 +237,15 @@ class CompiledRun:
         """Samples k0..k1 into ``log`` (q, v updated in place): (code, done) as
         ``ClosedLoop.run``, or (1, k0) when the trajectory gave targets of another shape."""
         times = np.arange(k0, k1) * self.dt
+        tracked = self.tracked
+        if tracked is not None:
+            if not tracked.load(k0, times, self.trajectory):
+                return 1, k0
+            values, rates, xs = tracked.value, tracked.rate, tracked.placement
+            code, done = self._run(k0, k1, steps, q, v, log, values.reshape(-1),
+                                   rates.reshape(-1), xs.reshape(-1))
+            tracked.write(k0, done, log)
+            return code, done
         if isinstance(self.trajectory, TaskTrajectory):
             x, xd, _ = self.trajectory.sample(times)
         else:
@@ -208,13 +255,20 @@ class CompiledRun:
         if np.shape(x) != (k1 - k0, self.m) or np.shape(xd) != (k1 - k0, self.m):
             return 1, k0
         log["x_d"][k0:k1], log["xd_d"][k0:k1] = x, xd
+        return self._run(k0, k1, steps, q, v, log, log["x_d"].reshape(-1),
+                         log["xd_d"].reshape(-1), log["x"].reshape(-1))
+
+    def _run(self, k0: int, k1: int, steps: int, q: np.ndarray, v: np.ndarray,
+             log: dict[str, np.ndarray], values: np.ndarray, rates: np.ndarray,
+             xs: np.ndarray) -> tuple[int, int]:
+        """The C++ over samples k0..k1: the targets (values, rates) and the x log (xs) flat."""
         state, samples, guard = self._load()
         saved = None if self.rng is None else self.rng.bit_generator.state
         position, velocity = self._noise(k1 - k0)
         flat = {key: value.reshape(-1) for key, value in log.items()}
         code, done = self.loop.run(
             k0, k1, steps, samples, q, v, state, self.previous, guard, self.signals,
-            flat["x_d"], flat["xd_d"], flat["t"], flat["q"], flat["v"], flat["x"], flat["e"],
+            values, rates, flat["t"], flat["q"], flat["v"], xs, flat["e"],
             flat["edot"], flat["tau"], flat["tau_task"], flat["tau_o"], flat["saturated"],
             flat["cost"], position, velocity, self.measured)
         if code == 1 and saved is not None:  # the Python loop draws from this sample on

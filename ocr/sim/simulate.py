@@ -225,16 +225,17 @@ def simulate(
     exact, model = encoder.exact, plant.model
     ctrl_step, plant_step = controller.step, plant.step
     logged_task = task if tracked else None  # (the true error of an orientation or pose task)
+    tracked_log = None
     if logged_task is not None:
         from ocr.sim.task_paths import TaskLog
 
         task = logged_task
         task.measure(np.asarray(q0, dtype=float))
-        tlog = TaskLog(task, task.data.oMf[task.frame_id].copy())
+        tlog = tracked_log = TaskLog(task, task.data.oMf[task.frame_id].copy())
         true_log, pose_log, angle_log = log["e_true"], log["pose_d"], log["angle"]
         task_data, fid = task.data, task.frame_id
-    runner, note = (None, "a tracked task") if tracked else compiled_run.plan(
-        plant, controller, trajectory, task_position, task, encoder, max_velocity, rng)
+    runner, note = compiled_run.plan(plant, controller, trajectory, task_position, task,
+                                     encoder, max_velocity, rng, tracked_log, steps)
     start = time.perf_counter()
     floating = np.errstate(all="ignore")  # non-finite values are caught as divergence below
     floating.__enter__()

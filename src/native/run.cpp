@@ -14,6 +14,12 @@
 //
 // run() returns (0, k1), (1, k) for that hand-over at sample k, or (2, k + 1) when the state
 // after sample k failed the check (its row is logged; q, v hold the failed state).
+//
+// An orientation or pose task (set_tracked): the period's targets are the task kind's arrays of
+// task_kinematics.hpp (value_size and rate_size doubles per sample, in x_d and xd_d), and the
+// log row's x is the frame's placement at q on the log's model (translation (3), rotation (9,
+// row-major): 12 per sample), from which ocr.sim.compiled_run derives the rotational columns
+// (ocr.sim.task_paths.TaskLog, the task's error) with the Python loop's own numpy calls.
 
 #include "period.hpp"
 #include "plant.hpp"
@@ -24,6 +30,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/spatial/explog.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -81,6 +88,21 @@ public:
     next_.assign(static_cast<std::size_t>(state_size_), 0.0);
     sig_.assign(static_cast<std::size_t>(signal_size_), 0.0);
     sat_.reset(new bool[static_cast<std::size_t>(n_)]);
+    value_size_ = rate_size_ = x_size_ = m_;
+  }
+
+  // An orientation or pose task of m axes whose targets are value_size, rate_size doubles per
+  // sample; x logs the frame's placement (12 per sample).
+  void set_tracked(long m, long value_size, long rate_size) {
+    if (m < 1 || m > 6) throw nb::value_error("a task has 1 to 6 axes");
+    if (value_size < 1 || rate_size < 1) throw nb::value_error("bad target sizes");
+    if (signal_size_ < 3 * m + 3 * n_ + 1)
+      throw nb::value_error("the period's signals are smaller than the common layout");
+    m_ = m;
+    value_size_ = value_size;
+    rate_size_ = rate_size;
+    x_size_ = 12;
+    tracked_ = true;
   }
 
   // The encoder of ocr.sim.simulate._measure on the plant's model: the neutral configuration,
@@ -123,12 +145,13 @@ public:
     check_size("guard", guard.shape(0), 5);
     check_size("last_signals", last_signals.shape(0), signal_size_);
     if (k0 < 0 || k1 < k0 || k1 > steps) throw nb::value_error("bad sample range");
-    need("x_d", x_d.shape(0), k1 * m);
-    need("xd_d", xd_d.shape(0), k1 * m);
+    const long vs = value_size_, rs = rate_size_, xs = x_size_;
+    need("x_d", x_d.shape(0), k1 * vs);
+    need("xd_d", xd_d.shape(0), k1 * rs);
     need("t", t_log.shape(0), k1);
     need("q log", q_log.shape(0), k1 * nq);
     need("v log", v_log.shape(0), k1 * n);
-    need("x log", x_log.shape(0), k1 * m);
+    need("x log", x_log.shape(0), k1 * xs);
     need("e log", e_log.shape(0), k1 * m);
     need("edot log", edot_log.shape(0), k1 * m);
     need("tau log", tau_log.shape(0), k1 * n);
@@ -146,14 +169,14 @@ public:
     const double *sg = sig_.data();
     const long S = state_size_;
     for (long k = k0; k < k1; ++k) {
-      const double *qs = qp, *vs = vp;
+      const double *qs = qp, *vms = vp;
       if (encoded) {
         measure(qp, vp, measured.data(), position_noise.data() + (k - k0) * n,
                 velocity_noise.data() + (k - k0) * n);
         qs = qm_.data();
-        vs = vm_.data();
+        vms = vm_.data();
       }
-      if (period_.advance(qs, vs, x_d.data() + k * m, xd_d.data() + k * m, st, samples,
+      if (period_.advance(qs, vms, x_d.data() + k * vs, xd_d.data() + k * rs, st, samples,
                           next_.data(), sig_.data(), sat_.get()))
         return {1, k};
       const double cost = sg[3 * m + 3 * n];
@@ -169,7 +192,15 @@ public:
       pinocchio::forwardKinematics(log_model_, log_data_, Eigen::Ref<const Eigen::VectorXd>(qm));
       const pinocchio::SE3 &placement =
           pinocchio::updateFramePlacement(log_model_, log_data_, frame_);
-      for (long i = 0; i < m; ++i) x_log.data()[k * m + i] = placement.translation()[axes_[i]];
+      if (tracked_) {
+        double *row = x_log.data() + k * xs;
+        for (int i = 0; i < 3; ++i) row[i] = placement.translation()[i];
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) row[3 + 3 * i + j] = placement.rotation()(i, j);
+      } else {
+        for (long i = 0; i < m; ++i)
+          x_log.data()[k * m + i] = placement.translation()[axes_[i]];
+      }
       std::copy(sg, sg + m, e_log.data() + k * m);
       std::copy(sg + m, sg + 2 * m, edot_log.data() + k * m);
       std::copy(sg + 3 * m, sg + 3 * m + n, task_log.data() + k * n);
@@ -257,6 +288,8 @@ private:
   double growth_;
   long rises_;
   long nq_ = 0, n_ = 0, m_ = 0, state_size_ = 0, signal_size_ = 0;
+  long value_size_ = 0, rate_size_ = 0, x_size_ = 0;  // per sample: x_d, xd_d, the x log
+  bool tracked_ = false;
   std::vector<double> next_, sig_;
   std::unique_ptr<bool[]> sat_;
   // The encoder (set_encoder; none: the exact measurement).
@@ -267,7 +300,24 @@ private:
   Eigen::VectorXd neutral_, angles_, qm_, vm_, diff_, prev_, qv_;
 };
 
+// pinocchio::log3 of each of k rotations (row-major 9 each) into out (3 each): the orientation
+// log's rotational columns (ocr.sim.compiled_log), as k calls of pin.log3 would give them.
+void log3_rows(CVec rotations, Vec out) {
+  const long k = static_cast<long>(rotations.shape(0)) / 9;
+  if (static_cast<long>(rotations.shape(0)) != 9 * k)
+    throw nb::value_error("rotations: 9 per row");
+  check_size("out", out.shape(0), 3 * k);
+  using RowMatrix3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+  for (long i = 0; i < k; ++i) {
+    const Eigen::Matrix3d r = Eigen::Map<const RowMatrix3>(rotations.data() + 9 * i);
+    const Eigen::Vector3d phi = pinocchio::log3(r);
+    for (int j = 0; j < 3; ++j) out.data()[3 * i + j] = phi[j];
+  }
+}
+
 void register_run(nb::module_ &m) {
+  m.def("log3_rows", &log3_rows, nb::arg("rotations"), nb::arg("out"),
+        "pinocchio.log3 of each row-major rotation (9 per row) into out (3 per row).");
   nb::class_<ControlPeriod>(m, "ControlPeriod", "The base of the compiled control periods.");
   nb::class_<ClosedLoop>(m, "ClosedLoop")
       .def(nb::init<nb::object, nb::object, nb::object, long, std::vector<int>, double, double,
@@ -286,7 +336,10 @@ void register_run(nb::module_ &m) {
            "(2, k + 1) the state after sample k failed the check.")
       .def("set_encoder", &ClosedLoop::set_encoder, nb::arg("model"), nb::arg("neutral"),
            nb::arg("step"), nb::arg("position_noise"), nb::arg("velocity_noise"),
-           nb::arg("from_positions"), "Measure through this encoder (default: exact).");
+           nb::arg("from_positions"), "Measure through this encoder (default: exact).")
+      .def("set_tracked", &ClosedLoop::set_tracked, nb::arg("m"), nb::arg("value_size"),
+           nb::arg("rate_size"),
+           "An orientation or pose task: the targets' sizes per sample; x logs the placement.");
 }
 
 }  // namespace ocr_native
