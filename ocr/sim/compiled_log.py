@@ -39,7 +39,10 @@ _TARGETS = {1: OrientationTarget, 2: PoseTarget}
 
 def _code() -> dict[str, object]:
     """The functions whose results the log reproduces (a replaced one means the Python loop)."""
-    return {"Task.error": Task.error, "OrientationTask.first_order": OrientationTask.first_order,
+    return {"Task.error": Task.error, "Task._kinematics": Task._kinematics,
+            "OrientationTask._kinematics": OrientationTask._kinematics,
+            "PoseTask._kinematics": PoseTask._kinematics,
+            "OrientationTask.first_order": OrientationTask.first_order,
             "PoseTask.first_order": PoseTask.first_order,
             "AngularPart.first_order": AngularPart.first_order,
             "LinearPart.first_order": LinearPart.first_order,
@@ -66,7 +69,7 @@ class TrackedLog:
     Args:
         task: The logged task (on the plant's model; :func:`unsupported` accepted it).
         tlog: The Python loop's :class:`~ocr.sim.task_paths.TaskLog` of the run.
-        steps: The run's samples.
+        steps: The largest chunk's samples (the buffers grow if a chunk is longer).
         log3: ``log3_rows`` of the extension (pin.log3 of each row), or None: pin.log3.
     """
 
@@ -75,13 +78,20 @@ class TrackedLog:
         self.kind = KINDS[type(task)]
         self.tlog, self.m, self._log3 = tlog, task.m, log3
         value, rate = SIZES[self.kind]
-        self.value, self.rate = np.zeros((steps, value)), np.zeros((steps, rate))
-        self.placement = np.zeros((steps, 12))
+        self._sizes = (value, rate)
+        self.value, self.rate, self.placement = self._buffers(steps)
+
+    def _buffers(self, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The chunk's targets (value, rate) and placements, (samples, .) each."""
+        value, rate = self._sizes
+        return np.zeros((samples, value)), np.zeros((samples, rate)), np.zeros((samples, 12))
 
     def load(self, k0: int, times: np.ndarray, trajectory: Any) -> bool:
-        """Pack the targets at ``times`` (samples from k0); False when one is not the task's."""
-        k1 = k0 + len(times)
-        values, rates = self.value[k0:k1], self.rate[k0:k1]
+        """Pack the targets at ``times`` (the chunk's samples, from k0) into the chunk's rows;
+        False when one is not the task's."""
+        if len(times) > len(self.value):
+            self.value, self.rate, self.placement = self._buffers(len(times))
+        values, rates = self.value[:len(times)], self.rate[:len(times)]
         pose = self.kind == 2
         rot = values[:, 3:] if pose else values
         omega = rates[:, 3:] if pose else rates
@@ -120,14 +130,15 @@ class TrackedLog:
         return out
 
     def write(self, k0: int, k1: int, log: dict[str, np.ndarray]) -> None:
-        """The rows k0..k1: e_true, x, x_d, xd_d, pose_d, angle, with the Python loop's numpy
-        products stacked (the same BLAS call per matrix: the same bits)."""
+        """The log's rows k0..k1 of the chunk loaded at k0: e_true, x, x_d, xd_d, pose_d, angle,
+        with the Python loop's numpy products stacked (the same BLAS call per matrix: the same
+        bits)."""
         if k1 <= k0:
             return
         tlog, pose = self.tlog, self.kind == 2
         lin, rot = tlog.lin, tlog.rot  # (index arrays)
-        place, values, rates = self.placement[k0:k1], self.value[k0:k1], self.rate[k0:k1]
         k = k1 - k0
+        place, values, rates = self.placement[:k], self.value[:k], self.rate[:k]
         trans, rotation = place[:, :3], place[:, 3:].reshape(k, 3, 3)
         desired = (values[:, 3:] if pose else values).reshape(k, 3, 3)
         phi = self._log(np.matmul(desired, rotation.transpose(0, 2, 1)))  # log(R_d Rᵀ)

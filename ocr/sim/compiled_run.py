@@ -93,7 +93,8 @@ def _tracked(task: Any, tlog: TaskLog | None, controller: Controller, steps: int
     if type(ctask) is not type(task) or ctask.m != task.m:
         return None, "a controller on another task than the logged one"
     module = compiled_module()
-    return compiled_log.TrackedLog(task, tlog, steps, getattr(module, "log3_rows", None)), ""
+    chunk = min(steps, 501)  # (simulate's longest chunk: _next_stop)
+    return compiled_log.TrackedLog(task, tlog, chunk, getattr(module, "log3_rows", None)), ""
 
 
 def plan(plant: Any, controller: Controller, trajectory: Callable, task_position: Callable | None,
@@ -241,9 +242,10 @@ class CompiledRun:
         if tracked is not None:
             if not tracked.load(k0, times, self.trajectory):
                 return 1, k0
-            values, rates, xs = tracked.value, tracked.rate, tracked.placement
-            code, done = self._run(k0, k1, steps, q, v, log, values.reshape(-1),
-                                   rates.reshape(-1), xs.reshape(-1))
+            size = k1 - k0  # (the chunk's rows)
+            code, done = self._run(k0, k1, steps, q, v, log, tracked.value[:size].reshape(-1),
+                                   tracked.rate[:size].reshape(-1),
+                                   tracked.placement[:size].reshape(-1))
             tracked.write(k0, done, log)
             return code, done
         if isinstance(self.trajectory, TaskTrajectory):

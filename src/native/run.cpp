@@ -18,8 +18,9 @@
 // An orientation or pose task (set_tracked): the period's targets are the task kind's arrays of
 // task_kinematics.hpp (value_size and rate_size doubles per sample, in x_d and xd_d), and the
 // log row's x is the frame's placement at q on the log's model (translation (3), rotation (9,
-// row-major): 12 per sample), from which ocr.sim.compiled_run derives the rotational columns
-// (ocr.sim.task_paths.TaskLog, the task's error) with the Python loop's own numpy calls.
+// row-major): 12 per sample), from which ocr.sim.compiled_log derives the rotational columns
+// (ocr.sim.task_paths.TaskLog, the task's error) with the Python loop's own numpy calls. These
+// three arrays are the chunk's own (row k - k0 for sample k), not the run's.
 
 #include "period.hpp"
 #include "plant.hpp"
@@ -146,12 +147,13 @@ public:
     check_size("last_signals", last_signals.shape(0), signal_size_);
     if (k0 < 0 || k1 < k0 || k1 > steps) throw nb::value_error("bad sample range");
     const long vs = value_size_, rs = rate_size_, xs = x_size_;
-    need("x_d", x_d.shape(0), k1 * vs);
-    need("xd_d", xd_d.shape(0), k1 * rs);
+    const long base = tracked_ ? k0 : 0;  // the sample of row 0 of x_d, xd_d and x
+    need("x_d", x_d.shape(0), (k1 - base) * vs);
+    need("xd_d", xd_d.shape(0), (k1 - base) * rs);
     need("t", t_log.shape(0), k1);
     need("q log", q_log.shape(0), k1 * nq);
     need("v log", v_log.shape(0), k1 * n);
-    need("x log", x_log.shape(0), k1 * xs);
+    need("x log", x_log.shape(0), (k1 - base) * xs);
     need("e log", e_log.shape(0), k1 * m);
     need("edot log", edot_log.shape(0), k1 * m);
     need("tau log", tau_log.shape(0), k1 * n);
@@ -176,7 +178,8 @@ public:
         qs = qm_.data();
         vms = vm_.data();
       }
-      if (period_.advance(qs, vms, x_d.data() + k * vs, xd_d.data() + k * rs, st, samples,
+      if (period_.advance(qs, vms, x_d.data() + (k - base) * vs, xd_d.data() + (k - base) * rs,
+                          st, samples,
                           next_.data(), sig_.data(), sat_.get()))
         return {1, k};
       const double cost = sg[3 * m + 3 * n];
@@ -193,7 +196,7 @@ public:
       const pinocchio::SE3 &placement =
           pinocchio::updateFramePlacement(log_model_, log_data_, frame_);
       if (tracked_) {
-        double *row = x_log.data() + k * xs;
+        double *row = x_log.data() + (k - base) * xs;
         for (int i = 0; i < 3; ++i) row[i] = placement.translation()[i];
         for (int i = 0; i < 3; ++i)
           for (int j = 0; j < 3; ++j) row[3 + 3 * i + j] = placement.rotation()(i, j);
