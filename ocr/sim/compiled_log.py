@@ -34,7 +34,7 @@ KINDS = {OrientationTask: 1, PoseTask: 2}
 """The tracked task types (exactly these) and their kind codes (src/native/task_kinematics.hpp)."""
 SIZES = {1: (9, 3), 2: (12, 6)}
 """Per kind, the target's value and rate sizes in the C++ period."""
-_TARGETS = {1: OrientationTarget, 2: PoseTarget}
+_TARGETS: dict[int, Any] = {1: OrientationTarget, 2: PoseTarget}
 
 
 def _code() -> dict[str, object]:
@@ -108,7 +108,7 @@ class TrackedLog:
             return True
         cls = _TARGETS[self.kind]
         for i, t in enumerate(times):
-            tg = trajectory(float(t))
+            tg: Any = trajectory(float(t))
             if type(tg) is not cls:
                 return False
             try:

@@ -89,7 +89,7 @@ def _tracked(task: Any, tlog: TaskLog | None, controller: Controller, steps: int
         return None, why or "an orientation or pose task without its TaskLog"
     if task.model.nq != plant.model.nq or task.model.nv != plant.model.nv:
         return None, "a task on a model of another size"
-    ctask = getattr(controller, "task", None)
+    ctask: Any = getattr(controller, "task", None)
     if type(ctask) is not type(task) or ctask.m != task.m:
         return None, "a controller on another task than the logged one"
     module = compiled_module()
