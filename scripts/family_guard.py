@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import time
 import warnings
 from pathlib import Path
@@ -23,7 +24,9 @@ import numpy as np
 import tomllib
 
 REPO = Path(__file__).resolve().parents[1]
-STUDY = REPO / "ocr" / "studies" / "configs" / "random-family.toml"
+STUDY = Path(os.environ.get("FAMILY_STUDY",
+                            REPO / "ocr" / "studies" / "configs" / "random-family.toml"))
+"""The study whose cases are run (``FAMILY_STUDY=path`` for another, e.g. the old paths)."""
 LIMIT_TOLERANCE = 1e-3  # [rad or m], as scripts/family_contest.py
 
 

@@ -6,8 +6,11 @@ least 10x below the PID's worst-axis second-half RMS, below pid+g's, no joint pa
 The whole family is measured by scripts/family_contest.py (docs/comparison.md); these runs are
 short (3 s) so the suite stays fast, and each sample arm stands for a failure the defaults had:
 a weak, light wrist whose null-space damping diverged at 1 kHz (random-1), a long redundant
-chain (random-5), a non-redundant arm (random-11), a prismatic-heavy arm (random-38), and arms
-stretched and singular at q = 0 whose default start is moved (random-17-zero, random-22-zero).
+chain (random-5), a non-redundant arm (random-11), a prismatic-heavy arm (random-38), arms
+stretched and singular at q = 0 whose default start is moved (random-17-zero, random-22-zero),
+and two arms whose paths, fitted with a 5 % margin to the limits, needed a joint inside the
+barrier's 10 % band or at its bound (random-31 lost to the PID; non-redundant random-57 tracked
+at 0.06 mm with a joint 0.26 rad past its limit): the fit keeps the band's margin since.
 """
 
 from __future__ import annotations
@@ -41,11 +44,15 @@ def _excess(run, name: str) -> float:
 
 
 SLOW = pytest.mark.slow
+FULL = {"random-31": 4.0, "random-57": 4.0}
+"""Arms run for the family's 4 s: with the old 5 % fit, random-31's guard tripped at 3.1 s and
+random-57's joint passed its limit after 3 s, so a 3 s run would pass either way."""
 
 
 @pytest.mark.parametrize("arm", [pytest.param("random-1", marks=SLOW),
                                  pytest.param("random-5", marks=SLOW), "random-11",
-                                 pytest.param("random-38", marks=SLOW),
+                                 pytest.param("random-38", marks=SLOW), "random-57",
+                                 pytest.param("random-31", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
                                  pytest.param("random-22-zero", marks=[SLOW, pytest.mark.xfail(
                                      strict=True, reason="the inertia metric's regression, "
@@ -54,7 +61,7 @@ SLOW = pytest.mark.slow
                                      "drops the barrier, 1.84 without the guard); 0.38 mm with "
                                      "the kinematic projector (docs/comparison.md)")])])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
-    run = _run(arm)
+    run = _run(arm, FULL.get(arm, 3.0))
     s = run.summaries
     assert all(x.completed for x in s.values()), {k: x.status for k, x in s.items()}
     ours, pid, gravity = (s[c].worst_rms_second_half for c in ("pid+g+oc", "pid", "pid+g"))

@@ -7,7 +7,8 @@ One home for each number: signatures, the registry's keys and the arm-scaled def
 from __future__ import annotations
 
 __all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_RISES", "GUARD_WINDOW", "LIMIT_BAND",
-           "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME", "TIME_CONSTANT"]
+           "LIMIT_RATIO", "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME",
+           "TIME_CONSTANT"]
 
 SAMPLE_TIME = 1e-3
 """Control period T_s [s] (the paper's 1 kHz)."""
@@ -17,6 +18,8 @@ LM_DAMPING = 1e-2
 """Gauss-Newton (Levenberg-Marquardt) damping λ relative to trace(Gᵀ K_o G) / m."""
 LIMIT_BAND = 0.1
 """Band of each joint's range, as a fraction of it, where the limit barrier acts."""
+LIMIT_RATIO = 16.0
+"""Default limit-barrier stiffness k_l as a multiple of the posture stiffness K_n."""
 NULL_REGULARISATION = 1e-3
 """ε of the null-space projector's J Jᵀ + ε I, relative to trace(J Jᵀ) / m."""
 MAX_TAU_O = 1e4

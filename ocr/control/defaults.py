@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ocr.control.base import task_jacobian
-from ocr.control.constants import LIMIT_BAND, LM_DAMPING, TIME_CONSTANT
+from ocr.control.constants import LIMIT_BAND, LIMIT_RATIO, LM_DAMPING, TIME_CONSTANT
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NullSpaceGains
 from ocr.control.updates import GaussNewtonGains
@@ -165,7 +165,7 @@ def default_gauss_newton_gains() -> GaussNewtonGains:
 
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
                             bandwidth: float = 10.0, damping: float = 1.0,
-                            limit_ratio: float = 16.0, limit_band: float = LIMIT_BAND,
+                            limit_ratio: float = LIMIT_RATIO, limit_band: float = LIMIT_BAND,
                             metric: str | None = None, task: Task | None = None
                             ) -> NullSpaceGains | None:
     """Null-space gains scaled by the joints' inertia at q, or None when n == m.

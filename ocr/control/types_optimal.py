@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller
-from ocr.control.constants import LIMIT_BAND, NULL_REGULARISATION
+from ocr.control.constants import LIMIT_BAND, LIMIT_RATIO, NULL_REGULARISATION
 from ocr.control.controller_type import BuildContext, ControllerType, times
 from ocr.control.defaults import (
     constrains_orientation,
@@ -75,6 +75,8 @@ OPTIMAL_KEYS = (
     Key("limit_stiffness", NUMBERS, "N m/rad", None, "joint-limit barrier stiffness per joint",
         "16 K_n"),
     Key("limit_band", NUMBER, "", LIMIT_BAND, "band of each joint's range where the barrier acts"),
+    Key("limit_ratio", NUMBER, "", LIMIT_RATIO, "default limit_stiffness as a multiple of the "
+        "posture stiffness K_n (at the edge of the band)"),
     Key("null_regularisation", NUMBER, "", NULL_REGULARISATION, "ε of the projector, relative to "
         "trace(J Jᵀ)/m at the rest posture"),
     Key("null_metric", STR, "", None, "metric W of the null-space projector: identity "
@@ -108,12 +110,14 @@ def _defaults(gravity: bool):
             out.update({k: keys[k].default for k in _GN_KEYS})
         else:
             out.update({"gamma": gains.gamma, "gamma_units": keys["gamma_units"].default})
-        null = default_nullspace_gains(robot, q=q0, task=task)
+        null = default_nullspace_gains(robot, q=q0, task=task,
+                                       limit_ratio=float(given.get("limit_ratio", LIMIT_RATIO)))
         out["nullspace"] = bool(given.get("nullspace", gn and null is not None))
         if out["nullspace"] and null is not None:
             out.update({"null_stiffness": null.stiffness, "null_damping": null.damping,
                         "limit_stiffness": null.limit_stiffness,
                         "limit_band": null.limit_band,
+                        "limit_ratio": float(given.get("limit_ratio", LIMIT_RATIO)),
                         "null_regularisation": null.regularisation,
                         "null_metric": null.metric})
             if constrains_orientation(task):  # the null-space damper damps the self-motion:

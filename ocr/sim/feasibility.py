@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import AnyTarget, Target
+from ocr.control.constants import LIMIT_BAND
 from ocr.control.nullspace import bounded_joints
 from ocr.exceptions import TrajectoryError
 from ocr.kinematics.tasks import Task
@@ -41,8 +42,11 @@ __all__ = ["AT_LIMIT", "LIMIT_MARGIN", "MISS_TOLERANCE", "SINGULAR_RATIO", "Feas
 
 MISS_TOLERANCE = 1e-3
 """Largest miss [m] of the bounded IK for a path to count as feasible."""
-LIMIT_MARGIN = 0.05
-"""Share of each joint's range that a default path keeps clear of either limit."""
+LIMIT_MARGIN = LIMIT_BAND
+"""Share of each joint's range that a default path keeps clear of either limit: the limit
+barrier's band (:data:`~ocr.control.constants.LIMIT_BAND`), so that the fitted path can be
+followed without a joint in the band where the barrier pushes against the task (issue 18; it
+was 0.05 before, and the paths that needed a joint in the band lost to the PID)."""
 AT_LIMIT = 0.005
 """A feasible path whose IK comes closer to a joint limit than this share of the range warns."""
 SINGULAR_RATIO = 0.05
