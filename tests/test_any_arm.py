@@ -44,9 +44,10 @@ def _excess(run, name: str) -> float:
 
 
 SLOW = pytest.mark.slow
-FULL = {"random-31": 4.0, "random-57": 4.0}
+FULL = {"random-31": 4.0, "random-57": 4.0, "random-22-zero": 4.0}
 """Arms run for the family's 4 s: with the old 5 % fit, random-31's guard tripped at 3.1 s and
-random-57's joint passed its limit after 3 s, so a 3 s run would pass either way."""
+random-57's joint passed its limit after 3 s, so a 3 s run would pass either way; random-22-zero
+passes at 3 s and not at 4."""
 
 
 @pytest.mark.parametrize("arm", [pytest.param("random-1", marks=SLOW),
@@ -55,11 +56,9 @@ random-57's joint passed its limit after 3 s, so a 3 s run would pass either way
                                  pytest.param("random-31", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
                                  pytest.param("random-22-zero", marks=[SLOW, pytest.mark.xfail(
-                                     strict=True, reason="the inertia metric's regression, "
-                                     "narrowed by the guard: 0.50 mm against pid 7.07 (14x) "
-                                     "but pid+g 0.44 at 3 s (0.77 with the hand-back that "
-                                     "drops the barrier, 1.84 without the guard); 0.38 mm with "
-                                     "the kinematic projector (docs/comparison.md)")])])
+                                     strict=True, reason="at 4 s from the start moved with the 10 % margin, "
+                                     "0.93 mm against pid 2.94 (3x; docs/comparison.md, 'The "
+                                     "fit keeps the barrier's band'); it passes at 3 s")])])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm, FULL.get(arm, 3.0))
     s = run.summaries
