@@ -56,7 +56,8 @@ passes at 3 s and not at 4."""
                                  pytest.param("random-31", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
                                  pytest.param("random-22-zero", marks=[SLOW, pytest.mark.xfail(
-                                     strict=True, reason="at 4 s from the start moved with the 10 % margin, "
+                                     strict=True, reason="at 4 s from the start moved with the "
+                                     "10 % margin, "
                                      "0.93 mm against pid 2.94 (3x; docs/comparison.md, 'The "
                                      "fit keeps the barrier's band'); it passes at 3 s")])])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
