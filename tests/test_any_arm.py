@@ -25,6 +25,7 @@ from ocr.control.nullspace import bounded_joints
 from ocr.experiments.presets import default_config
 from ocr.experiments.runner import run_experiment
 from ocr.robots import load_robot
+from ocr.sim.feasibility import LIMIT_MARGIN
 
 LIMIT_TOLERANCE = 1e-3  # [rad or m]
 
@@ -108,7 +109,7 @@ def test_an_arm_whose_zero_posture_is_at_its_limits_starts_inside_and_tracks():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         config = default_config(urdf, controllers=("pid", "pid+g+oc"), duration=3.0)
-    assert "within 5% of a limit" in config.experiment["start"]
+    assert f"within {LIMIT_MARGIN:.0%} of a limit" in config.experiment["start"]
     run = run_experiment(config)
     ours, pid = (run.summaries[c].worst_rms_second_half for c in ("pid+g+oc", "pid"))
     assert run.summaries["pid+g+oc"].completed and ours * 10 <= pid
@@ -121,7 +122,7 @@ def test_the_default_path_fits_where_it_was_refused(arm):
     centring step had just made (random-0's first sample), or the sampled workspace estimate
     put the home outside it. The fitted path is followed inside the limits with the margin."""
     from ocr.kinematics import TaskKinematics
-    from ocr.sim.feasibility import LIMIT_MARGIN, check_feasible
+    from ocr.sim.feasibility import check_feasible
     from ocr.sim.trajectory_spec import make_trajectory
 
     with warnings.catch_warnings():

@@ -38,7 +38,8 @@ def spawn(*args: str, cwd: Path | None = None, **kwargs) -> subprocess.Popen:
     """Start ``python -m ocr.cli ARGS`` without waiting (stdout/stderr to pipes), with the
     signals at their defaults (:func:`_default_signals`)."""
     kwargs.setdefault("preexec_fn", _default_signals)
-    return subprocess.Popen([sys.executable, "-m", "ocr.cli", *args], cwd=cwd, env=ENV,
+    env = kwargs.pop("env", ENV)
+    return subprocess.Popen([sys.executable, "-m", "ocr.cli", *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
 
@@ -615,11 +616,14 @@ def _start_and_wait_for_save(parent: Path, duration: str, first_sigint_at: int |
     """``ocr run`` into parent/res; returns once its staging folder exists (the save started),
     after a first SIGINT ``first_sigint_at`` tenths of a second into the simulation (off a
     terminal there is no progress bar to watch), if asked. The process's stderr accumulates in
-    ``proc.err``."""
+    ``proc.err``. The run is on the Python backend: the compiled loop simulates the 200 s of
+    the Ctrl-C test in about 3 s, before the first SIGINT could reach it (found when it
+    did)."""
     import threading
 
     proc = spawn("run", "paper-arm", "--controller", "pid", "--duration", duration,
-                 "--no-plots", "--out", str(parent / "res"))
+                 "--no-plots", "--out", str(parent / "res"),
+                 env={**ENV, "OCR_BACKEND": "python"})
     proc.err = []
 
     def read() -> None:
