@@ -124,6 +124,19 @@ def test_an_extension_without_compiled_friction_runs_that_plant_in_python(compil
     assert Plant(model, backend="compiled").backend == "compiled"
 
 
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_friction_of_the_wrong_size_is_a_config_error(compiled, backend):
+    """One value or one per joint; anything else is refused at construction, in one line
+    (it was a numpy broadcast traceback: at the first step in Python, at construction
+    compiled)."""
+    from ocr.exceptions import ConfigError
+
+    model = robot("paper-arm").model
+    with pytest.raises(ConfigError, match="friction viscous has 3 values for 2 joints"):
+        Plant(model, friction=Friction(viscous=(0.1, 0.2, 0.3)), backend=backend)
+    Plant(model, friction=Friction(viscous=(0.1, 0.2), coulomb=0.1), backend=backend)
+
+
 def test_bad_stop_indices_are_refused(compiled):
     native = plant_module.loaded_module().PlantRK4(robot("paper-arm").model, 1)
     ok = np.zeros(1)

@@ -200,6 +200,12 @@ class Plant:
             else:
                 friction = Friction(viscous=tuple(viscous))
         self.friction = friction if friction is not None and friction.active else None
+        if self.friction is not None:
+            for name in ("viscous", "coulomb"):
+                size = np.size(getattr(self.friction, name))
+                if size not in (1, model.nv):
+                    raise ConfigError(f"friction {name} has {size} values for {model.nv} "
+                                      f"joints: give one value or one per joint")
         self.joint_limits = joint_limits
         self._stops = None if joint_limits is None else joint_limits.torque_function(model)
         self._rk4 = RK4(model)
