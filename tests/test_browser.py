@@ -7,6 +7,7 @@ screenshot as ``docs/images/meshcat_paper_arm.png``.
 
 from __future__ import annotations
 
+import base64
 import io
 import os
 import time
@@ -75,28 +76,41 @@ def settle(page) -> None:
 
 
 def shot(page) -> np.ndarray:
+    """The page as the user sees it (RGB, int)."""
+    return decode(page.screenshot())
+
+
+def decode(png: bytes) -> np.ndarray:
     from PIL import Image
 
-    return np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(int)
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
-def show(page, path: list[str], visible: bool) -> None:
-    page.evaluate("([path, visible]) => { viewer.scene_tree.find(path).object.visible = visible; "
-                  "}", [path, visible])
-    settle(page)
+# Renders the scene three times in one JavaScript task: all, without the arm, without anything
+# ocr drew. Nothing the live server sends can land in between (the page's messages wait for the
+# task), so the masks hold while the target and the trail move.
+_GRAB = """() => {
+  const find = path => viewer.scene_tree.find(path).object;
+  const ocr = find(["meshcat", "ocr"]), arm = find(["meshcat", "ocr", "arm"]);
+  const grab = () => { viewer.renderer.render(viewer.scene, viewer.camera);
+                       return viewer.renderer.domElement.toDataURL("image/png"); };
+  const full = grab(); arm.visible = false; const noArm = grab(); ocr.visible = false;
+  const background = grab(); ocr.visible = true; arm.visible = true; viewer.set_dirty();
+  return [full, noArm, background];
+}"""
 
 
 def masks(page) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Screenshot, the pixels of the arm, and the pixels of everything ocr drew."""
-    full = shot(page)
-    show(page, ["meshcat", "ocr", "arm"], False)
-    no_arm = shot(page)
-    show(page, ["meshcat", "ocr"], False)
-    background = shot(page)
-    show(page, ["meshcat", "ocr"], True)
-    show(page, ["meshcat", "ocr", "arm"], True)
+    """The rendered scene, the pixels of the arm, and the pixels of everything ocr drew."""
+    full, no_arm, background = (decode(base64.b64decode(url.split(",", 1)[1]))
+                                for url in page.evaluate(_GRAB))
     differs = lambda a, b: np.abs(a - b).max(axis=2) > 24  # noqa: E731
     return full, differs(full, no_arm), differs(full, background)
+
+
+def arm_moved(arm_a: np.ndarray, arm_b: np.ndarray) -> int:
+    """Pixels covered by the arm in one rendering and not in the other."""
+    return int(np.logical_xor(arm_a, arm_b).sum())
 
 
 def bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
@@ -120,19 +134,6 @@ def check_drawn_and_framed(arm_mask: np.ndarray, scene_mask: np.ndarray) -> None
     assert (bottom - top) * (right - left) > 0.08 * h * w, "the scene is framed too small"
 
 
-def moved(first: np.ndarray, second: np.ndarray, region: np.ndarray) -> int:
-    """Pixels of the region that differ between two screenshots."""
-    return int((np.abs(first - second).max(axis=2) > 24)[region].sum())
-
-
-def region(*arm_masks: np.ndarray) -> np.ndarray:
-    union = np.logical_or.reduce(arm_masks)
-    top, bottom, left, right = bbox(union)
-    out = np.zeros_like(union)
-    out[top:bottom + 1, left:right + 1] = True
-    return out
-
-
 @pytest.mark.slow
 def test_recording_plays_in_the_browser(browser, tmp_path):
     arm, res = paper_circle_run(2.0)
@@ -154,7 +155,7 @@ def check_recording(page, html: Path) -> None:
     for _, arm_mask, scene_mask in frames.values():
         check_drawn_and_framed(arm_mask, scene_mask)
     (a, arm_a, _), (b, arm_b, _) = frames.values()
-    assert moved(a, b, region(arm_a, arm_b)) > 0.004 * a.shape[0] * a.shape[1], "no motion"
+    assert arm_moved(arm_a, arm_b) > 0.004 * a.shape[0] * a.shape[1], "the arm did not move"
     if os.environ.get("OCR_SAVE_SCREENSHOT"):
         SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(SCREENSHOT))
@@ -172,17 +173,26 @@ def test_live_server_page_shows_the_moving_arm(browser):
 
 
 def check_live(page, viewer) -> None:
+    """The page draws the arm framed, and the arm moves while the run plays.
+
+    The playback loops: 4 s of motion, then 1 s on the last frame. The poll renders every
+    0.2 s for up to 30 s, so a slow renderer cannot sample one phase of the loop only.
+    """
     page.goto(viewer.url)
     rendered(page)
     page.wait_for_function("() => viewer.num_messages_received > 20", timeout=20000)
-    settle(page)
     first, arm_first, scene_first = masks(page)
     check_drawn_and_framed(arm_first, scene_first)
     need = 0.004 * first.shape[0] * first.shape[1]
-    deadline, changed = time.monotonic() + 6.0, False
-    while not changed and time.monotonic() < deadline:  # playback is in real time: poll
-        page.wait_for_timeout(300)
-        second, arm_second, _ = masks(page)
-        changed = moved(first, second, region(arm_first, arm_second)) > need
-    assert changed, "the arm did not move in the live viewer"
-    assert viewer.error is None
+    start = time.monotonic()
+    deadline, most, polls = start + 30.0, 0, 0
+    while most <= need and time.monotonic() < deadline:  # playback is in real time: poll
+        page.wait_for_timeout(200)
+        polls += 1
+        most = max(most, arm_moved(arm_first, masks(page)[1]))
+    assert viewer.error is None, f"the playback failed: {viewer.error!r}"
+    assert most > need, (
+        f"the arm did not move in the live viewer: at most {most} of its pixels changed, "
+        f"{need:.0f} needed ({polls} renderings in {time.monotonic() - start:.1f} s; playback "
+        f"thread alive: {viewer.playing})")
+    assert shot(page).std() > 1.0, "the page shows a blank canvas"
