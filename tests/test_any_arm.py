@@ -48,7 +48,8 @@ SLOW = pytest.mark.slow
 FULL = {"random-31": 4.0, "random-57": 4.0, "random-22-zero": 4.0}
 """Arms run for the family's 4 s: with the old 5 % fit, random-31's guard tripped at 3.1 s and
 random-57's joint passed its limit after 3 s, so a 3 s run would pass either way; random-22-zero
-passes at 3 s and not at 4."""
+passed at 3 s and not at 4 (0.93 mm against pid 2.94) until the fit checked the route that holds
+the start posture (ocr.sim.route)."""
 
 
 @pytest.mark.parametrize("arm", [pytest.param("random-1", marks=SLOW),
@@ -56,11 +57,7 @@ passes at 3 s and not at 4."""
                                  pytest.param("random-38", marks=SLOW), "random-57",
                                  pytest.param("random-31", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
-                                 pytest.param("random-22-zero", marks=[SLOW, pytest.mark.xfail(
-                                     strict=True, reason="at 4 s from the start moved with the "
-                                     "10 % margin, "
-                                     "0.93 mm against pid 2.94 (3x; docs/comparison.md, 'The "
-                                     "fit keeps the barrier's band'); it passes at 3 s")])])
+                                 pytest.param("random-22-zero", marks=SLOW)])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm, FULL.get(arm, 3.0))
     s = run.summaries

@@ -6,8 +6,9 @@ These take typed values (the command line parses its strings first) and return a
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib.resources import files
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +21,9 @@ from ocr.keys import suggest
 from ocr.kinematics.tasks import Task
 from ocr.robots import RobotModel, RobotRef
 from ocr.sim.task_paths import TaskPath
+
+if TYPE_CHECKING:
+    from ocr.sim.route import Route
 
 __all__ = ["FITTED", "KEY_SEGMENT", "ORIENTATION_TURN", "PRESET_SUBSTEPS", "TRAJECTORIES",
            "default_config", "default_start", "fit_circle", "fit_orientation_keys", "fit_path",
@@ -265,6 +269,7 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
     word = {"circle": "circle of radius", "figure8": "figure 8 of half-width",
             "minjerk": "min-jerk move out and back over"}[kind]
     candidates, reason = _candidates(robot, kind, x_start), None
+    route = posture_route(robot, q0) if task is None else None
     for scale in (1, 2, 4, 8, 16):
         for i, d in enumerate(candidates):
             table = _table(robot, kind, x_start, size / scale, d)
@@ -283,6 +288,8 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
                        else "in reach")
                 if not found.joint and not check_reachable(robot, path, duration):
                     why = "inside the estimated workspace"
+            elif route is not None:
+                why = _route_reason(robot, path, duration, q0, route)
             reason = reason or why
             if why is None:
                 return table, _describe(robot, kind, word, size, scale, d, i, reason)
@@ -291,6 +298,40 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
                       f"{size / 16:.2g} m through the start position stays {reason} (plane "
                       f"{axes}, {LIMIT_MARGIN:.0%} margin); give a smaller --radius, another "
                       "start posture with --q0, or a trajectory in a configuration file")
+
+
+def posture_route(robot: RobotModel, q0: np.ndarray) -> Route | None:
+    """The route ocr's null-space posture and barrier take on a redundant arm, held at q0 with
+    the default gains (:mod:`ocr.sim.route`); None when the arm has no null space."""
+    from ocr.control.defaults import default_nullspace_gains
+    from ocr.sim.route import Route
+
+    gains = default_nullspace_gains(robot, q0)
+    if gains is None or not np.any(gains.stiffness > 0):
+        return None
+    weights = gains.stiffness / gains.stiffness.max()
+    return Route(np.asarray(q0, dtype=float).copy(), weights, gains.limit_band,
+                 float(np.max(gains.limit_stiffness / np.maximum(gains.stiffness, 1e-300))))
+
+
+def _route_reason(robot: RobotModel, path: Callable[[float], Any], duration: float,
+                  q0: np.ndarray, route: Route) -> str | None:
+    """Why a path the bounded IK follows is still refused: the posture-holding route misses it
+    or brings a joint within :data:`~ocr.sim.route.ROUTE_MARGIN` of a limit; else None."""
+    from ocr.control.nullspace import bounded_joints
+    from ocr.sim.feasibility import MISS_TOLERANCE, check_feasible
+    from ocr.sim.route import ROUTE_MARGIN, route_shortfall
+
+    followed = check_feasible(robot, path, duration, q0, stop_above=MISS_TOLERANCE, route=route)
+    if not followed.feasible:
+        return "in reach of the route that holds the start posture"
+    iq, iv, lo, hi = bounded_joints(robot.model)
+    names = [robot.model.names[int(j) + 1] for j in iv]
+    short = route_shortfall(followed.q, np.asarray(q0, dtype=float), iq, lo, hi, names)
+    if short is None:
+        return None
+    return (f"clear of {short[0]}'s limits ({ROUTE_MARGIN:.0%} of its range) on the route that "
+            "holds the start posture")
 
 
 def _task_path(table: dict, task: Task, q0: np.ndarray) -> TaskPath:

@@ -36,6 +36,7 @@ from ocr.control.nullspace import bounded_joints
 from ocr.exceptions import TrajectoryError
 from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
+from ocr.sim.route import Route, posture_step
 
 __all__ = ["AT_LIMIT", "LIMIT_MARGIN", "MISS_TOLERANCE", "SINGULAR_RATIO", "FeasibilityWarning",
            "PathFeasibility", "check_feasible", "ensure_feasible"]
@@ -113,8 +114,9 @@ class _Solver:
     """Bounded damped least-squares IK on the task axes of a robot (or on a task's error)."""
 
     def __init__(self, robot: RobotModel, margin: float, reach: float,
-                 task: Task | None = None) -> None:
+                 task: Task | None = None, route: Route | None = None) -> None:
         self.model, self.data = robot.model, robot.model.createData()
+        self.route = route
         self.fid, self.rows = robot.frame_id, robot.axis_index
         iq, iv, lo, hi = bounded_joints(self.model)
         span = hi - lo
@@ -156,7 +158,11 @@ class _Solver:
                 break
             active = np.ones(self.model.nv, dtype=bool)
             z = np.zeros(self.model.nv)  # null-space step towards the middle of the ranges,
-            if step == 0:  # once per sample: the later steps correct only the task error
+            if step == 0 and self.route is not None:  # or along a controller's route
+                z = _CENTRING * posture_step(self.model, self.route, q, self.iq, self.iv,
+                                             self.lo, self.hi)
+                z[self.iv] *= ~free
+            elif step == 0:  # once per sample: the later steps correct only the task error
                 z[self.iv] = _CENTRING * (self.mid - q[self.iq]) * ~free
             for _ in range(2):  # drop the joints at a bound that the step pushes outward
                 ja = jac * active
@@ -184,8 +190,8 @@ class _Solver:
 
 def check_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], duration: float,
                    q0: np.ndarray, *, margin: float = 0.0, samples: int = _SAMPLES,
-                   stop_above: float | None = None, task: Task | None = None
-                   ) -> PathFeasibility:
+                   stop_above: float | None = None, task: Task | None = None,
+                   route: Route | None = None) -> PathFeasibility:
     """Follow a path with a bounded IK from q0 and report its worst miss and tightest joint.
 
     Args:
@@ -201,6 +207,9 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], 
         task: An orientation or pose task whose targets the trajectory gives: the IK follows
             its weighed error (see the module docstring); ``target`` of the result is then the
             target's position (3,), or empty for an orientation task.
+        route: Resolve the self-motion as a controller holding this rest posture does
+            (:mod:`ocr.sim.route`) instead of drifting towards the middle of each range: the
+            IK then predicts that controller's route.
 
     Returns:
         A :class:`PathFeasibility`.
@@ -215,7 +224,7 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], 
                               f"got {duration!r}")
     if not 0.0 <= margin < 0.5:
         raise TrajectoryError(f"joint-limit margin must be in [0, 0.5), got {margin!r}")
-    solver = _Solver(robot, margin, estimate_workspace(robot).r_max, task)
+    solver = _Solver(robot, margin, estimate_workspace(robot).r_max, task, route)
     times = np.linspace(0.0, float(duration), max(int(samples), 2))
     targets: Any  # the task's targets, or a position task's positions of shape (K, m)
     if task is not None:

@@ -1,0 +1,137 @@
+"""The route a posture-holding controller takes (issue 18, ocr.sim.route): the IK step is the
+negative gradient of the posture-and-barrier potential, the fitted default path keeps that
+route clear of the limits, and the controller then takes it."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ocr.control.constants import LIMIT_BAND
+from ocr.control.nullspace import bounded_joints
+from ocr.experiments.presets import _route_reason, default_config, posture_route
+from ocr.experiments.runner import build_robot, initial_configuration, run_experiment
+from ocr.kinematics import TaskKinematics
+from ocr.robots import load_robot
+from ocr.sim.feasibility import LIMIT_MARGIN, check_feasible
+from ocr.sim.route import ROUTE_MARGIN, Route, posture_step, route_shortfall
+from ocr.sim.trajectory_spec import make_trajectory
+
+LIMIT_TOLERANCE = 1e-3  # [rad or m]
+
+
+def potential(model: pin.Model, route: Route, q: np.ndarray) -> float:
+    """φ of ocr.sim.route, written from its definition: ½ Σ w d² plus the barrier's potential,
+    b(s) = ratio w (δ² ln(δ/s) − δ (δ − s)) in the band, continued linearly below δ/100."""
+    d = pin.difference(model, q, route.rest)
+    phi = 0.5 * float(np.sum(route.weights * d**2))
+    iq, iv, lo, hi = bounded_joints(model)
+    band = route.band * (hi - lo)
+    for s in (q[iq] - lo, hi - q[iq]):
+        k = route.ratio * route.weights[iv]
+        floor = 0.01 * band
+        held = np.maximum(s, floor)
+        b = k * (band**2 * np.log(band / held) - band * (band - held))
+        b += np.where(s < floor, k * (band**2 / floor - band) * (floor - s), 0.0)
+        phi += float(np.sum(np.where(s < band, b, 0.0)))
+    return phi
+
+
+@pytest.mark.parametrize("arm", ["random-4", "random-12", "random-31", "panda"])
+def test_the_route_step_is_the_negative_gradient_of_its_potential(arm):
+    """On arms with continuous joints (nq != nv) and prismatic ones, at postures with joints in
+    the barrier's band, near either limit and beyond the floor: central differences on the
+    configuration manifold (pinocchio.integrate)."""
+    robot = load_robot(arm)
+    model = robot.model
+    rng = np.random.default_rng(3)
+    iq, iv, lo, hi = bounded_joints(model)
+    route = Route(pin.randomConfiguration(model), rng.uniform(0.05, 1.0, model.nv))
+    for share in (0.3, 0.05, 0.003):  # of the band: in it, deep in it, past its floor
+        q = pin.randomConfiguration(model)
+        near = rng.random(iq.size) < 0.5
+        band = LIMIT_BAND * (hi - lo)
+        q[iq] = np.where(near, lo + share * band, hi - share * band)
+        step = posture_step(model, route, q, iq, iv, lo, hi)
+        h = 1e-7
+        grad = np.zeros(model.nv)
+        for k in range(model.nv):
+            dq = np.zeros(model.nv)
+            dq[k] = h
+            grad[k] = (potential(model, route, pin.integrate(model, q, dq))
+                       - potential(model, route, pin.integrate(model, q, -dq))) / (2 * h)
+        np.testing.assert_allclose(step, -grad, rtol=1e-5, atol=1e-6 * np.abs(step).max())
+
+
+def test_a_start_closer_than_the_margin_is_allowed_and_the_route_may_not_close_in():
+    lo, hi, iq = np.array([0.0, -1.0]), np.array([1.0, 1.0]), np.array([0, 1])
+    names = ["a", "b"]
+    start = np.array([0.02, 0.0])  # joint a 2 % of its range from its lower limit
+    kept = np.array([[0.02, 0.0], [0.019, 0.5], [0.5, -0.85]])
+    assert route_shortfall(kept, start, iq, lo, hi, names) is None
+    closer = np.vstack([kept, [0.01, 0.0]])  # a closes in to 1 %: below 90 % of its start
+    assert route_shortfall(closer, start, iq, lo, hi, names) == ("a", pytest.approx(0.01))
+    deep = np.vstack([kept, [0.5, 0.95]])  # b within 2.5 % of its upper limit
+    name, share = route_shortfall(deep, start, iq, lo, hi, names)
+    assert name == "b" and share == pytest.approx(0.025) and share < ROUTE_MARGIN
+
+
+def _route_of_default_path(arm: str):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(arm, duration=4.0)
+    robot = build_robot(config)
+    q0 = initial_configuration(robot, config.robot)
+    x0 = TaskKinematics(robot).position(q0)
+    path = make_trajectory(config.trajectory, robot.m, x0)
+    route = posture_route(robot, q0)
+    return config, robot, q0, check_feasible(robot, path, 4.0, q0, route=route)
+
+
+def test_the_default_path_keeps_the_posture_holding_route_clear_of_the_limits():
+    """random-68's first fitted circle (radius 0.0967 m) was followed by the mid-range IK with
+    every joint 10 % clear; pid+g+oc took its prismatic joint to 0.1 % of its range and lost to
+    the PID. The route check refuses that circle; the one chosen keeps the route clear."""
+    config, robot, q0, found = _route_of_default_path("random-68")
+    assert config.trajectory["radius"] < 0.0967
+    old = {"type": "circle", "center": [-0.43522238398705515, 0.09980084237929908,
+                                        0.5888913906294433],
+           "radius": 0.0967, "plane": [0, 2], "omega": 1.0, "phase": 2.5003118792410794}
+    path = make_trajectory(old, robot.m, TaskKinematics(robot).position(q0))
+    assert check_feasible(robot, path, 4.0, q0, margin=LIMIT_MARGIN).feasible  # the old check
+    why = _route_reason(robot, path, 4.0, q0, posture_route(robot, q0))
+    assert why == ("clear of joint5's limits (5% of its range) on the route that holds the "
+                   "start posture"), why
+    iq, iv, lo, hi = bounded_joints(robot.model)
+    names = [robot.model.names[int(j) + 1] for j in iv]
+    assert found.feasible and route_shortfall(found.q, q0, iq, lo, hi, names) is None
+
+
+def test_a_non_redundant_arm_has_no_route_to_hold():
+    robot = load_robot("paper-arm")
+    assert posture_route(robot, robot.q_home) is None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ["random-68", "random-53"])
+def test_the_controller_takes_the_route_the_fit_predicts(arm):
+    """Before the route check pid+g+oc lost to the PID on both (random-68 12.1 mm against 6.0;
+    random-53 476 mm against 114 on realistic-1f): now it meets the targets, its joints stay
+    within the predicted route's margin, and its route is near the predicted one."""
+    config, robot, q0, found = _route_of_default_path(arm)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config(arm, controllers=("pid", "pid+g", "pid+g+oc"), duration=4.0)
+        run = run_experiment(config)
+    s = run.summaries
+    ours, pid, gravity = (s[c].worst_rms_second_half for c in ("pid+g+oc", "pid", "pid+g"))
+    assert ours * 10 <= pid and ours <= gravity, (ours, pid, gravity)
+    iq, _, lo, hi = bounded_joints(robot.model)
+    q = run.results["pid+g+oc"].q
+    assert np.all(q[:, iq] >= lo - LIMIT_TOLERANCE) and np.all(q[:, iq] <= hi + LIMIT_TOLERANCE)
+    t = run.results["pid+g+oc"].t
+    predicted = np.array([np.interp(t, found.times, found.q[:, j]) for j in range(robot.nq)]).T
+    assert np.max(np.abs(q - predicted)[:, iq]) < 0.6  # [rad or m]
