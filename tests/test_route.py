@@ -16,8 +16,9 @@ from ocr.experiments.presets import _route_reason, default_config, posture_route
 from ocr.experiments.runner import build_robot, initial_configuration, run_experiment
 from ocr.kinematics import TaskKinematics
 from ocr.robots import load_robot
-from ocr.sim.feasibility import LIMIT_MARGIN, check_feasible
-from ocr.sim.route import ROUTE_MARGIN, Route, posture_step, route_shortfall
+from ocr.sim.feasibility import LIMIT_MARGIN, SINGULAR_RATIO, check_feasible
+from ocr.sim.reach import estimate_workspace
+from ocr.sim.route import ROUTE_MARGIN, Route, conditioning, posture_step, route_shortfall
 from ocr.sim.trajectory_spec import make_trajectory
 
 LIMIT_TOLERANCE = 1e-3  # [rad or m]
@@ -110,13 +111,32 @@ def test_the_default_path_keeps_the_posture_holding_route_clear_of_the_limits():
     assert found.feasible and route_shortfall(found.q, q0, iq, lo, hi, names) is None
 
 
+def test_a_route_past_a_near_singular_posture_is_refused():
+    """random-75-zero's circle moved off the limits (radius 0.06 m) kept every joint clear on
+    the route, but the route's σ_min(J)/reach fell from 0.09 to 0.012 and pid+g+oc drifted to
+    13.5 mm (pid 48; 0.031 mm on the old path). The check refuses it; the fitted circle keeps
+    the route as well conditioned as SINGULAR_RATIO."""
+    config, robot, q0, found = _route_of_default_path("random-75-zero")
+    moved = {"type": "circle", "center": [0.43705770613870054, -0.30189756634599163,
+                                          1.1587058005655282],
+             "radius": 0.06, "plane": [0, 2], "omega": 1.0, "phase": -1.5707963267948966}
+    path = make_trajectory(moved, robot.m, TaskKinematics(robot).position(q0))
+    route = posture_route(robot, q0)
+    assert _route_reason(robot, path, 4.0, q0, route) == (
+        "clear of singularities on the route that holds the start posture")
+    reach, data = estimate_workspace(robot).r_max, robot.model.createData()
+    ratios = [conditioning(robot, data, q, reach) for q in found.q]
+    assert min(ratios) >= min(SINGULAR_RATIO, 0.9 * ratios[0])
+    assert config.trajectory != moved
+
+
 def test_a_non_redundant_arm_has_no_route_to_hold():
     robot = load_robot("paper-arm")
     assert posture_route(robot, robot.q_home) is None
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("arm", ["random-68", "random-53"])
+@pytest.mark.parametrize("arm", ["random-68", "random-53", "random-75-zero"])
 def test_the_controller_takes_the_route_the_fit_predicts(arm):
     """Before the route check pid+g+oc lost to the PID on both (random-68 12.1 mm against 6.0;
     random-53 476 mm against 114 on realistic-1f): now it meets the targets, its joints stay

@@ -316,11 +316,14 @@ def posture_route(robot: RobotModel, q0: np.ndarray) -> Route | None:
 
 def _route_reason(robot: RobotModel, path: Callable[[float], Any], duration: float,
                   q0: np.ndarray, route: Route) -> str | None:
-    """Why a path the bounded IK follows is still refused: the posture-holding route misses it
-    or brings a joint within :data:`~ocr.sim.route.ROUTE_MARGIN` of a limit; else None."""
+    """Why a path the bounded IK follows is still refused: the posture-holding route misses it,
+    brings a joint within :data:`~ocr.sim.route.ROUTE_MARGIN` of a limit, or passes a posture
+    less well conditioned than :data:`~ocr.sim.feasibility.SINGULAR_RATIO` (and than 90 % of
+    the start's); else None."""
     from ocr.control.nullspace import bounded_joints
-    from ocr.sim.feasibility import MISS_TOLERANCE, check_feasible
-    from ocr.sim.route import ROUTE_MARGIN, route_shortfall
+    from ocr.sim.feasibility import MISS_TOLERANCE, SINGULAR_RATIO, check_feasible
+    from ocr.sim.reach import estimate_workspace
+    from ocr.sim.route import ROUTE_MARGIN, conditioning, route_shortfall
 
     followed = check_feasible(robot, path, duration, q0, stop_above=MISS_TOLERANCE, route=route)
     if not followed.feasible:
@@ -328,10 +331,14 @@ def _route_reason(robot: RobotModel, path: Callable[[float], Any], duration: flo
     iq, iv, lo, hi = bounded_joints(robot.model)
     names = [robot.model.names[int(j) + 1] for j in iv]
     short = route_shortfall(followed.q, np.asarray(q0, dtype=float), iq, lo, hi, names)
-    if short is None:
-        return None
-    return (f"clear of {short[0]}'s limits ({ROUTE_MARGIN:.0%} of its range) on the route that "
-            "holds the start posture")
+    if short is not None:
+        return (f"clear of {short[0]}'s limits ({ROUTE_MARGIN:.0%} of its range) on the route "
+                "that holds the start posture")
+    reach, data = estimate_workspace(robot).r_max, robot.model.createData()
+    ratios = [conditioning(robot, data, q, reach) for q in followed.q]
+    if min(ratios) < min(SINGULAR_RATIO, 0.9 * ratios[0]):
+        return "clear of singularities on the route that holds the start posture"
+    return None
 
 
 def _task_path(table: dict, task: Task, q0: np.ndarray) -> TaskPath:

@@ -28,6 +28,7 @@ import pinocchio as pin
 from ocr.control.nullspace import bounded_joints
 from ocr.robots.model import RobotModel
 from ocr.sim.feasibility import LIMIT_MARGIN, SINGULAR_RATIO
+from ocr.sim.route import conditioning
 
 GRAVITY_LOAD = 0.8
 """A default start at which gravity alone needs more than this share of a joint's effort limit
@@ -55,18 +56,12 @@ class StartConditioning(NamedTuple):
     """``"arm stretched"``, ``"arm folded"`` or ``"singular"`` when singular, else ``""``."""
 
 
-def _ratio(robot: RobotModel, data: pin.Data, q: np.ndarray, reach: float) -> float:
-    jac = pin.computeFrameJacobian(robot.model, data, q, robot.frame_id, pin.LOCAL_WORLD_ALIGNED)
-    jac = np.reshape(jac, (6, robot.nv))[:3][robot.axis_index]
-    return float(np.linalg.svd(jac, compute_uv=False)[-1]) / reach
-
-
 def start_conditioning(robot: RobotModel, q: np.ndarray) -> StartConditioning:
     """The singularity measure at a posture q of shape (nq,), and its kind."""
     from ocr.sim.reach import estimate_workspace
 
     space = estimate_workspace(robot)
-    ratio = _ratio(robot, robot.model.createData(), np.asarray(q, dtype=float), space.r_max)
+    ratio = conditioning(robot, robot.model.createData(), np.asarray(q, dtype=float), space.r_max)
     if ratio >= SINGULAR_RATIO:
         return StartConditioning(ratio, False, "")
     data = robot.model.createData()
@@ -109,12 +104,12 @@ def well_conditioned_start(robot: RobotModel, q0: np.ndarray, seed: int = 0,
         us = rng.uniform(-spread, spread, (48, robot.nv))
         for u in us[np.argsort(np.linalg.norm(us, axis=1))]:
             q = inside(u)
-            ratio = _ratio(robot, data, q, reach)
+            ratio = conditioning(robot, data, q, reach)
             if ratio >= 3 * SINGULAR_RATIO and gravity_load(robot, q) <= max_load:
                 for j in np.argsort(np.abs(u)):  # undo the offsets the start needs not
                     trial = u.copy()
                     trial[j] = 0.0
-                    if (_ratio(robot, data, inside(trial), reach) >= 3 * SINGULAR_RATIO
+                    if (conditioning(robot, data, inside(trial), reach) >= 3 * SINGULAR_RATIO
                             and gravity_load(robot, inside(trial)) <= max_load):
                         u = trial
                 return inside(u)

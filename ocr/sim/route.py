@@ -26,8 +26,9 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.constants import LIMIT_BAND, LIMIT_RATIO
+from ocr.robots.model import RobotModel
 
-__all__ = ["ROUTE_MARGIN", "Route", "posture_step", "route_shortfall"]
+__all__ = ["ROUTE_MARGIN", "Route", "conditioning", "posture_step", "route_shortfall"]
 
 ROUTE_MARGIN = 0.5 * LIMIT_BAND
 """Share of each joint's range the predicted route of a fitted default path keeps from either
@@ -100,3 +101,11 @@ def route_shortfall(q: np.ndarray, q0: np.ndarray, iq: np.ndarray, lo: np.ndarra
         return None
     j = int(np.argmax(np.where(short, need - worst, -np.inf)))
     return names[j], float(worst[j])
+
+
+def conditioning(robot: RobotModel, data: pin.Data, q: np.ndarray, reach: float) -> float:
+    """σ_min of the task-position Jacobian at q (nq,) [m/rad] over the arm's reach [m]: the
+    singularity measure of :mod:`ocr.sim.posture`, per rad."""
+    jac = pin.computeFrameJacobian(robot.model, data, q, robot.frame_id, pin.LOCAL_WORLD_ALIGNED)
+    jac = np.reshape(jac, (6, robot.nv))[:3][robot.axis_index]
+    return float(np.linalg.svd(jac, compute_uv=False)[-1]) / reach
