@@ -270,6 +270,7 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
             "minjerk": "min-jerk move out and back over"}[kind]
     candidates, reason = _candidates(robot, kind, x_start), None
     route = posture_route(robot, q0) if task is None else None
+    first: dict[int, str | None] = {}  # why the first candidate of each size was refused
     for scale in (1, 2, 4, 8, 16):
         for i, d in enumerate(candidates):
             table = _table(robot, kind, x_start, size / scale, d)
@@ -291,8 +292,11 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
             elif route is not None:
                 why = _route_reason(robot, path, duration, q0, route)
             reason = reason or why
-            if why is None:
-                return table, _describe(robot, kind, word, size, scale, d, i, reason)
+            if i == 0:
+                first[scale] = why
+            if why is None:  # say why the first candidate of the size above (or this) failed
+                said = first.get(scale // 2 if i == 0 else scale) or reason
+                return table, _describe(robot, kind, word, size, scale, d, i, said)
     axes = f"{robot.axes[0]}{robot.axes[-1]}"
     raise ConfigError(f"{robot.name}: no default {kind} of size {size:.3g} m down to "
                       f"{size / 16:.2g} m through the start position stays {reason} (plane "
