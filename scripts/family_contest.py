@@ -6,7 +6,8 @@ MuJoCo plants.
 arms' fitted paths and start postures, so the study is reproducible as it stands), runs it as a
 resumable study in ``results/family`` and prints the pass rates; ``--report`` rewrites the
 generated block of docs/comparison.md from the CSV. ``--count``, ``--duration`` and
-``--controllers`` shrink it for a quick look.
+``--controllers`` shrink it for a quick look; ``--start 100`` takes the arms from seed 100
+on, a slice nobody looked at while the defaults were made (seeds 0-99 were).
 
 The arms: ``random-0`` ... ``random-{count-1}`` from their bent homes, and ``random-SEED-zero``
 (q = 0, stretched and singular) of every straight arm among them, whose default start ocr
@@ -32,6 +33,7 @@ from pathlib import Path
 
 from contest import PLANTS, REPO, _rows, worst, worst_of
 
+from ocr.exceptions import ConfigError
 from ocr.experiments.presets import default_config
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.robots import ROBOTS, RobotRef
@@ -67,10 +69,11 @@ def pose_arms(count: int, min_joints: int, offset: int = 0) -> list[str]:
     return out[offset:]
 
 
-def arms(count: int, bundled: bool = False) -> list[str]:
-    """The family's arms: bent homes, and q = 0 of the straight ones (and the bundled arms)."""
-    names = random_family(count)
-    zero = [f"{n}-zero" for s, n in enumerate(names) if random_arm(s).singular_at_zero]
+def arms(count: int, bundled: bool = False, start: int = 0) -> list[str]:
+    """The family's arms from seed ``start``: bent homes, and q = 0 of the straight ones (and
+    the bundled arms)."""
+    names = random_family(count, start)
+    zero = [f"{n}-zero" for s, n in enumerate(names, start) if random_arm(s).singular_at_zero]
     return names + zero + (list(ROBOTS) if bundled else [])
 
 
@@ -82,8 +85,12 @@ def cases(names: list[str], duration: float) -> list[dict]:
     for name in names:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            config = default_config(RobotRef.create(name, task="pose") if pose else name,
-                                    duration=duration)
+            try:
+                config = default_config(RobotRef.create(name, task="pose") if pose else name,
+                                        duration=duration)
+            except ConfigError as exc:  # ocr run ARM refuses it in one line: no case
+                print(f"refused: {exc}", file=sys.stderr)
+                continue
         robot = config.robot if pose else {
             "name": name, **{k: v for k, v in config.robot.items() if k == "q0"}}
         out.append({"label": name, "robot": robot, "trajectory": config.trajectory})
@@ -256,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="results/family")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--count", type=int, default=100)
+    parser.add_argument("--start", type=int, default=0,
+                        help="first seed (--start 100: a slice held out from the development "
+                        "of the defaults, which used seeds 0-99)")
     parser.add_argument("--duration", type=float, default=8.0)
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     parser.add_argument("--plants", default=",".join(FAMILY_PLANTS))
@@ -275,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         study = out / "study.toml"
         names = (pose_arms(args.count, args.min_joints, args.offset) if args.task == "pose"
-                 else arms(args.count, args.bundled))
+                 else arms(args.count, args.bundled, args.start))
         if not study.exists():
             study.write_text(study_text(names, args.duration,
                                         args.controllers.split(","), args.plants.split(",")),

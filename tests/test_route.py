@@ -12,7 +12,12 @@ import pytest
 
 from ocr.control.constants import LIMIT_BAND
 from ocr.control.nullspace import bounded_joints
-from ocr.experiments.presets import _route_reason, default_config, posture_route
+from ocr.experiments.presets import (
+    _route_reason,
+    default_config,
+    passes_singular,
+    posture_route,
+)
 from ocr.experiments.runner import build_robot, initial_configuration, run_experiment
 from ocr.kinematics import TaskKinematics
 from ocr.robots import load_robot
@@ -75,9 +80,10 @@ def test_a_start_closer_than_the_margin_is_allowed_and_the_route_may_not_close_i
     assert route_shortfall(kept, start, iq, lo, hi, names) is None
     closer = np.vstack([kept, [0.01, 0.0]])  # a closes in to 1 %: below 90 % of its start
     assert route_shortfall(closer, start, iq, lo, hi, names) == ("a", pytest.approx(0.01))
-    deep = np.vstack([kept, [0.5, 0.95]])  # b within 2.5 % of its upper limit
+    deep = np.vstack([kept, [0.5, 0.97]])  # b within 1.5 % of its upper limit
     name, share = route_shortfall(deep, start, iq, lo, hi, names)
-    assert name == "b" and share == pytest.approx(0.025) and share < ROUTE_MARGIN
+    assert name == "b" and share == pytest.approx(0.015) and share < ROUTE_MARGIN
+    assert route_shortfall(deep, start, iq, lo, hi, names, margin=0.01) is None
 
 
 def _route_of_default_path(arm: str):
@@ -104,7 +110,7 @@ def test_the_default_path_keeps_the_posture_holding_route_clear_of_the_limits():
     path = make_trajectory(old, robot.m, TaskKinematics(robot).position(q0))
     assert check_feasible(robot, path, 4.0, q0, margin=LIMIT_MARGIN).feasible  # the old check
     why = _route_reason(robot, path, 4.0, q0, posture_route(robot, q0))
-    assert why == ("clear of joint5's limits (5% of its range) on the route that holds the "
+    assert why == ("clear of joint5's limits (2.5% of its range) on the route that holds the "
                    "start posture"), why
     iq, iv, lo, hi = bounded_joints(robot.model)
     names = [robot.model.names[int(j) + 1] for j in iv]
@@ -126,8 +132,26 @@ def test_a_route_past_a_near_singular_posture_is_refused():
         "clear of singularities on the route that holds the start posture")
     reach, data = estimate_workspace(robot).r_max, robot.model.createData()
     ratios = [conditioning(robot, data, q, reach) for q in found.q]
-    assert min(ratios) >= min(SINGULAR_RATIO, 0.9 * ratios[0])
+    assert min(ratios) >= min(SINGULAR_RATIO, 0.5 * ratios[0])
+    assert not passes_singular(robot, found.q)
     assert config.trajectory != moved
+
+
+def test_a_non_redundant_arms_path_past_a_near_singular_posture_is_refused():
+    """random-79-zero (3 joints, start moved off q = 0) tracked its 0.0155 m circle at 0.665 mm
+    against pid 1.26 (under 10x): its only route dips to σ_min(J)/reach 0.014 (start 0.041).
+    The fit refuses that circle; on the one it chooses the route stays clear."""
+    config, robot, q0, _ = _route_of_default_path("random-79-zero")
+    old = {"type": "circle", "center": [0.04063556661577828, 0.02289511703408832,
+                                        0.7364149449129294],
+           "radius": 0.0155, "plane": [0, 2], "omega": 1.0}
+    x0 = TaskKinematics(robot).position(q0)
+    found = check_feasible(robot, make_trajectory(old, robot.m, x0), 4.0, q0, margin=LIMIT_MARGIN)
+    assert found.feasible and passes_singular(robot, found.q)
+    assert config.trajectory["radius"] < 0.0155
+    new = check_feasible(robot, make_trajectory(config.trajectory, robot.m, x0), 4.0, q0,
+                         margin=LIMIT_MARGIN)
+    assert new.feasible and not passes_singular(robot, new.q)
 
 
 def test_a_non_redundant_arm_has_no_route_to_hold():

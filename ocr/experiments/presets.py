@@ -291,6 +291,8 @@ def fit_path(robot: RobotModel, kind: str, x_start: np.ndarray, size: float, dur
                     why = "inside the estimated workspace"
             elif route is not None:
                 why = _route_reason(robot, path, duration, q0, route)
+            elif task is None and passes_singular(robot, found.q):  # the only route there is
+                why = "clear of singularities"
             reason = reason or why
             if i == 0:
                 first[scale] = why
@@ -322,12 +324,11 @@ def _route_reason(robot: RobotModel, path: Callable[[float], Any], duration: flo
                   q0: np.ndarray, route: Route) -> str | None:
     """Why a path the bounded IK follows is still refused: the posture-holding route misses it,
     brings a joint within :data:`~ocr.sim.route.ROUTE_MARGIN` of a limit, or passes a posture
-    less well conditioned than :data:`~ocr.sim.feasibility.SINGULAR_RATIO` (and than 90 % of
+    less well conditioned than :data:`~ocr.sim.feasibility.SINGULAR_RATIO` (and than half of
     the start's); else None."""
     from ocr.control.nullspace import bounded_joints
-    from ocr.sim.feasibility import MISS_TOLERANCE, SINGULAR_RATIO, check_feasible
-    from ocr.sim.reach import estimate_workspace
-    from ocr.sim.route import ROUTE_MARGIN, conditioning, route_shortfall
+    from ocr.sim.feasibility import MISS_TOLERANCE, check_feasible
+    from ocr.sim.route import ROUTE_MARGIN, route_shortfall
 
     followed = check_feasible(robot, path, duration, q0, stop_above=MISS_TOLERANCE, route=route)
     if not followed.feasible:
@@ -336,13 +337,23 @@ def _route_reason(robot: RobotModel, path: Callable[[float], Any], duration: flo
     names = [robot.model.names[int(j) + 1] for j in iv]
     short = route_shortfall(followed.q, np.asarray(q0, dtype=float), iq, lo, hi, names)
     if short is not None:
-        return (f"clear of {short[0]}'s limits ({ROUTE_MARGIN:.0%} of its range) on the route "
+        return (f"clear of {short[0]}'s limits ({ROUTE_MARGIN:.1%} of its range) on the route "
                 "that holds the start posture")
-    reach, data = estimate_workspace(robot).r_max, robot.model.createData()
-    ratios = [conditioning(robot, data, q, reach) for q in followed.q]
-    if min(ratios) < min(SINGULAR_RATIO, 0.9 * ratios[0]):
+    if passes_singular(robot, followed.q):
         return "clear of singularities on the route that holds the start posture"
     return None
+
+
+def passes_singular(robot: RobotModel, q: np.ndarray) -> bool:
+    """Whether a route (K, nq) passes a posture whose σ_min(J)/reach is below
+    :data:`~ocr.sim.feasibility.SINGULAR_RATIO` and below half the start's (its first row)."""
+    from ocr.sim.feasibility import SINGULAR_RATIO
+    from ocr.sim.reach import estimate_workspace
+    from ocr.sim.route import conditioning
+
+    reach, data = estimate_workspace(robot).r_max, robot.model.createData()
+    ratios = [conditioning(robot, data, qk, reach) for qk in q]
+    return min(ratios) < min(SINGULAR_RATIO, 0.5 * ratios[0])
 
 
 def _task_path(table: dict, task: Task, q0: np.ndarray) -> TaskPath:

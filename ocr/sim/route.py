@@ -30,10 +30,13 @@ from ocr.robots.model import RobotModel
 
 __all__ = ["ROUTE_MARGIN", "Route", "conditioning", "posture_step", "route_shortfall"]
 
-ROUTE_MARGIN = 0.5 * LIMIT_BAND
+ROUTE_MARGIN = 0.25 * LIMIT_BAND
 """Share of each joint's range the predicted route of a fitted default path keeps from either
-limit (half the barrier's band, where its stiffness is four times its value at the band's
-edge), or the start's share when the start is closer."""
+limit (a quarter of the barrier's band, where its stiffness is 16 times its value at the band's
+edge), or the start's share when the start is closer. Set on the family's development seeds
+(0-99, their straight variants and the bundled arms): the routes of the paths on which pid+g+oc
+lost came to 0-1.4 % of a range, those of paths it tracked to 0.02-0.2 mm to 1.9-2.9 %; half
+the band (5 %) also moved random-93's circle, which it then lost (docs/comparison.md)."""
 
 
 class Route(NamedTuple):
