@@ -226,3 +226,30 @@ def test_a_users_singular_q0_warns_and_is_kept(tmp_path, capsys):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert not warn_singular_start(arm, arm.q_home).singular
+
+
+def test_an_arm_poorly_conditioned_everywhere_keeps_its_home_and_says_so():
+    """random-163 (seed held out from the defaults' development): two parallel z joints leave
+    one task direction weak everywhere, σ_min/reach at most 0.028 over 300 random postures and
+    0.028 at home. Moving the start gains nothing: it is kept, with a note, and the warning
+    does not suggest a --q0 that is no better."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cfg = default_config("random-163")
+    assert "q0" not in cfg.robot
+    assert cfg.experiment["start"].startswith("kept at q = (1.95, -0.562, 1.58")
+    assert "no posture tried near it is better conditioned" in cfg.experiment["start"]
+    arm = load_robot("random-163")
+    with pytest.warns(SingularStartWarning, match="no posture tried near it reaches 0.05"):
+        warn_singular_start(arm, arm.q_home)
+
+
+def test_a_start_moved_but_still_singular_says_how_singular():
+    """random-120-zero (held out) is stretched at q = 0; the best posture found near it is at
+    σ_min/reach 0.040, better than 0 but below 0.05: the note says so."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cfg = default_config("random-120-zero")
+    note = cfg.experiment["start"]
+    assert note.startswith("moved from q = 0 (singular: arm stretched)") and "q0" in cfg.robot
+    assert "still singular (σ_min/reach 0.040, home 0.000)" in note

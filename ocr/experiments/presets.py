@@ -184,8 +184,19 @@ def _fit_start(arm: RobotModel, robot_table: dict) -> tuple[np.ndarray, str | No
         names = [arm.model.names[int(j) + 1] for j in iv[close]]
         reasons.append(f"{', '.join(names[:3])}{' ...' if len(names) > 3 else ''} within "
                        f"{LIMIT_MARGIN:.0%} of a limit")
-    return q_start, (f"moved from {describe_posture(arm, arm.q_home)} ({'; '.join(reasons)}) to "
-                     f"{describe_posture(arm, q_start)}")
+    after = start_conditioning(arm, q_start)
+    if after.singular and after.ratio <= 1.05 * found.ratio and not close.any() \
+            and load <= GRAVITY_LOAD:  # the arm is as poorly conditioned wherever it was tried
+        del robot_table["q0"]
+        return arm.q_home, (f"kept at {describe_posture(arm, arm.q_home)}: singular "
+                            f"(σ_min/reach {found.ratio:.3f}), and no posture tried near it is "
+                            "better conditioned")
+    note = (f"moved from {describe_posture(arm, arm.q_home)} ({'; '.join(reasons)}) to "
+            f"{describe_posture(arm, q_start)}")
+    if after.singular:  # better, not good: say so
+        note += (f", the best-conditioned posture found near it, still singular "
+                 f"(σ_min/reach {after.ratio:.3f}, home {found.ratio:.3f})")
+    return q_start, note
 
 
 def fit_circle(robot: RobotModel, x_start: np.ndarray, radius: float, duration: float,

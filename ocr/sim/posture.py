@@ -131,12 +131,17 @@ def warn_singular_start(robot: RobotModel, q0: np.ndarray) -> StartConditioning:
     found = start_conditioning(robot, q0)
     if found.singular:
         moved = well_conditioned_start(robot, q0)
+        better = start_conditioning(robot, moved).ratio
+        if better >= SINGULAR_RATIO:
+            advice = (f"bend it, e.g. --q0 {_q0_text(robot, moved)} (in a file: q0 = "
+                      f"[{_q0_text(robot, moved).replace(',', ', ')}])")
+        else:  # every posture tried nearby is as bad: a poorly conditioned arm, not a posture
+            advice = (f"no posture tried near it reaches {SINGULAR_RATIO} (best {better:.3f}): "
+                      "give another start far from it, or a task with fewer axes (--axes)")
         warnings.warn(f"the start posture {describe_posture(robot, q0)} is singular "
                       f"({found.kind}: smallest task singular value {found.ratio:.3f} of the "
                       f"reach per rad, below {SINGULAR_RATIO}); the controllers may lose the "
-                      f"path: bend it, e.g. --q0 {_q0_text(robot, moved)} (in a file: q0 = "
-                      f"[{_q0_text(robot, moved).replace(',', ', ')}])",
-                      SingularStartWarning, stacklevel=2)
+                      f"path: {advice}", SingularStartWarning, stacklevel=2)
     return found
 
 
