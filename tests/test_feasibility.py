@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -98,12 +97,22 @@ def test_the_default_circle_of_a_bundled_arm_is_feasible_with_its_margin(name):
     assert "q0" not in cfg.robot and "start" not in cfg.experiment
 
 
-def test_the_check_takes_a_fraction_of_a_second_on_panda():
+def test_the_check_costs_a_bounded_number_of_kinematics_evaluations(monkeypatch):
+    """The IK's work: at most 40 Newton steps at the first sample and 6 at each later one, and
+    on a path it follows, about one per sample (it stops once the miss is 5 % of the
+    tolerance: 433 kinematics evaluations for 200 samples on Panda). A count, not a timing
+    (speed is for benchmarks; about 0.1 s on Panda)."""
+    import ocr.sim.feasibility as feasibility
+
     arm, q0, path, cfg = _default_path("panda")
-    check_feasible(arm, path, cfg.duration, q0)
-    start = time.perf_counter()
-    check_feasible(arm, path, cfg.duration, q0)
-    assert time.perf_counter() - start < 1.0  # ~0.1 s alone; shared machines are slower
+    calls = []
+    error = feasibility._Solver.error
+    monkeypatch.setattr(feasibility._Solver, "error",
+                        lambda self, q, target: calls.append(1) or error(self, q, target))
+    found = check_feasible(arm, path, cfg.duration, q0)
+    samples = len(found.times)
+    assert found.feasible and 0 < len(calls) <= (1 + 40) + (samples - 1) * (1 + 6)
+    assert len(calls) <= 3 * samples, f"{len(calls)} evaluations for {samples} samples"
 
 
 def test_tightened_limits_make_the_path_infeasible_and_name_the_joint():
