@@ -126,15 +126,32 @@ def _jh(ctrl, q):
     return ks.J, ks.H
 
 
+OLD_PATHS = {
+    "random-80-zero": {"type": "circle", "center": [-0.23722029120293386, -0.2187971155075434,
+                                                    1.1436528829599542],
+                       "radius": 0.1283, "plane": [0, 2], "omega": 1.0,
+                       "phase": 1.7971347928178525},
+    "random-53": {"type": "circle", "center": [-0.32820580802902505, 0.4161633127540132,
+                                               0.4702262309831888],
+                  "radius": 0.1073, "plane": [0, 2], "omega": 1.0},
+}
+"""The default circles these arms had before the fit checked the controller's route (issue 18,
+ocr.sim.route): the route check now gives them paths on which the guard need not act, so the
+guard's tests keep the paths that made it trip (random-80-zero's for a 1.2 s run)."""
+
+
 def _arm_run(arm, duration, guard_off=False, handbacks=()):
     """pid and pid+g+oc (``guard_off``: without its guard; ``handbacks``: one more pid+g+oc
-    per hand-back, named handback-HANDBACK) on ARM's default path and start."""
+    per hand-back, named handback-HANDBACK) on ARM's default start, on its path of
+    :data:`OLD_PATHS` if it has one, else its default path."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         config = default_config(arm, controllers=("pid", "pid+g+oc"), duration=duration)
-        if guard_off or handbacks:
+        if guard_off or handbacks or arm in OLD_PATHS:
             import tomllib
             data = tomllib.loads(config.text)
+            if arm in OLD_PATHS:
+                data["trajectory"] = OLD_PATHS[arm]
             ours = next(c for c in data["controllers"] if c["type"] == "pid+g+oc")
             if guard_off:
                 ours["guard"] = False
