@@ -12,6 +12,7 @@ import pytest
 
 from ocr.control.constants import LIMIT_BAND
 from ocr.control.nullspace import bounded_joints
+from ocr.exceptions import TrajectoryError
 from ocr.experiments.presets import (
     _route_reason,
     default_config,
@@ -119,9 +120,9 @@ def test_the_default_path_keeps_the_posture_holding_route_clear_of_the_limits():
 
 def test_a_route_past_a_near_singular_posture_is_refused():
     """random-75-zero's circle moved off the limits (radius 0.06 m) kept every joint clear on
-    the route, but the route's σ_min(J)/reach fell from 0.09 to 0.012 and pid+g+oc drifted to
-    13.5 mm (pid 48; 0.031 mm on the old path). The check refuses it; the fitted circle keeps
-    the route as well conditioned as SINGULAR_RATIO."""
+    the route, but the route's σ_min(J)/reach fell from 0.092 to 0.005 (0.012 in the run) and
+    pid+g+oc drifted to 13.5 mm (pid 48; 0.031 mm on the old path). The check refuses it; the
+    fitted circle keeps the route as well conditioned as SINGULAR_RATIO."""
     config, robot, q0, found = _route_of_default_path("random-75-zero")
     moved = {"type": "circle", "center": [0.43705770613870054, -0.30189756634599163,
                                           1.1587058005655282],
@@ -177,5 +178,22 @@ def test_the_controller_takes_the_route_the_fit_predicts(arm):
     q = run.results["pid+g+oc"].q
     assert np.all(q[:, iq] >= lo - LIMIT_TOLERANCE) and np.all(q[:, iq] <= hi + LIMIT_TOLERANCE)
     t = run.results["pid+g+oc"].t
-    predicted = np.array([np.interp(t, found.times, found.q[:, j]) for j in range(robot.nq)]).T
-    assert np.max(np.abs(q - predicted)[:, iq]) < 0.6  # [rad or m]
+    x0 = TaskKinematics(robot).position(q0)
+    mid = check_feasible(robot, make_trajectory(config.trajectory, robot.m, x0), 4.0, q0,
+                         margin=LIMIT_MARGIN)
+    far = {}
+    for label, ik in (("route", found), ("mid-range", mid)):
+        guess = np.array([np.interp(t, ik.times, ik.q[:, j]) for j in range(robot.nq)]).T
+        far[label] = float(np.max(np.abs(q - guess)[:, iq]))  # [rad or m]
+    print(f"{arm}: largest joint distance to the run, route {far['route']:.2f}, mid-range IK "
+          f"{far['mid-range']:.2f}")  # docs/comparison.md quotes these (pytest -s)
+    assert far["route"] < 0.6 and far["route"] < far["mid-range"], far
+
+
+def test_a_route_of_the_wrong_size_is_a_one_line_error():
+    robot = load_robot("panda")
+    x0 = TaskKinematics(robot).position(robot.q_home)
+    path = make_trajectory({"type": "constant", "x": x0.tolist()}, robot.m, x0)
+    bad = Route(robot.q_home[:3], np.ones(robot.nv))
+    with pytest.raises(TrajectoryError, match="rest posture and weights must have 7 and 7"):
+        check_feasible(robot, path, 1.0, robot.q_home, route=bad)

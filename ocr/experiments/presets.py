@@ -326,9 +326,8 @@ def posture_route(robot: RobotModel, q0: np.ndarray) -> Route | None:
     gains = default_nullspace_gains(robot, q0)
     if gains is None or not np.any(gains.stiffness > 0):
         return None
-    weights = gains.stiffness / gains.stiffness.max()
-    return Route(np.asarray(q0, dtype=float).copy(), weights, gains.limit_band,
-                 float(np.max(gains.limit_stiffness / np.maximum(gains.stiffness, 1e-300))))
+    return Route(np.asarray(q0, dtype=float).copy(), gains.stiffness / gains.stiffness.max(),
+                 gains.limit_band)  # the barrier's default ratio (LIMIT_RATIO) to the posture
 
 
 def _route_reason(robot: RobotModel, path: Callable[[float], Any], duration: float,

@@ -224,6 +224,12 @@ def check_feasible(robot: RobotModel, trajectory: Callable[[float], AnyTarget], 
                               f"got {duration!r}")
     if not 0.0 <= margin < 0.5:
         raise TrajectoryError(f"joint-limit margin must be in [0, 0.5), got {margin!r}")
+    if route is not None and (np.shape(route.rest) != (robot.nq,)
+                              or np.shape(route.weights) != (robot.nv,)):
+        raise TrajectoryError(f"the route's rest posture and weights must have {robot.nq} and "
+                              f"{robot.nv} values for {robot.name}, got "
+                              f"{np.size(route.rest)} and {np.size(route.weights)}; build it "
+                              "with ocr.experiments.presets.posture_route(robot, q0)")
     solver = _Solver(robot, margin, estimate_workspace(robot).r_max, task, route)
     times = np.linspace(0.0, float(duration), max(int(samples), 2))
     targets: Any  # the task's targets, or a position task's positions of shape (K, m)
