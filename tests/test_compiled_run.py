@@ -33,6 +33,11 @@ products round differently from BLAS's); a closed loop feeds those last-bit diff
 1000 samples, and they grow: to 7e-11 at worst measured (the paper arm's tau_o, pid+g+oc), 2e-12
 on the torques. The loop itself is held to the bit against the Python loop over the same
 compiled periods (test_the_compiled_run_is_the_compiled_period_called_from_python_to_the_bit)."""
+# The applied torque τ is compared relative to the sample's largest entry of the torque asked
+# for, τ_task, whose rounding it carries: in these saturated runs the projector mixes a torque far
+# above the bound into the unsaturated joints (kinova's pid+g+oc asks 670 N m of a 4.8 N m joint,
+# its barrier's damper on a joint moving at 7 rad/s deep in the band), and the last bits of that
+# sum are 3.7e-8 of the applied torque's own scale on the joint next to it.
 REPO = Path(__file__).resolve().parents[1]
 FIELDS = ("t", "q", "v", "x", "x_d", "xd_d", "e", "edot", "tau", "tau_task", "tau_o", "cost")
 BOUND = 0.12
@@ -66,12 +71,15 @@ def _run(name: str, kind: str, backend: str, duration: float = 1.0, wrap: bool =
     return res, ctrl
 
 
-def _agree(a: np.ndarray, b: np.ndarray, what: str, rtol: float = RTOL) -> None:
-    """Each sample's arrays agree within rtol relative to the sample's largest entry."""
+def _agree(a: np.ndarray, b: np.ndarray, what: str, rtol: float = RTOL,
+           of: np.ndarray | None = None) -> None:
+    """Each sample's arrays agree within rtol relative to the sample's largest entry (of
+    ``of``, when given)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     assert a.shape == b.shape, f"{what}: shapes {a.shape} != {b.shape}"
     a2, b2 = a.reshape(len(a), -1), b.reshape(len(b), -1)
-    scale = np.max(np.abs(a2), axis=1)
+    ref = a2 if of is None else np.asarray(of, dtype=float).reshape(len(a), -1)
+    scale = np.max(np.abs(ref), axis=1)
     diff = np.max(np.abs(a2 - b2), axis=1)
     rel = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), diff)
     k = int(np.argmax(rel)) if rel.size else 0
@@ -82,8 +90,9 @@ def _agree(a: np.ndarray, b: np.ndarray, what: str, rtol: float = RTOL) -> None:
 def _same(py, cc, what: str, rtol: float = RTOL) -> None:
     assert (py.status, py.message) == (cc.status, cc.message), what
     assert len(py.t) == len(cc.t), what
-    for f in FIELDS:
-        _agree(getattr(py, f), getattr(cc, f), f"{what} {f}", rtol)
+    for f in FIELDS:  # τ relative to τ_task's scale (the comment under RTOL)
+        of = py.tau_task if f == "tau" else None
+        _agree(getattr(py, f), getattr(cc, f), f"{what} {f}", rtol, of)
     np.testing.assert_array_equal(py.saturated, cc.saturated, err_msg=what)
 
 

@@ -108,8 +108,8 @@ def test_overflowing_sensitivities_hand_the_loop_back_instead_of_a_nan_torque(na
             q1 = pin.integrate(arm.model, arm.q_home, np.full(arm.nv, 0.05))  # off the rest
             null, (J, H) = ctrl.workspace.null, _jh(ctrl, q1)
             tau_n = null.evaluate(q1, v, J, H)[0]
-            kept = null.projector(J)[0].dot(null.limit_torque(q1)[0]
-                                            - null.gains.damping * v)  # barrier and damper
+            kept = null.projector(J)[0].dot(null.limit_torque(q1)[0] - (
+                null.gains.damping + null.limit_damper(q1, v)[0]) * v)  # barrier and dampers
             assert np.abs(tau_n - kept).max() > 1e-6  # the posture spring is not zero here
             full = optimal_period(ctrl.params, ctrl.workspace, out.state._replace(
                 guard=(1.0, *out.state.guard[1:])), 0.501, q1, v, target)
@@ -208,8 +208,8 @@ def _tripped(ctrl, arm, share):
 @pytest.mark.parametrize("name", ["panda", "planar-3dof"])
 def test_the_barrier_hand_back_keeps_the_limit_barrier_and_the_null_space_damper(name):
     """``guard_handback = "barrier"``: once the posture spring has faded (share 0) the torque
-    still holds P (u_l − B_n q̇), the barrier and damper of a joint inside its limit band; the
-    ``"pid"`` hand-back holds none of it, ``"nullspace"`` all of τ_n."""
+    still holds P (u_l − (B_n + c_l) q̇), the barrier and dampers of a joint inside its limit
+    band; the ``"pid"`` hand-back holds none of it, ``"nullspace"`` all of τ_n."""
     arm = robot(name)
     lo, hi = arm.model.lowerPositionLimit, arm.model.upperPositionLimit
     q = arm.q_home.copy()
@@ -229,10 +229,10 @@ def test_the_barrier_hand_back_keeps_the_limit_barrier_and_the_null_space_damper
     null = _controller(name).workspace.null
     J, H = _jh(_controller(name), q)
     proj = null.projector(J)[0]
-    u_l = null.limit_torque(q)[0]
-    assert np.abs(u_l).max() > 0  # the barrier acts
+    u_l, c_l = null.limit_torque(q)[0], null.limit_damper(q, v)[0]
+    assert np.abs(u_l).max() > 0 and c_l[0] > 0  # the barrier and its damper act
     np.testing.assert_allclose(tau["barrier"] - tau["pid"],
-                               proj.dot(u_l - null.gains.damping * v), atol=1e-12)
+                               proj.dot(u_l - (null.gains.damping + c_l) * v), atol=1e-12)
     np.testing.assert_allclose(tau["nullspace"] - tau["pid"], null.evaluate(q, v, J, H)[0],
                                atol=1e-12)
     with pytest.raises(GainError, match="guard_handback"):

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from ocr.control.base import AnyTarget, ControlSignals
+from ocr.control.constants import LIMIT_DAMPING_BAND, LIMIT_DAMPING_HOLD
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NULL_METRICS, GravityTerm, NullSpaceGains, NullSpaceTerm
 from ocr.control.period import OptimiserParams, OptimiserState, Period, Workspace, optimal_period
@@ -57,8 +58,8 @@ _FIELDS = {
     OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
     GaussNewtonGains: {"time_constant", "damping", "ramp", "guard", "handback"},  # hand-back: Py
     Workspace: {"task", "propagator", "gravity", "null", "eye"},
-    NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_band", "regularisation",
-                     "metric"},
+    NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_damping", "limit_band",
+                     "regularisation", "metric"},
 }
 """The fields the compiled period knows, per class: any other field means Python."""
 
@@ -72,7 +73,7 @@ _ATTRIBUTES = {
     SensitivityPropagator: {"model", "data", "scheme", "substeps", "columns", "_rk4"},
     GravityTerm: {"model", "data"},
     NullSpaceTerm: {"model", "gains", "_eye_m", "q_rest", "metric", "eps", "_eye_n", "_flat",
-                    "_iq", "_iv", "_lo", "_hi", "_band", "_kl"},
+                    "_iq", "_iv", "_lo", "_hi", "_band", "_kl", "_cl"},
 }
 """The instance attributes the compiled period knows of the evaluators it replaces."""
 
@@ -111,6 +112,7 @@ def _code() -> dict[str, object]:
         "NullSpaceTerm.evaluate": NullSpaceTerm.evaluate,
         "NullSpaceTerm.projector": NullSpaceTerm.projector,
         "NullSpaceTerm.limit_torque": NullSpaceTerm.limit_torque,
+        "NullSpaceTerm.limit_damper": NullSpaceTerm.limit_damper,
         "period.optimal_period": period.optimal_period,
         "period._update": period._update,
         "period.saturate": period.saturate,
@@ -249,7 +251,8 @@ class CompiledPeriod:
             ng = null.gains
             self.native.set_null(_vector(ng.stiffness), _vector(ng.damping), _vector(null._iq),
                                  _vector(null._iv), _vector(null._lo), _vector(null._hi),
-                                 _vector(null._band), _vector(null._kl))
+                                 _vector(null._band), _vector(null._kl), _vector(null._cl),
+                                 LIMIT_DAMPING_BAND, LIMIT_DAMPING_HOLD)
             self._push_rest()
         n, m, c = p.n, p.m, p.columns
         nc = n * c

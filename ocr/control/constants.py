@@ -7,8 +7,8 @@ One home for each number: signatures, the registry's keys and the arm-scaled def
 from __future__ import annotations
 
 __all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_RISES", "GUARD_WINDOW", "LIMIT_BAND",
-           "LIMIT_RATIO", "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME",
-           "TIME_CONSTANT"]
+           "LIMIT_DAMPING", "LIMIT_DAMPING_BAND", "LIMIT_DAMPING_HOLD", "LIMIT_RATIO",
+           "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME", "TIME_CONSTANT"]
 
 SAMPLE_TIME = 1e-3
 """Control period T_s [s] (the paper's 1 kHz)."""
@@ -20,6 +20,18 @@ LIMIT_BAND = 0.1
 """Band of each joint's range, as a fraction of it, where the limit barrier acts."""
 LIMIT_RATIO = 16.0
 """Default limit-barrier stiffness k_l as a multiple of the posture stiffness K_n."""
+LIMIT_DAMPING = 6.0
+"""Default barrier damper c_l = LIMIT_DAMPING √(k_l / K_n) B_n (:mod:`ocr.control.nullspace`):
+deep in the band, where c ≈ c_l δ/(2 s), the barrier's damping ratio is LIMIT_DAMPING / 2 times
+the posture's."""
+LIMIT_DAMPING_BAND = 0.5
+"""Share of the barrier's band, next to the limit, where its damper acts: in the outer half the
+barrier is soft, and a damper there only drags the task's own motion of the joint (random-66 on
+the realistic plant: 2.81 mm with it, 0.247 without)."""
+LIMIT_DAMPING_HOLD = 0.25
+"""Margin, as a share of the barrier's band, below which its damper is held (at c_l): deeper,
+a damper that kept growing would outrun the sampled loop (a joint of panda pushed past its limit
+got 280 000/s on its own inertia)."""
 NULL_REGULARISATION = 1e-3
 """ε of the null-space projector's J Jᵀ + ε I, relative to trace(J Jᵀ) / m."""
 MAX_TAU_O = 1e4

@@ -14,7 +14,13 @@ from __future__ import annotations
 import numpy as np
 
 from ocr.control.base import task_jacobian
-from ocr.control.constants import LIMIT_BAND, LIMIT_RATIO, LM_DAMPING, TIME_CONSTANT
+from ocr.control.constants import (
+    LIMIT_BAND,
+    LIMIT_DAMPING,
+    LIMIT_RATIO,
+    LM_DAMPING,
+    TIME_CONSTANT,
+)
 from ocr.control.gains import OptimalGains, PIDGains
 from ocr.control.nullspace import NullSpaceGains
 from ocr.control.updates import GaussNewtonGains
@@ -180,7 +186,10 @@ def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
     of 3600/s, which a 1 kHz loop cannot hold), and its spring and damper use at most
     :data:`NULL_EFFORT_SHARE` of its effort limit at 1 rad and 1 rad/s from rest (a 0.05 N m
     wrist got 1.7 N m/rad). The barrier is ``limit_ratio`` times stiffer than the posture
-    spring at the edge of its band (``limit_band`` of each range). The projector's metric is
+    spring at the edge of its band (``limit_band`` of each range), and its damper
+    c_l = :data:`~ocr.control.constants.LIMIT_DAMPING` √``limit_ratio`` B_n keeps its damping
+    ratio at three times the posture's where it is stiff (:mod:`ocr.control.nullspace`: without
+    it the barrier rings, a 48 mm whip on random-122-zero). The projector's metric is
     M⁻¹ at the rest posture (``metric``, :mod:`ocr.control.nullspace`): the kinematic projector
     lets the posture torque accelerate the tool, by far the most on light joints. On a task
     with rotational axes (:func:`constrains_orientation`) the default metric is the identity
@@ -201,4 +210,5 @@ def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,
                             NULL_EFFORT_SHARE * effort])
     bn = np.minimum.reduce([2.0 * damping * bandwidth * inertia,
                             2.0 * damping * NULL_MAX_RATE * own, NULL_EFFORT_SHARE * effort])
-    return NullSpaceGains.create(robot.nv, kn, bn, limit_ratio * kn, limit_band, metric=metric)
+    return NullSpaceGains.create(robot.nv, kn, bn, limit_ratio * kn, limit_band, metric=metric,
+                                 limit_damping=LIMIT_DAMPING * np.sqrt(limit_ratio) * bn)

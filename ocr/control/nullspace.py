@@ -8,8 +8,10 @@ together with those two derivatives, from analytical algorithms only.
 Null space (n > m): with a constant symmetric metric W, A = J W Jᵀ + ε I and P = I − Jᵀ A⁻¹ J W
 (ε fixed at construction, relative to the arm's scale trace(J W Jᵀ)/m at the rest posture),
 
-    τ_n = P u,   u = K_n (q_rest ⊖ q) − B_n q̇ + u_l(q),
+    τ_n = P u,   u = K_n (q_rest ⊖ q) − (B_n + c_l(q)) q̇ + u_l(q),
     u_l,i = k_l,i (δ_i²/s_i − δ_i) (away from the limit) for a margin s_i < δ_i,
+    c_l,i = c_i (δ_d,i/s_i − 1) for s_i < δ_d,i = δ_i / 2 while q_i approaches that limit,
+            held below δ_i / 4 (zero for a joint moving away),
 
 W is the identity (``metric = "identity"``, the kinematic projector) or M⁻¹ at the rest posture
 scaled to a unit mean diagonal (``metric = "inertia"``, the default of :mod:`ocr.control.defaults`).
@@ -22,12 +24,20 @@ worse). W is frozen at the rest posture, so it is a constant and the derivatives
 u_l the negative gradient of a barrier acting in a band δ_i = β (hi_i − lo_i) inside each bounded
 joint's range, s_i = q_i − lo_i or hi_i − q_i the margin to the nearer limit: zero at the band's
 edge and growing like 1/s_i towards the limit (its stiffness k_l δ²/s² grows without bound); it is
-held constant for s_i < δ_i / 100 (beyond the limit too), so it stays finite. Its derivatives,
-with dJ_k = ∂J/∂q_k taken from the task Hessian H and y = A⁻¹ J W u:
+held constant for s_i < δ_i / 100 (beyond the limit too), so it stays finite. A spring that
+stiff with only the posture's damper rings: 1.4 % of a range from a limit the barrier is 800
+times stiffer than the posture spring, and B_n, sized for K_n, leaves it a damping ratio of
+0.04 (random-122-zero whipped to 48 mm there). The barrier's damper c_l grows like the square
+root of its stiffness, so its damping ratio stays put where the barrier is stiff: it acts only in
+the band's inner half (in the outer half the barrier is soft, and a damper there would only drag
+the task's own motion of the joint), only on a joint moving towards the limit (a velocity damper:
+the motion back out is free, and half of the encoders' velocity noise is not fed through it), and
+it is held below a quarter of the band (deeper it would outrun the sampled loop). Its derivatives, with dJ_k = ∂J/∂q_k taken from the task Hessian H and
+y = A⁻¹ J W u:
 
-    T_q = P (K_n ∂(q_rest ⊖ q)/∂q + ∂u_l/∂q) + [(∂P/∂q_k) u]_k,
+    T_q = P (K_n ∂(q_rest ⊖ q)/∂q + ∂u_l/∂q − diag(∂c_l/∂q ⊙ q̇)) + [(∂P/∂q_k) u]_k,
     (∂P/∂q_k) u = −dJ_kᵀ y − Jᵀ A⁻¹ (dJ_k W τ_n − J W dJ_kᵀ y),
-    T_v = −P B_n.
+    T_v = −P (B_n + c_l).
 
 The projector is differentiated, not frozen, so the sensitivities stay exact.
 """
@@ -40,7 +50,12 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ocr.control.constants import LIMIT_BAND, NULL_REGULARISATION
+from ocr.control.constants import (
+    LIMIT_BAND,
+    LIMIT_DAMPING_BAND,
+    LIMIT_DAMPING_HOLD,
+    NULL_REGULARISATION,
+)
 from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
@@ -61,6 +76,9 @@ class NullSpaceGains:
         limit_stiffness: Barrier stiffness k_l [N m/rad], of shape (n,), non-negative; acts
             only within ``limit_band`` of a bounded joint's limits.
         limit_band: Band β as a fraction of each joint's range, in (0, 0.5).
+        limit_damping: Barrier damping c_l [N m s/rad], of shape (n,), non-negative: the
+            damper c_l (δ/s − 1) q̇ that grows with the barrier's stiffness in the band (zero at
+            its edge), so that the barrier does not ring (module docstring).
         regularisation: ε / (trace(J W Jᵀ)/m) of the projector's A = J W Jᵀ + ε I, positive.
         metric: The projector's metric W: ``"identity"`` (kinematic, P = I − Jᵀ A⁻¹ J) or
             ``"inertia"`` (M⁻¹ at the rest posture: dynamically consistent there).
@@ -69,6 +87,7 @@ class NullSpaceGains:
     stiffness: np.ndarray
     damping: np.ndarray
     limit_stiffness: np.ndarray
+    limit_damping: np.ndarray
     limit_band: float = LIMIT_BAND
     regularisation: float = NULL_REGULARISATION
     metric: str = "identity"
@@ -76,8 +95,8 @@ class NullSpaceGains:
     @classmethod
     def create(cls, n: int, stiffness: ArrayLike, damping: ArrayLike,
                limit_stiffness: ArrayLike = 0.0, limit_band: float = LIMIT_BAND,
-               regularisation: float = NULL_REGULARISATION, metric: str = "identity"
-               ) -> NullSpaceGains:
+               regularisation: float = NULL_REGULARISATION, metric: str = "identity",
+               limit_damping: ArrayLike = 0.0) -> NullSpaceGains:
         """Validated gains for an n-joint arm (scalars broadcast to every joint).
 
         Raises:
@@ -94,6 +113,7 @@ class NullSpaceGains:
         return cls(as_vector(stiffness, n, "null_stiffness", sign="nonnegative"),
                    as_vector(damping, n, "null_damping", sign="nonnegative"),
                    as_vector(limit_stiffness, n, "limit_stiffness", sign="nonnegative"),
+                   as_vector(limit_damping, n, "limit_damping", sign="nonnegative"),
                    band, reg, metric)
 
     @property
@@ -168,6 +188,7 @@ class NullSpaceTerm:
         self._iq, self._iv, self._lo, self._hi = iq[keep], iv[keep], lo[keep], hi[keep]
         self._band = gains.limit_band * (self._hi - self._lo)
         self._kl = gains.limit_stiffness[iv][keep]
+        self._cl = gains.limit_damping[iv][keep]
 
     def set_rest(self, q_rest: np.ndarray, jacobian_rest: np.ndarray) -> None:
         """Set the rest posture (nq,), the metric W there and ε from the task Jacobian there
@@ -203,6 +224,31 @@ class NullSpaceTerm:
                 du[self._iv] += np.where(active & (s > floor), -k * band**2 / sc**2, 0.0)
         return u, du
 
+    def limit_damper(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The barrier's damping coefficients c_i = c_l,i (δ_d,i/s_i − 1) [N m s/rad] of the
+        joints moving towards a limit within δ_d = :data:`~ocr.control.constants.LIMIT_DAMPING_BAND`
+        δ of it (held for s_i < :data:`~ocr.control.constants.LIMIT_DAMPING_HOLD` δ_i; zero
+        elsewhere, and for a joint moving away) and their derivatives ∂c_i/∂q_i, both of shape
+        (n,); the damper's torque is −c ⊙ q̇ (continuous in q̇: zero on both sides of q̇_i = 0).
+
+        Args:
+            q: Configuration, of shape (nq,).
+            v: Joint velocity [rad/s], of shape (n,).
+        """
+        n = self.model.nv
+        c, dc = np.zeros(n), np.zeros(n)
+        if self._iq.size and np.any(self._cl > 0):
+            qs, vs, cl = q[self._iq], v[self._iv], self._cl
+            band, hold = LIMIT_DAMPING_BAND * self._band, LIMIT_DAMPING_HOLD * self._band
+            for s, sign in ((qs - self._lo, 1.0), (self._hi - qs, -1.0)):
+                active = (s < band) & (sign * vs < 0.0)  # approaching this limit
+                if not active.any():
+                    continue
+                sc = np.maximum(s, hold)
+                c[self._iv] += np.where(active, cl * (band / sc - 1.0), 0.0)
+                dc[self._iv] += np.where(active & (s > hold), -sign * cl * band / sc**2, 0.0)
+        return c, dc
+
     def evaluate(self, q: np.ndarray, v: np.ndarray, J: np.ndarray, H: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(τ_n [N m] (n,), T_q = ∂τ_n/∂q (n, n), T_v = ∂τ_n/∂q̇ (n, n)) at one sample.
@@ -222,7 +268,8 @@ class NullSpaceTerm:
             d = pin.difference(self.model, q, self.q_rest)
             dd = pin.dDifference(self.model, q, self.q_rest, pin.ARG0)
         u_l, du_l = self.limit_torque(q)
-        u = g.stiffness * d - g.damping * v + u_l
+        c_l, dc_l = self.limit_damper(q, v)
+        u = g.stiffness * d - (g.damping + c_l) * v + u_l
         tau_n = proj.dot(u)
         if metric is None:
             wu, w_tau, jw = u, tau_n, J
@@ -232,6 +279,6 @@ class NullSpaceTerm:
         hy = H @ y  # column k: dJ_kᵀ y, (n, n)
         h_tau = np.tensordot(w_tau, H, axes=(0, 0)).T  # [i, k] = (dJ_k W τ_n)_i, (m, n)
         dpu = -hy - a_inv_j.T.dot(h_tau - jw.dot(hy))  # A⁻¹ symmetric: Jᵀ A⁻¹ = (A⁻¹ J)ᵀ
-        t_q = proj.dot(g.stiffness[:, None] * dd + np.diag(du_l)) + dpu
-        t_v = -proj * g.damping[None, :]
+        t_q = proj.dot(g.stiffness[:, None] * dd + np.diag(du_l - dc_l * v)) + dpu
+        t_v = -proj * (g.damping + c_l)[None, :]
         return tau_n, t_q, t_v

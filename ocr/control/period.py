@@ -311,14 +311,14 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
 def _faded_null(p: OptimiserParams, null: NullSpaceTerm, share: float, tau_n: np.ndarray,
                 q: np.ndarray, v: np.ndarray, J: np.ndarray) -> np.ndarray:
     """The null-space torque after the hand-back: ``share`` of it (``handback = "pid"``), or
-    the limit barrier and the damper P (u_l − B_n q̇) in full and ``share`` of the posture
+    the limit barrier and the dampers P (u_l − (B_n + c_l) q̇) in full and ``share`` of the posture
     spring (``"barrier"``), or all of it (``"nullspace"``)."""
     handback = p.gauss_newton.handback
     if handback == "nullspace":
         return tau_n
     if handback == "pid":
         return share * tau_n
-    kept = null.limit_torque(q)[0] - null.gains.damping * v
+    kept = null.limit_torque(q)[0] - (null.gains.damping + null.limit_damper(q, v)[0]) * v
     return share * tau_n + (1.0 - share) * null.projector(J)[0].dot(kept)
 
 

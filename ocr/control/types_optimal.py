@@ -74,6 +74,9 @@ OPTIMAL_KEYS = (
         "2·10 Ĩ_i"),
     Key("limit_stiffness", NUMBERS, "N m/rad", None, "joint-limit barrier stiffness per joint",
         "16 K_n"),
+    Key("limit_damping", NUMBERS, "N m s/rad", None, "damper of the joint-limit barrier per "
+        "joint: c_l (δ/(2s) − 1) q̇ on a joint approaching its limit within half the band (s "
+        "the margin, δ the band; held at c_l below δ/4)", "6 √limit_ratio B_n"),
     Key("limit_band", NUMBER, "", LIMIT_BAND, "band of each joint's range where the barrier acts"),
     Key("limit_ratio", NUMBER, "", LIMIT_RATIO, "default limit_stiffness as a multiple of the "
         "posture stiffness K_n (at the edge of the band)"),
@@ -117,6 +120,7 @@ def _defaults(gravity: bool):
         if out["nullspace"] and null is not None:
             out.update({"null_stiffness": null.stiffness, "null_damping": null.damping,
                         "limit_stiffness": null.limit_stiffness,
+                        "limit_damping": null.limit_damping,
                         "limit_band": null.limit_band,
                         "limit_ratio": float(given.get("limit_ratio", LIMIT_RATIO)),
                         "null_regularisation": null.regularisation,
@@ -158,7 +162,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
                                      t.get("limit_stiffness", 0.0),
                                      t.get("limit_band", LIMIT_BAND),
                                      t.get("null_regularisation", NULL_REGULARISATION),
-                                     t.get("null_metric", "inertia"))
+                                     t.get("null_metric", "inertia"),
+                                     t.get("limit_damping", 0.0))
     return OnlineOptimalController(
         robot, pid_gains(robot, t, ctx.task), optimal, ctx.sample_time, ctx.torque_limit, ctx.model,
         sensitivity=t["sensitivity"], scheme=t["scheme"], substeps=int(t["substeps"]),

@@ -132,10 +132,12 @@ public:
   }
 
   // The null-space term's fixed gains (ocr.control.nullspace.NullSpaceTerm): K_n, B_n (n,) and
-  // the barrier's joints (idx_q, idx_v as doubles), limits, bands and stiffnesses (one each).
+  // the barrier's joints (idx_q, idx_v as doubles), limits, bands, stiffnesses and dampings
+  // (one each).
   void set_null(std::vector<double> stiffness, std::vector<double> damping,
                 std::vector<double> iq, std::vector<double> iv, std::vector<double> lo,
-                std::vector<double> hi, std::vector<double> band, std::vector<double> kl) {
+                std::vector<double> hi, std::vector<double> band, std::vector<double> kl,
+                std::vector<double> cl, double damper_band, double hold) {
     kn_ = as_vector(stiffness, n_, "null stiffness");
     bn_ = as_vector(damping, n_, "null damping");
     const long b = static_cast<long>(iq.size());
@@ -144,6 +146,9 @@ public:
     hi_ = as_vector(hi, b, "upper");
     band_ = as_vector(band, b, "band");
     kl_ = as_vector(kl, b, "limit stiffness");
+    cl_ = as_vector(cl, b, "limit damping");
+    damper_band_ = damper_band;
+    hold_ = hold;
     iq_.assign(iq.begin(), iq.end());
     iv_.assign(iv.begin(), iv.end());
     for (long j = 0; j < b; ++j)
@@ -347,9 +352,10 @@ private:
       dd_.setZero();
       pinocchio::dDifference(model_, qv_, rest_, dd_, pinocchio::ARG0);
     }
-    Vector ul = Vector::Zero(n), dul = Vector::Zero(n);
+    Vector ul = Vector::Zero(n), dul = Vector::Zero(n), cl = Vector::Zero(n),
+           dcl = Vector::Zero(n);  // barrier torque and stiffness, its damper and d(damper)/dq
     for (std::size_t j = 0; j < iq_.size(); ++j) {
-      const double qs = q[iq_[j]], band = band_[j], k = kl_[j], floor = 0.01 * band;
+      const double qs = q[iq_[j]], band = band_[j], k = kl_[j], c = cl_[j], floor = 0.01 * band;
       const double margins[2] = {qs - lo_[j], hi_[j] - qs}, signs[2] = {1.0, -1.0};
       for (int side = 0; side < 2; ++side) {
         const double s = margins[side];
@@ -357,9 +363,15 @@ private:
         const double sc = std::max(s, floor);
         ul[iv_[j]] += signs[side] * k * (band * band / sc - band);
         if (s > floor) dul[iv_[j]] += -k * (band * band) / (sc * sc);
+        const double inner = damper_band_ * band;  // the damper's band, and its hold
+        if (!(s < inner) || !(signs[side] * v[iv_[j]] < 0.0)) continue;  // approaching only
+        const double hold = hold_ * band, sd = std::max(s, hold);
+        cl[iv_[j]] += c * (inner / sd - 1.0);
+        if (s > hold) dcl[iv_[j]] += -signs[side] * c * inner / (sd * sd);
       }
     }
-    const Vector u = (kn_.cwiseProduct(dq_) - bn_.cwiseProduct(v)) + ul;
+    const Vector damp = bn_ + cl;
+    const Vector u = (kn_.cwiseProduct(dq_) - damp.cwiseProduct(v)) + ul;
     taun_.noalias() = proj * u;
     const Vector wu = inertia_ ? Vector(metric_ * u) : u;
     const Vector wtau = inertia_ ? Vector(metric_ * taun_) : taun_;
@@ -383,10 +395,10 @@ private:
     Matrix dpu = -hy;
     dpu.noalias() -= ainvj.transpose() * inner;
     Matrix stiff = kn_.asDiagonal() * dd_;
-    stiff.diagonal() += dul;
+    stiff.diagonal() += dul - dcl.cwiseProduct(v);
     tqn_.noalias() = proj * stiff;
     tqn_ += dpu;
-    tvn_ = -(proj * bn_.asDiagonal());
+    tvn_ = -(proj * damp.asDiagonal());
   }
 
   // out[c, k] += sum_i H[c, k, i] f_i.
@@ -604,7 +616,8 @@ private:
   Vector q0_, qs_, tau_;
   // The null-space term.
   bool null_ = false, inertia_ = false;
-  Vector kn_, bn_, lo_, hi_, band_, kl_, taun_, qv_, dq_, rest_;
+  Vector kn_, bn_, lo_, hi_, band_, kl_, cl_, taun_, qv_, dq_, rest_;
+  double damper_band_ = 1.0, hold_ = 0.01;
   std::vector<long> iq_, iv_;
   Matrix tqn_, tvn_, dd_, metric_;
   double eps_ = 0.0;
@@ -624,7 +637,9 @@ void register_period(nb::module_ &m) {
            "raise.")
       .def("set_null", &OptimalPeriod::set_null, nb::arg("stiffness"), nb::arg("damping"),
            nb::arg("idx_q"), nb::arg("idx_v"), nb::arg("lower"), nb::arg("upper"),
-           nb::arg("band"), nb::arg("limit_stiffness"), "Switch the null-space term on.")
+           nb::arg("band"), nb::arg("limit_stiffness"),
+           nb::arg("limit_damping"), nb::arg("damper_band"),
+           nb::arg("damper_hold"), "Switch the null-space term on.")
       .def("set_rest", &OptimalPeriod::set_rest, nb::arg("q_rest"), nb::arg("metric"),
            nb::arg("eps"), "The null-space term's rest posture, metric (empty: I) and eps.")
       .def("kernel", &OptimalPeriod::kernel, nb::arg("q"), nb::arg("v"), nb::arg("tau"),
