@@ -32,8 +32,9 @@ root of its stiffness, so its damping ratio stays put where the barrier is stiff
 the band's inner half (in the outer half the barrier is soft, and a damper there would only drag
 the task's own motion of the joint), only on a joint moving towards the limit (a velocity damper:
 the motion back out is free, and half of the encoders' velocity noise is not fed through it), and
-it is held below a quarter of the band (deeper it would outrun the sampled loop). Its derivatives, with dJ_k = ∂J/∂q_k taken from the task Hessian H and
-y = A⁻¹ J W u:
+it is held below a quarter of the band (deeper it would outrun the sampled loop). Its
+derivatives, with dJ_k = ∂J/∂q_k taken from the task Hessian H and y = A⁻¹ J W u (T_v jumps
+where a damped joint's q̇_i changes sign; the torque is continuous there):
 
     T_q = P (K_n ∂(q_rest ⊖ q)/∂q + ∂u_l/∂q − diag(∂c_l/∂q ⊙ q̇)) + [(∂P/∂q_k) u]_k,
     (∂P/∂q_k) u = −dJ_kᵀ y − Jᵀ A⁻¹ (dJ_k W τ_n − J W dJ_kᵀ y),
