@@ -73,7 +73,7 @@ _ATTRIBUTES = {
     SensitivityPropagator: {"model", "data", "scheme", "substeps", "columns", "_rk4"},
     GravityTerm: {"model", "data"},
     NullSpaceTerm: {"model", "gains", "_eye_m", "q_rest", "metric", "eps", "_eye_n", "_flat",
-                    "_iq", "_iv", "_lo", "_hi", "_band", "_kl", "_cl"},
+                    "_iq", "_iv", "_lo", "_hi", "_band", "_kl", "_cl", "_damped"},
 }
 """The instance attributes the compiled period knows of the evaluators it replaces."""
 

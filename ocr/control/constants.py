@@ -30,8 +30,9 @@ barrier is soft, and a damper there only drags the task's own motion of the join
 the realistic plant: 2.81 mm with it, 0.247 without)."""
 LIMIT_DAMPING_HOLD = 0.25
 """Margin, as a share of the barrier's band, below which its damper is held (at c_l): deeper,
-a damper that kept growing would outrun the sampled loop (a joint of panda pushed past its limit
-got 280 000/s on its own inertia)."""
+a damper that kept growing would outrun the sampled loop (held only at δ/100, it reached
+280 000/s on a panda joint's own inertia, the joint pushed past its limit in the saturated
+panda run of tests/test_compiled_run.py)."""
 NULL_REGULARISATION = 1e-3
 """ε of the null-space projector's J Jᵀ + ε I, relative to trace(J Jᵀ) / m."""
 MAX_TAU_O = 1e4

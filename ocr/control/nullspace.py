@@ -78,8 +78,9 @@ class NullSpaceGains:
             only within ``limit_band`` of a bounded joint's limits.
         limit_band: Band β as a fraction of each joint's range, in (0, 0.5).
         limit_damping: Barrier damping c_l [N m s/rad], of shape (n,), non-negative: the
-            damper c_l (δ/s − 1) q̇ that grows with the barrier's stiffness in the band (zero at
-            its edge), so that the barrier does not ring (module docstring).
+            damper c_l (δ/(2s) − 1) q̇ on a joint approaching its limit within half the band
+            (held at c_l below a quarter of it), so that the barrier does not ring (module
+            docstring).
         regularisation: ε / (trace(J W Jᵀ)/m) of the projector's A = J W Jᵀ + ε I, positive.
         metric: The projector's metric W: ``"identity"`` (kinematic, P = I − Jᵀ A⁻¹ J) or
             ``"inertia"`` (M⁻¹ at the rest posture: dynamically consistent there).
@@ -190,6 +191,7 @@ class NullSpaceTerm:
         self._band = gains.limit_band * (self._hi - self._lo)
         self._kl = gains.limit_stiffness[iv][keep]
         self._cl = gains.limit_damping[iv][keep]
+        self._damped = bool(np.any(self._cl > 0))
 
     def set_rest(self, q_rest: np.ndarray, jacobian_rest: np.ndarray) -> None:
         """Set the rest posture (nq,), the metric W there and ε from the task Jacobian there
@@ -238,7 +240,7 @@ class NullSpaceTerm:
         """
         n = self.model.nv
         c, dc = np.zeros(n), np.zeros(n)
-        if self._iq.size and np.any(self._cl > 0):
+        if self._damped:
             qs, vs, cl = q[self._iq], v[self._iv], self._cl
             band, hold = LIMIT_DAMPING_BAND * self._band, LIMIT_DAMPING_HOLD * self._band
             for s, sign in ((qs - self._lo, 1.0), (self._hi - qs, -1.0)):
