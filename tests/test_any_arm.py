@@ -11,6 +11,9 @@ stretched and singular at q = 0 whose default start is moved (random-17-zero, ra
 and two arms whose paths, fitted with a 5 % margin to the limits, needed a joint inside the
 barrier's 10 % band or at its bound (random-31 lost to the PID; non-redundant random-57 tracked
 at 0.06 mm with a joint 0.26 rad past its limit): the fit keeps the band's margin since.
+random-219 (3 joints, seed 219 of the slice the defaults were judged on) has a PD mode at
+2.7/s: at the old fixed 20 ms time constant pid+g+oc was 0.61 mm against pid's 0.33
+(ocr.control.loop_modes).
 """
 
 from __future__ import annotations
@@ -45,7 +48,7 @@ def _excess(run, name: str) -> float:
 
 
 SLOW = pytest.mark.slow
-FULL = {"random-31": 4.0, "random-57": 4.0, "random-22-zero": 4.0}
+FULL = {"random-31": 4.0, "random-57": 4.0, "random-22-zero": 4.0, "random-219": 4.0}
 """Arms run for the family's 4 s: with the old 5 % fit, random-31's guard tripped at 3.1 s and
 random-57's joint passed its limit after 3 s, so a 3 s run would pass either way; random-22-zero
 passed at 3 s and not at 4 (0.93 mm against pid 2.94) until the fit checked the route that holds
@@ -57,7 +60,7 @@ the start posture (ocr.sim.route)."""
                                  pytest.param("random-38", marks=SLOW), "random-57",
                                  pytest.param("random-31", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
-                                 pytest.param("random-22-zero", marks=SLOW)])
+                                 pytest.param("random-22-zero", marks=SLOW), "random-219"])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm, FULL.get(arm, 3.0))
     s = run.summaries

@@ -8,12 +8,23 @@ from __future__ import annotations
 
 __all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_RISES", "GUARD_WINDOW", "LIMIT_BAND",
            "LIMIT_DAMPING", "LIMIT_DAMPING_BAND", "LIMIT_DAMPING_HOLD", "LIMIT_RATIO",
-           "LM_DAMPING", "MAX_TAU_O", "NULL_REGULARISATION", "SAMPLE_TIME", "TIME_CONSTANT"]
+           "LM_DAMPING", "LOOP_RATIO", "MAX_TAU_O", "MAX_TIME_CONSTANT", "NULL_REGULARISATION",
+           "SAMPLE_TIME", "TIME_CONSTANT"]
 
 SAMPLE_TIME = 1e-3
 """Control period T_s [s] (the paper's 1 kHz)."""
 TIME_CONSTANT = 0.02
-"""Gauss-Newton time constant T_c [s]: the predicted w shrinks by T_s / T_c per period."""
+"""Gauss-Newton time constant T_c [s]: the predicted w shrinks by T_s / T_c per period (the
+default on an arm with as many joints as task axes may be longer:
+:func:`ocr.control.defaults.default_time_constant`)."""
+LOOP_RATIO = 0.2
+"""T_c σ_min of the default time constant on an arm with n = m: T_c = LOOP_RATIO / σ_min where
+that is longer than TIME_CONSTANT, σ_min the slowest decay rate [1/s] of the stabilising PD at
+the start (:mod:`ocr.control.loop_modes`). A PD that settles at 10/s or faster (both bundled
+arms with n = m: 16-17/s) keeps 20 ms; 0.5 would slow them by 1.5-1.8× and most random arms
+with n = m by about 2× (scripts/family_contest.py slices, docs/method.md)."""
+MAX_TIME_CONSTANT = 0.25
+"""Longest default T_c [s] (a start close to a singularity, where σ_min → 0)."""
 LM_DAMPING = 1e-2
 """Gauss-Newton (Levenberg-Marquardt) damping λ relative to trace(Gᵀ K_o G) / m."""
 LIMIT_BAND = 0.1

@@ -19,9 +19,12 @@ from ocr.control.constants import (
     LIMIT_DAMPING,
     LIMIT_RATIO,
     LM_DAMPING,
+    LOOP_RATIO,
+    MAX_TIME_CONSTANT,
     TIME_CONSTANT,
 )
 from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.loop_modes import loop_modes
 from ocr.control.nullspace import NullSpaceGains
 from ocr.control.updates import GaussNewtonGains
 from ocr.kinematics.tasks import PositionTask, Task
@@ -29,7 +32,7 @@ from ocr.robots.model import RobotModel
 
 __all__ = ["constrains_orientation", "default_gauss_newton_gains", "default_joint_damping",
            "default_nullspace_gains", "default_optimal_gains", "default_pid_gains",
-           "joint_inertia", "task_inertia", "task_size"]
+           "default_time_constant", "joint_inertia", "task_inertia", "task_size"]
 
 TASK_REGULARISATION = 1e-2
 """ε_rel of the task-space inertia used for default gains."""
@@ -167,6 +170,36 @@ def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray |
 def default_gauss_newton_gains() -> GaussNewtonGains:
     """T_c = 20 ms, λ_rel = 1e-2, ramp and guard on: the same on every arm (docs/method.md)."""
     return GaussNewtonGains.create(TIME_CONSTANT, LM_DAMPING, True, True)
+
+
+def default_time_constant(robot: RobotModel, kp: np.ndarray, kd: np.ndarray,
+                          q: np.ndarray | None = None, task: Task | None = None) -> float:
+    """Default Gauss-Newton T_c [s]: TIME_CONSTANT; on a position task with as many joints as
+    task axes, LOOP_RATIO / σ_min when that is longer (at most MAX_TIME_CONSTANT).
+
+    σ_min is the slowest decay rate of the Cartesian PD at q (:func:`loop_modes`). With n = m
+    the PD's K_d is the arm's only damping (:func:`default_joint_damping` is zero), and a mode
+    slower than the axes' 25 rad/s keeps the damping ratio ω/25: the step at 20 ms outruns it
+    and drives it (random-219: 0.61 mm at 20 ms, 0.030 at 0.074 s, where the PID with gravity
+    has 0.052). A redundant arm's joint damping damps those modes, and there a longer T_c only
+    slowed the optimiser down (random-263-zero: 0.94 mm at 20 ms, 3.55 at 0.1 s). Tasks with
+    rotational axes keep TIME_CONSTANT: the rule was measured on position tasks only (on the
+    pose task it would lengthen T_c on ur10, kinova, z1 and talos_arm by 10-45 %).
+
+    Args:
+        robot: The arm.
+        kp: K_p per task axis, of shape (m,).
+        kd: K_d per task axis, of shape (m,).
+        q: Posture, of shape (nq,); default the robot's home.
+        task: The task (default the robot's position task).
+    """
+    if robot.nv != task_size(robot, task) or constrains_orientation(task):
+        return TIME_CONSTANT
+    modes = loop_modes(robot, kp, kd, q,
+                       default_joint_damping(robot, q=q, task=task), task=task)
+    if not modes.decay > LOOP_RATIO / MAX_TIME_CONSTANT:
+        return MAX_TIME_CONSTANT
+    return max(TIME_CONSTANT, LOOP_RATIO / modes.decay)
 
 
 def default_nullspace_gains(robot: RobotModel, q: np.ndarray | None = None,

@@ -17,13 +17,14 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller
-from ocr.control.constants import LIMIT_BAND, LIMIT_RATIO, NULL_REGULARISATION
+from ocr.control.constants import LIMIT_BAND, LIMIT_RATIO, NULL_REGULARISATION, TIME_CONSTANT
 from ocr.control.controller_type import BuildContext, ControllerType, times
 from ocr.control.defaults import (
     constrains_orientation,
     default_gauss_newton_gains,
     default_nullspace_gains,
     default_optimal_gains,
+    default_time_constant,
     task_size,
 )
 from ocr.control.gains import GAMMA_UNITS, OptimalGains
@@ -53,7 +54,8 @@ OPTIMAL_KEYS = (
     Key("gamma_units", STR, "", "flow", "gradient update: γ as a flow gain or a per-sample "
         "step", choices=GAMMA_UNITS),
     Key("time_constant", NUMBER, "s", _GN_DEFAULT.time_constant, "gauss-newton update: T_c, "
-        "the predicted w shrinks by T_s/T_c per period"),
+        "the predicted w shrinks by T_s/T_c per period", "0.02; on a position task with n = m, "
+        "0.2/σ_min of the PD's slowest mode at the start if longer (at most 0.25)"),
     Key("lm_damping", NUMBER, "", _GN_DEFAULT.damping, "gauss-newton update: λ relative to "
         "trace(GᵀK_oG)/m"),
     Key("ramp", BOOL, "", _GN_DEFAULT.ramp, "gauss-newton update: ramp the rate over the "
@@ -112,6 +114,7 @@ def _defaults(gravity: bool):
         keys = {k.name: k for k in OPTIMAL_KEYS}
         if gn:
             out.update({k: keys[k].default for k in _GN_KEYS})
+            out["time_constant"] = _time_constant(robot, q0, given, out, task)
         else:
             out.update({"gamma": gains.gamma, "gamma_units": keys["gamma_units"].default})
         null = default_nullspace_gains(robot, q=q0, task=task,
@@ -130,6 +133,20 @@ def _defaults(gravity: bool):
         out.update({k: keys[k].default for k in _FIXED})
         return out
     return defaults
+
+
+def _time_constant(robot: RobotModel, q0: np.ndarray, given: dict[str, Any],
+                   defaults: dict[str, Any], task) -> float:
+    """The default T_c for the PID's gains (the user's, when given and well formed)."""
+    m = task_size(robot, task)
+    try:
+        kp, kd = (np.broadcast_to(np.asarray(given.get(k, defaults[k]), dtype=float).reshape(-1),
+                                  (m,)) for k in ("kp", "kd"))
+    except (TypeError, ValueError):
+        return TIME_CONSTANT  # the PID's own validation names the bad gain
+    if not (np.all(np.isfinite(kp) & (kp > 0.0)) and np.all(np.isfinite(kd) & (kd >= 0.0))):
+        return TIME_CONSTANT
+    return default_time_constant(robot, kp, kd, q=q0, task=task)
 
 
 def _rest(robot: RobotModel, coordinates) -> np.ndarray | None:
