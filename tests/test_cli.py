@@ -322,3 +322,20 @@ def test_the_yourdfpy_crosscheck_moves_mimic_joints_as_ocr_does(tmp_path):
         arm = load_robot(str(path), frame="tip")
     check = crosscheck_forward_kinematics(arm)
     assert check is not None and check.ok, check
+
+
+def test_run_says_when_the_defaults_lengthen_the_time_constant(tmp_path, capsys):
+    """random-219 (n = m) has a slow PD mode: the default T_c is 73 ms, and `ocr run` says so;
+    rerun from the written config, the value is given and nothing is said."""
+    out = tmp_path / "r"
+    assert main(["run", "random-219", "--controller", "pid,pid+g+oc", "--duration", "0.05",
+                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+    said = [line for line in capsys.readouterr().out.splitlines()
+            if line.startswith("time constant:")]
+    assert len(said) == 1 and "pid+g+oc 73 ms" in said[0], said
+    assert main(["run", str(out / "config.toml"), "--out", str(tmp_path / "again"), "--quiet",
+                 "--no-plots"]) == 0
+    assert "time constant:" not in capsys.readouterr().out
+    assert main(["run", "paper-arm", "--controller", "pid+g+oc", "--duration", "0.05",
+                 "--out", str(tmp_path / "p"), "--quiet", "--no-plots"]) == 0
+    assert "time constant:" not in capsys.readouterr().out

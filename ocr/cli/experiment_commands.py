@@ -158,6 +158,22 @@ def _fmt(value: float | None, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
 
+def _fitted_time_constants(config: ExperimentConfig, run) -> str:
+    """The Gauss-Newton time constants the defaults lengthened for the arm (a controller whose
+    table sets none), e.g. ``"pid+g+oc 73 ms"``; empty when none was."""
+    from ocr.control.constants import TIME_CONSTANT
+
+    parts = []
+    for table in config.controllers:
+        res = run.results.get(table["name"])
+        if res is None or "time_constant" in table:
+            continue
+        value = res.meta.get("controller", {}).get("time_constant")
+        if isinstance(value, float) and value > TIME_CONSTANT:
+            parts.append(f"{table['name']} {1e3 * value:.0f} ms")
+    return ", ".join(parts)
+
+
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
     from ocr.experiments.factory import describe_plant
     from ocr.experiments.outputs import check_output_file
@@ -182,6 +198,10 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
         print(f"path: {config.experiment['description']}")
     if config.source.endswith("(generated)") and config.experiment.get("start"):
         print(f"start: {config.experiment['start']}")
+    fitted = _fitted_time_constants(config, run)
+    if fitted:
+        print(f"time constant: {fitted} (the PD's slowest mode at the start is slow; "
+              "`time_constant` sets it: docs/method.md)")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
                if len(res.t)}
     joints = JointInfo.of(run.robot)
