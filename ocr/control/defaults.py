@@ -168,7 +168,8 @@ def default_joint_damping(robot: RobotModel, rate: float = 10.0, q: np.ndarray |
 
 
 def default_gauss_newton_gains() -> GaussNewtonGains:
-    """T_c = 20 ms, λ_rel = 1e-2, ramp and guard on: the same on every arm (docs/method.md)."""
+    """T_c = 20 ms, λ_rel = 1e-2, ramp and guard on (docs/method.md); the controller types
+    lengthen T_c on a position task with n = m (:func:`default_time_constant`)."""
     return GaussNewtonGains.create(TIME_CONSTANT, LM_DAMPING, True, True)
 
 

@@ -14,8 +14,10 @@ sensitivities (∂w/∂(state) = −G):
       ΔF = η (Gᵀ K_o G + λ I)⁻¹ Gᵀ K_o w,   λ = λ_rel trace(Gᵀ K_o G) / m,
 
   the minimiser of ½ |η w − G ΔF|²_{K_o} + ½ λ |ΔF|². Scaling the arm's masses (hence G by
-  1/c) scales ΔF by c: the closed loop is the same, and one time constant T_c [s] fits every
-  arm. η ramps linearly from 0 over the first T_c (``ramp``), while S is still small.
+  1/c) scales ΔF by c: the closed loop is the same, and one time constant T_c [s] fits arms
+  of every scale (not PD loops of every speed: on a position task with n = m the default is
+  longer where the PD's slowest mode is slow, :func:`ocr.control.defaults.default_time_constant`).
+  η ramps linearly from 0 over the first T_c (``ramp``), while S is still small.
 
 The Gauss-Newton rule has a guard (``guard``, :func:`guard_step`): each step predicts that w,
 hence I, shrinks on the time scale T_c. When the cost I averaged over windows of
