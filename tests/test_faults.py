@@ -171,14 +171,18 @@ def test_a_run_whose_worker_is_killed_twice_is_an_error_row_and_the_others_run(t
 
 # -- 2. a results folder has one writer -----------------------------------------------------------
 
-def _wait_for_lock_holder(out: Path, proc: subprocess.Popen, timeout: float = 30) -> None:
+def _wait_for_lock_holder(out: Path, proc: subprocess.Popen, timeout: float = 120) -> None:
+    """Until ``proc`` holds the folder's lock (it returns as soon as it does; the bound is for a
+    loaded machine: with 30 s the killed-sweep test failed once, its message not kept)."""
     deadline = time.monotonic() + timeout
     lock = out / ".ocr.lock"
     while time.monotonic() < deadline and proc.poll() is None:
         if lock.exists() and lock.read_text().strip() == str(proc.pid):
             return
         time.sleep(0.02)
-    raise AssertionError(f"the first sweep never locked {out}: {proc.poll()}")
+    code = proc.poll()
+    said = proc.stderr.read() if code is not None and proc.stderr else ""
+    raise AssertionError(f"the first sweep never locked {out} (exit {code}): {said}")
 
 
 @pytest.mark.slow
