@@ -139,7 +139,8 @@ def test_redundant_arms_keep_the_time_constant(arm):
 
 
 def test_a_pose_task_keeps_the_time_constant():
-    """n = m = 6 on the pose task: the rule was not measured there, so it does not apply."""
+    """n = m = 6 on the pose task: the rule was mixed there (ur10 worse, z1 better), so it does
+    not apply."""
     robot = load_robot("ur10")
     kp, kd, _ = _gains(robot, robot.q_home)
     table = OPTIMAL_TYPES[1].effective(robot, {}, task=make_task("pose", robot))

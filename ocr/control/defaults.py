@@ -184,8 +184,8 @@ def default_time_constant(robot: RobotModel, kp: np.ndarray, kd: np.ndarray,
     and drives it (random-219: 0.61 mm at 20 ms, 0.030 at 0.074 s, where the PID with gravity
     has 0.052). A redundant arm's joint damping damps those modes, and there a longer T_c only
     slowed the optimiser down (random-263-zero: 0.94 mm at 20 ms, 3.55 at 0.1 s). Tasks with
-    rotational axes keep TIME_CONSTANT: the rule was measured on position tasks only (on the
-    pose task it would lengthen T_c on ur10, kinova, z1 and talos_arm by 10-45 %).
+    rotational axes keep TIME_CONSTANT: on the pose task the rule was mixed (ur10 0.119 →
+    0.139 mm, z1 0.022 → 0.019; docs/method.md).
 
     Args:
         robot: The arm.
