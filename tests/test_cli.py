@@ -339,3 +339,11 @@ def test_run_says_when_the_defaults_lengthen_the_time_constant(tmp_path, capsys)
     assert main(["run", "paper-arm", "--controller", "pid+g+oc", "--duration", "0.05",
                  "--out", str(tmp_path / "p"), "--quiet", "--no-plots"]) == 0
     assert "time constant:" not in capsys.readouterr().out
+
+
+def test_inspect_gives_the_default_pds_slowest_mode_and_time_constant(capsys):
+    assert main(["inspect", "random-219"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("default PD"))
+    assert "8.25 rad/s" in line and "2.72/s" in line and "73 ms" in line, line
+    assert main(["inspect", "panda"]) == 0  # redundant: 20 ms whatever its modes
+    assert "time constant 20 ms" in capsys.readouterr().out

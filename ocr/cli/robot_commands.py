@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from ocr.backend import describe
 from ocr.cli.common import (
     add_robot_arguments,
@@ -92,8 +94,29 @@ def cmd_inspect(args: argparse.Namespace) -> int:
                         "body mass [kg]"), rows))
     frames = [f.name for f in model.frames if f.name != "universe"]
     print(f"frames ({len(frames)}): {', '.join(frames)}")
+    print(_pd_modes_line(robot))
     print(describe())
     return 0
+
+
+def _pd_modes_line(robot) -> str:
+    """The default Cartesian PD's slowest task mode at home and the time constant it sets."""
+    from ocr.control.defaults import default_time_constant
+    from ocr.control.loop_modes import loop_modes
+    from ocr.control.types_basic import pid_defaults
+
+    q = robot.q_home
+    try:
+        gains = pid_defaults(robot, q, integral=False)
+        modes = loop_modes(robot, gains["kp"], gains["kd"], q, gains["joint_damping"])
+        tc = default_time_constant(robot, gains["kp"], gains["kd"], q)
+    except (np.linalg.LinAlgError, ValueError) as exc:  # a mass matrix that is not invertible
+        return f"default PD at home: not computed ({exc})"
+    if modes.decay == 0.0:
+        return (f"default PD at home: singular (no decay); Gauss-Newton time constant "
+                f"{1e3 * tc:.0f} ms")
+    return (f"default PD at home: slowest mode {modes.frequency:.3g} rad/s, decays at "
+            f"{modes.decay:.3g}/s; Gauss-Newton time constant {1e3 * tc:.0f} ms")
 
 
 def default_frame_of(args: argparse.Namespace) -> str:
