@@ -123,6 +123,10 @@ def test_the_time_constant_follows_the_slowest_mode_on_an_arm_with_n_equal_m():
     assert ctype.effective(robot, {})["time_constant"] == pytest.approx(LOOP_RATIO / decay)
     stiff = ctype.effective(robot, {"kp": (100 * kp).tolist(), "kd": (10 * kd).tolist()})
     assert stiff["time_constant"] == TIME_CONSTANT  # the user's stiffer PD settles in time
+    damped = ctype.effective(robot, {"joint_damping": [2.0, 0.2, 0.2]})  # the user's B counts
+    modes = loop_modes(robot, kp, kd, q, np.array([2.0, 0.2, 0.2]))
+    assert modes.decay != pytest.approx(decay, rel=0.1)  # (here slower: it overdamps the mode)
+    assert damped["time_constant"] == pytest.approx(max(TIME_CONSTANT, LOOP_RATIO / modes.decay))
 
 
 @pytest.mark.parametrize("arm", ["paper-arm", "double_pendulum"])

@@ -174,7 +174,8 @@ def default_gauss_newton_gains() -> GaussNewtonGains:
 
 
 def default_time_constant(robot: RobotModel, kp: np.ndarray, kd: np.ndarray,
-                          q: np.ndarray | None = None, task: Task | None = None) -> float:
+                          q: np.ndarray | None = None, task: Task | None = None,
+                          joint_damping: np.ndarray | None = None) -> float:
     """Default Gauss-Newton T_c [s]: TIME_CONSTANT; on a position task with as many joints as
     task axes, LOOP_RATIO / σ_min when that is longer (at most MAX_TIME_CONSTANT).
 
@@ -193,11 +194,14 @@ def default_time_constant(robot: RobotModel, kp: np.ndarray, kd: np.ndarray,
         kd: K_d per task axis, of shape (m,).
         q: Posture, of shape (nq,); default the robot's home.
         task: The task (default the robot's position task).
+        joint_damping: B per joint [N m s/rad], of shape (n,); default
+            :func:`default_joint_damping` (zero with n = m).
     """
     if robot.nv != task_size(robot, task) or constrains_orientation(task):
         return TIME_CONSTANT
-    modes = loop_modes(robot, kp, kd, q,
-                       default_joint_damping(robot, q=q, task=task), task=task)
+    if joint_damping is None:
+        joint_damping = default_joint_damping(robot, q=q, task=task)
+    modes = loop_modes(robot, kp, kd, q, joint_damping, task=task)
     if not modes.decay > LOOP_RATIO / MAX_TIME_CONSTANT:
         return MAX_TIME_CONSTANT
     return max(TIME_CONSTANT, LOOP_RATIO / modes.decay)

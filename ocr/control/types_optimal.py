@@ -137,16 +137,18 @@ def _defaults(gravity: bool):
 
 def _time_constant(robot: RobotModel, q0: np.ndarray, given: dict[str, Any],
                    defaults: dict[str, Any], task) -> float:
-    """The default T_c for the PID's gains (the user's, when given and well formed)."""
-    m = task_size(robot, task)
+    """The default T_c for the PID's gains and joint damping (the user's, when given and well
+    formed)."""
+    sizes = {"kp": task_size(robot, task), "kd": task_size(robot, task), "joint_damping": robot.nv}
     try:
-        kp, kd = (np.broadcast_to(np.asarray(given.get(k, defaults[k]), dtype=float).reshape(-1),
-                                  (m,)) for k in ("kp", "kd"))
+        kp, kd, damping = (np.broadcast_to(np.asarray(given.get(k, defaults[k]), dtype=float)
+                                           .reshape(-1), (size,)) for k, size in sizes.items())
     except (TypeError, ValueError):
         return TIME_CONSTANT  # the PID's own validation names the bad gain
-    if not (np.all(np.isfinite(kp) & (kp > 0.0)) and np.all(np.isfinite(kd) & (kd >= 0.0))):
+    if not (np.all(np.isfinite(kp) & (kp > 0.0))
+            and all(np.all(np.isfinite(x) & (x >= 0.0)) for x in (kd, damping))):
         return TIME_CONSTANT
-    return default_time_constant(robot, kp, kd, q=q0, task=task)
+    return default_time_constant(robot, kp, kd, q=q0, task=task, joint_damping=damping)
 
 
 def _rest(robot: RobotModel, coordinates) -> np.ndarray | None:
