@@ -11,7 +11,8 @@ K_p = 25² diag(Λ(q0)), K_d = 2·25 diag(Λ(q0)) gives 25 rad/s and critical da
 where Λ is diagonal; where Λ's principal axes are oblique, or where the defaults cap Λ_ii, a
 mode is slower, with K_d/K_p = 2/25 leaving it the damping ratio ω/25: a 5 rad/s mode decays at
 only 1/s. The Gauss-Newton step, which removes w on its time constant T_c through this loop,
-then outruns it (docs/method.md, "The stabilising part's slowest mode").
+then outruns it (docs/method.md, "The time constant against the stabilising part's
+slowest mode").
 """
 
 from __future__ import annotations
