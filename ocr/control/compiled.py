@@ -56,7 +56,8 @@ _FIELDS = {
                       "step_scale", "damped", "cost_weight", "guarded", "guard_window"},
     PIDGains: {"kp", "kd", "ki", "integral_limit"},
     OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
-    GaussNewtonGains: {"time_constant", "damping", "ramp", "guard", "handback"},  # hand-back: Py
+    GaussNewtonGains: {"time_constant", "damping", "ramp", "guard", "handback",
+                       "rearm"},  # the hand-back and its re-arm run in Python
     Workspace: {"task", "propagator", "gravity", "null", "eye"},
     NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_damping", "limit_band",
                      "regularisation", "metric"},

@@ -6,8 +6,8 @@ One home for each number: signatures, the registry's keys and the arm-scaled def
 
 from __future__ import annotations
 
-__all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_RISES", "GUARD_WINDOW", "LIMIT_BAND",
-           "LIMIT_DAMPING", "LIMIT_DAMPING_BAND", "LIMIT_DAMPING_HOLD", "LIMIT_RATIO",
+__all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_REARM", "GUARD_RISES", "GUARD_WINDOW",
+           "LIMIT_BAND", "LIMIT_DAMPING", "LIMIT_DAMPING_BAND", "LIMIT_DAMPING_HOLD", "LIMIT_RATIO",
            "LM_DAMPING", "LOOP_RATIO", "MAX_TAU_O", "MAX_TIME_CONSTANT", "NULL_REGULARISATION",
            "SAMPLE_TIME", "TIME_CONSTANT"]
 
@@ -54,6 +54,11 @@ GUARD_GROWTH = 2.0
 """Growth of the window-mean cost I from one window to the next that counts as a rise."""
 GUARD_RISES = 3
 """Consecutive rises after which the guard hands the loop back to the stabilising part."""
+GUARD_REARM = 5
+"""Windows after a trip after which the guard gives the loop back to the optimiser when the
+window-mean cost I is still above the tripping window's: the hand-back has not brought the
+cost down, so the PID it handed to is losing the path too (random-311: the task inertia grows
+19× along the path and the fixed-gain PID loses it, 25.3 mm handed back, 2.91 re-armed)."""
 GUARD_INTEGRAL_TIME = 1.0
 """Integral time T_i [s] of the PID the guard hands the loop to: K_i = K_p / T_i (the default
 PID's, :func:`ocr.control.defaults.default_pid_gains`)."""

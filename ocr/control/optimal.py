@@ -149,6 +149,9 @@ class OnlineOptimalController(Controller):
         self._sample_state = self.state
         self.guard_time: float | None = None
         """Sample time [s] at which the Gauss-Newton guard tripped in this run, or None."""
+        self.rearm_time: float | None = None
+        """Sample time [s] at which the guard first gave the loop back to the optimiser after
+        a trip (:func:`ocr.control.updates.handback_step`), or None."""
         self._backend_arg = backend
         self._attach_backend()
 
@@ -190,7 +193,7 @@ class OnlineOptimalController(Controller):
         self._sample_state = self.state
         self._gradient = np.zeros(self.params.columns)
         self._signals = None
-        self.guard_time = None
+        self.guard_time = self.rearm_time = None
         null = self.workspace.null
         if null is not None and self._rest_from_start and q is not None:
             rest = check_posture(q, self.robot, self.model)
@@ -238,6 +241,8 @@ class OnlineOptimalController(Controller):
         self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
         if self.guard_time is None and period.state.guard[-1]:
             self.guard_time = t
+        elif self.rearm_time is None and state.guard[-1] and not period.state.guard[-1]:
+            self.rearm_time = t
         return period.tau
 
     @property

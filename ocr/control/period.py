@@ -46,6 +46,8 @@ from ocr.control.updates import (
     clamp_task_force,
     gauss_newton_step,
     guard_step,
+    handback_step,
+    tripped_guard,
 )
 from ocr.exceptions import DivergenceError
 from ocr.kinematics.tasks import Task
@@ -143,7 +145,8 @@ class OptimiserState(NamedTuple):
     z: np.ndarray
     """Integral of the task error z [m s], of shape (m,)."""
     samples: int
-    """Periods run since the start."""
+    """Periods run since the start, or since the guard last gave the loop back to the optimiser
+    (the Gauss-Newton ramp and the guard's windows count from there)."""
     guard: Guard = GUARD_OFF
     """The Gauss-Newton guard's state (:func:`ocr.control.updates.guard_step`)."""
 
@@ -270,10 +273,17 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
     if free is not None:
         s_z1[~free] = 0.0
     guard = state.guard
+    if p.guarded and guard[-1]:  # handed back: kept while it helps
+        if p.gauss_newton.rearm:
+            guard, rearm = handback_step(guard, signals.cost, p.guard_window,
+                                         True in saturated.tolist())
+            if rearm:
+                return _rearmed(state, tau, signals, z, guard, gradient)
+        return _handed_back(p, state, tau, signals, z, guard, gradient, J)
     if p.guarded:
         guard = guard_step(guard, signals.cost, state.samples, p.guard_window)
         if guard[-1]:
-            return _handed_back(p, state, tau, signals, z, guard, gradient, J)
+            return _handed_back(p, state, tau, signals, z, tripped_guard(guard), gradient, J)
     decision = state.decision if p.freeze else _update(p, state, t, J, dw, w, gradient, work)
     s_q1, s_v1 = work.propagator.step(q, v, tau, s_q, s_v, d, ts)
     if p.guarded and not all_finite(decision, s_q1, s_v1):  # the sensitivities overflowed
@@ -306,6 +316,19 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
     guard = (decay * state.guard[0] if state.guard[-1] else 1.0, *guard[1:])
     return Period(tau, signals, OptimiserState(force, zero, zero.copy(), np.zeros_like(state.s_z),
                                                z, state.samples + 1, guard), gradient)
+
+
+def _rearmed(state: OptimiserState, tau: np.ndarray, signals: ControlSignals, z: np.ndarray,
+             guard: Guard, gradient: np.ndarray) -> Period:
+    """The period at which the guard gives the loop back to the optimiser
+    (:func:`ocr.control.updates.handback_step`): this sample's torque is the hand-back's, and
+    the optimiser goes on from the force the hand-back reached (bumpless), with its
+    sensitivities started afresh from zero, the null-space terms whole again, and its sample
+    count restarted, so that the step's rate ramps up again while S is small (a full-rate step
+    on the near-zero S of saturated joints points wherever rounding puts it)."""
+    zero = np.zeros_like(state.s_q)
+    return Period(tau, signals, OptimiserState(state.decision, zero, zero.copy(),
+                                               np.zeros_like(state.s_z), z, 0, guard), gradient)
 
 
 def _faded_null(p: OptimiserParams, null: NullSpaceTerm, share: float, tau_n: np.ndarray,

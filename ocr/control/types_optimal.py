@@ -66,6 +66,9 @@ OPTIMAL_KEYS = (
     Key("guard_handback", STR, "", _GN_DEFAULT.handback, "gauss-newton update: what the "
         "guard's hand-back keeps of the null-space terms: none (pid), the joint-limit barrier "
         "and the damper (barrier) or all (nullspace)", choices=HANDBACKS),
+    Key("guard_rearm", BOOL, "", _GN_DEFAULT.rearm, "gauss-newton update: give the loop back "
+        "to the optimiser when, 5 guard windows after a trip, the cost is still above the "
+        "tripping window's (the PID is losing the path too); false: hand back for good"),
     Key("gravity_feedforward", BOOL, "", False, "add the model's g(q), with ∂g/∂q in the "
         "sensitivities", "false (pid+oc), true (pid+g+oc)"),
     Key("nullspace", BOOL, "", None, "null-space posture and joint-limit terms (n > m)",
@@ -99,7 +102,7 @@ OPTIMAL_KEYS = (
 )
 """Keys of the optimal part (the ``[optimal]`` table)."""
 _FIXED = ("sensitivity", "scheme", "substeps", "clamp_tau_o")
-_GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard", "guard_handback")
+_GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard", "guard_handback", "guard_rearm")
 _GRADIENT_KEYS = ("gamma_units",)
 
 
@@ -171,7 +174,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
     if t["update"] == GN:
         gauss_newton = GaussNewtonGains.create(t["time_constant"], t["lm_damping"], t["ramp"],
                                                t.get("guard", _GN_DEFAULT.guard),
-                                               t.get("guard_handback", _GN_DEFAULT.handback))
+                                               t.get("guard_handback", _GN_DEFAULT.handback),
+                                               t.get("guard_rearm", _GN_DEFAULT.rearm))
     null = None
     if t.get("nullspace"):
         if robot.nv <= m:

@@ -28,11 +28,16 @@ window's (the start's transient included), the optimiser's own prediction has fa
 sensitivity model no longer describes the loop: a joint held at a limit, a saturated wrist, a
 whip). It also trips when the step or the sensitivities stop being finite
 (a light joint chattering in and out of saturation makes the sampled loop's linearisation
-unstable, and S overflows while the loop itself stays bounded). The guard then trips for the
-rest of the run: no more steps, F_o relaxes to zero with the time constant T_c and an integral
-of the error started at the trip takes over, and the null-space posture spring fades out as
-well while its limit barrier and damper stay (``handback``): a bumpless transfer to the PID with
-gravity that keeps the joints off their limits (:func:`ocr.control.period._handed_back`).
+unstable, and S overflows while the loop itself stays bounded). The guard then trips: no more
+steps, F_o relaxes to zero with the time constant T_c and an integral of the error started at
+the trip takes over, and the null-space posture spring fades out as well while its limit
+barrier and damper stay (``handback``): a bumpless transfer to the PID with gravity that keeps
+the joints off their limits (:func:`ocr.control.period._handed_back`). The hand-back is kept
+while it helps (``rearm``, :func:`handback_step`): when, :data:`~ocr.control.constants.GUARD_REARM`
+windows after the trip, an unsaturated window's mean cost is still above the tripping
+window's, the PID is losing the path as well, and the optimiser takes the loop again from the
+force the hand-back reached, with fresh sensitivities (a trip on non-finite values is never
+re-armed).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ import numpy as np
 
 from ocr.control.constants import (
     GUARD_GROWTH,
+    GUARD_REARM,
     GUARD_RISES,
     GUARD_WINDOW,
     LM_DAMPING,
@@ -52,8 +58,7 @@ from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
 __all__ = ["GUARD_OFF", "GUARD_TRIPPED", "HANDBACKS", "UPDATE_RULES", "GaussNewtonGains", "Guard",
-           "clamp_task_force",
-           "gauss_newton_step", "guard_step"]
+           "clamp_task_force", "gauss_newton_step", "guard_step", "handback_step", "tripped_guard"]
 
 UPDATE_RULES = ("gradient", "gauss-newton")
 HANDBACKS = ("pid", "barrier", "nullspace")
@@ -73,6 +78,8 @@ class GaussNewtonGains:
         handback: What of the null-space terms the hand-back keeps (:data:`HANDBACKS`):
             ``"pid"`` fades them all, ``"barrier"`` fades the posture spring and damper but
             keeps the joint-limit barrier, ``"nullspace"`` keeps them all.
+        rearm: Give the loop back to the optimiser when the hand-back has not brought the
+            cost down (:func:`handback_step`); false keeps the hand-back for the rest of the run.
     """
 
     time_constant: float = TIME_CONSTANT
@@ -80,11 +87,12 @@ class GaussNewtonGains:
     ramp: bool = True
     guard: bool = True
     handback: str = "barrier"
+    rearm: bool = True
 
     @classmethod
     def create(cls, time_constant: float = TIME_CONSTANT, damping: float = LM_DAMPING,
-               ramp: bool = True, guard: bool = True, handback: str = "barrier"
-               ) -> GaussNewtonGains:
+               ramp: bool = True, guard: bool = True, handback: str = "barrier",
+               rearm: bool = True) -> GaussNewtonGains:
         """Validated settings.
 
         Raises:
@@ -93,12 +101,12 @@ class GaussNewtonGains:
         """
         tc = float(as_vector(time_constant, 1, "time_constant", sign="positive")[0])
         lam = float(as_vector(damping, 1, "damping", sign="positive")[0])
-        for key, value in (("ramp", ramp), ("guard", guard)):
+        for key, value in (("ramp", ramp), ("guard", guard), ("guard_rearm", rearm)):
             if not isinstance(value, bool):
                 raise GainError(f"{key} must be true or false, got {value!r}")
         if handback not in HANDBACKS:
             raise GainError(f"guard_handback {handback!r} is not one of {', '.join(HANDBACKS)}")
-        return cls(tc, lam, ramp, guard, handback)
+        return cls(tc, lam, ramp, guard, handback, rearm)
 
     def guard_window(self, sample_time: float) -> int:
         """Samples per window of the guard: GUARD_WINDOW T_c / T_s, at least 1."""
@@ -168,9 +176,11 @@ def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.
 GUARD_OFF = (0.0, 0.0, 0.0, 0, False)
 """The guard's state at the start of a run: (sum of I in the window, previous window's mean of
 I, highest window mean of I so far, consecutive rises, tripped)."""
-GUARD_TRIPPED = (1.0, 0.0, 0.0, 0, True)
-"""The guard's state once it has tripped (its first entry is then the share of the null-space
-torque still applied, fading from 1)."""
+GUARD_TRIPPED = (1.0, np.inf, 0.0, 0, True)
+"""The guard's state when it trips on a step or sensitivities that are not finite: a tripped
+guard holds (share of the null-space torque still applied, fading from 1; the tripping
+window's mean of I, here infinite: never re-armed; sum of I in the current window since the
+trip; samples since the trip; True)."""
 
 Guard = tuple[float, float, float, int, bool]
 
@@ -187,8 +197,9 @@ def guard_step(guard: Guard, cost: float, samples: int, window: int) -> Guard:
     Returns:
         The next state. At the end of each window its mean of I is compared with the previous
         window's: a growth past :data:`GUARD_GROWTH` is a rise, anything else resets the count.
-        The guard trips (for good) after :data:`GUARD_RISES` rises in a row that end above
-        every earlier window's mean: a cost that grows persistently past the start's transient.
+        The guard trips (until a re-arm, :func:`handback_step`) after :data:`GUARD_RISES`
+        rises in a row that end above every earlier window's mean: a cost that grows
+        persistently past the start's transient.
     """
     total, previous, record, rises, tripped = guard
     if tripped:
@@ -199,3 +210,39 @@ def guard_step(guard: Guard, cost: float, samples: int, window: int) -> Guard:
     mean = total / window
     rises = rises + 1 if previous > 0.0 and mean > GUARD_GROWTH * previous else 0
     return 0.0, mean, max(record, mean), rises, rises >= GUARD_RISES and mean > record
+
+
+def tripped_guard(guard: Guard) -> Guard:
+    """The state of a guard that has just tripped (:data:`GUARD_TRIPPED`'s layout), from the
+    tripping state of :func:`guard_step` (whose second entry is the tripping window's mean)."""
+    return 1.0, guard[1], 0.0, 0, True
+
+
+def handback_step(guard: Guard, cost: float, window: int, saturated: bool = False,
+                  after: int | None = None) -> tuple[Guard, bool]:
+    """A tripped guard's state after one more sample of the cost, and whether to re-arm.
+
+    Args:
+        guard: A tripped state (:func:`tripped_guard`, then this function's).
+        cost: I = ½ wᵀ K w at this sample, under the hand-back.
+        window: Samples per window (:meth:`GaussNewtonGains.guard_window`).
+        saturated: Whether a joint's torque is at its bound at this sample: its window does
+            not count (a saturated PID has no torque the optimiser could add, and the
+            sensitivities, restarted from zero, stay zero on joints held at their bounds).
+        after: Windows after the trip before a re-arm; default :data:`GUARD_REARM`.
+
+    Returns:
+        The next state and False; or, at the end of a window at least ``after`` windows after
+        the trip, without a saturated sample, whose mean of I is above the tripping window's
+        (the hand-back has not brought the cost down), a guard watching again
+        (:data:`GUARD_OFF` with that mean as its previous window and its record) and True.
+    """
+    share, tripping, total, count, _ = guard
+    after = GUARD_REARM if after is None else after
+    total, count = (-np.inf if saturated else total + cost), count + 1  # −∞: a void window
+    if count % window:
+        return (share, tripping, total, count, True), False
+    mean = total / window
+    if count >= after * window and mean > tripping:
+        return (0.0, mean, mean, 0, False), True
+    return (share, tripping, 0.0, count, True), False

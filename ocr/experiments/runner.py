@@ -213,6 +213,9 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         guard_time = getattr(ctrl, "guard_time", None)
         if guard_time is not None:  # docs/method.md, the guard
             res.meta["guard_tripped_at"] = guard_time
+        rearm_time = getattr(ctrl, "rearm_time", None)
+        if rearm_time is not None:
+            res.meta["guard_rearmed_at"] = rearm_time
         results[ctrl.name] = res
         if res.status == "interrupted":
             break
