@@ -58,7 +58,7 @@ GUARD_REARM = 5
 """Windows after a trip after which the guard gives the loop back to the optimiser when the
 window-mean cost I is still above the tripping window's: the hand-back has not brought the
 cost down, so the PID it handed to is losing the path too (random-311: the task inertia grows
-19× along the path and the fixed-gain PID loses it, 25.3 mm handed back, 2.91 re-armed)."""
+19× along the path and the fixed-gain PID loses it, 25.3 mm handed back, 2.61 re-armed)."""
 GUARD_INTEGRAL_TIME = 1.0
 """Integral time T_i [s] of the PID the guard hands the loop to: K_i = K_p / T_i (the default
 PID's, :func:`ocr.control.defaults.default_pid_gains`)."""

@@ -313,7 +313,8 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
     if p.clamp:
         force = clamp_task_force(force, J, p.tau_max)
     zero = np.zeros_like(state.s_q)
-    guard = (decay * state.guard[0] if state.guard[-1] else 1.0, *guard[1:])
+    if state.guard[-1]:  # the null-space share fades (a tripping guard starts it at 1)
+        guard = (decay * guard[0], *guard[1:])
     return Period(tau, signals, OptimiserState(force, zero, zero.copy(), np.zeros_like(state.s_z),
                                                z, state.samples + 1, guard), gradient)
 
