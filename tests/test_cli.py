@@ -346,4 +346,18 @@ def test_inspect_gives_the_default_pds_slowest_mode_and_time_constant(capsys):
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("default PD"))
     assert "8.25 rad/s" in line and "2.72/s" in line and "73 ms" in line, line
     assert main(["inspect", "panda"]) == 0  # redundant: 20 ms whatever its modes
-    assert "time constant 20 ms" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "time constant 20 ms; stable as sampled at 1 ms" in out
+
+
+def test_inspect_and_run_say_when_the_default_pd_is_unstable_as_sampled(capsys, tmp_path):
+    """random-382: a damping mode at 3.1/T_s (docs/comparison.md); the run warns per controller
+    and goes on."""
+    assert main(["inspect", "random-382"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("default PD"))
+    assert "UNSTABLE as sampled at 1 ms (x2.1 per period; stable from 0.64 ms)" in line, line
+    assert main(["run", "random-382", "--controller", "pid,osc", "--duration", "0.05",
+                 "--out", str(tmp_path / "r"), "--quiet", "--no-plots"]) == 0
+    said = [x for x in capsys.readouterr().err.splitlines() if "unstable as sampled" in x]
+    assert len(said) == 1 and said[0].startswith("ocr: warning: controller 'pid': "), said
+    assert said[0].endswith("or the sample time to 0.64 ms or less"), said  # (osc: no Cartesian PD)

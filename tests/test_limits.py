@@ -111,7 +111,9 @@ def test_numerical_trouble_is_one_divergence_message_without_numpy_warnings(tmp_
     done, _ = ocr("run", str(path), "--out", str(tmp_path / "o"), "--quiet", "--no-plots",
                   cwd=tmp_path)
     assert done.returncode == 1, done.stdout + done.stderr
-    assert "warning" not in done.stderr and "encountered in" not in done.stderr, done.stderr
+    assert "encountered in" not in done.stderr, done.stderr
+    warned = [line for line in done.stderr.splitlines() if "warning" in line]
+    assert len(warned) == 1 and "unstable as sampled" in warned[0], done.stderr  # the cause
     diverged = [line for line in done.stderr.splitlines() if "t = " in line]
     assert len(diverged) == 1, done.stderr
     assert "diverged" in done.stdout

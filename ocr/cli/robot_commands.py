@@ -116,7 +116,22 @@ def _pd_modes_line(robot) -> str:
         return (f"default PD at home: singular (no decay); Gauss-Newton time constant "
                 f"{1e3 * tc:.0f} ms")
     return (f"default PD at home: slowest mode {modes.frequency:.3g} rad/s, decays at "
-            f"{modes.decay:.3g}/s; Gauss-Newton time constant {1e3 * tc:.0f} ms")
+            f"{modes.decay:.3g}/s; Gauss-Newton time constant {1e3 * tc:.0f} ms; "
+            f"{_sampled_text(robot, gains, q)}")
+
+
+def _sampled_text(robot, gains: dict, q: np.ndarray) -> str:
+    """Whether the default PD is stable as sampled at the default sample time."""
+    from ocr.control.loop_modes import SAMPLED_TOLERANCE, sampled_radius, stable_sample_time
+    from ocr.experiments.schema import default
+
+    ts = float(default("control.sample_time"))
+    args = (robot, gains["kp"], gains["kd"], ts, q, gains["joint_damping"])
+    rho = sampled_radius(*args)
+    if rho <= 1 + SAMPLED_TOLERANCE:
+        return f"stable as sampled at {1e3 * ts:g} ms"
+    return (f"UNSTABLE as sampled at {1e3 * ts:g} ms (x{rho:.3g} per period; stable from "
+            f"{1e3 * stable_sample_time(*args):.2g} ms)")
 
 
 def default_frame_of(args: argparse.Namespace) -> str:

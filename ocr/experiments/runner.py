@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ocr._version import __version__
+from ocr.control.loop_modes import warn_sampled_loop
 from ocr.control.registry import BuildContext, controller_type
 from ocr.exceptions import AxesError, ConfigError, GainError, TrajectoryError
 from ocr.experiments.config import ExperimentConfig
@@ -192,6 +193,10 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             raise ConfigError(f"{config.source}: controller {spec['name']!r} ([[controllers]] "
                               f"or the shared [{'], ['.join(ctype.shared_tables) or 'pid'}]): "
                               f"{exc}") from None
+        if "kp" in table and "kd" in table:  # a Cartesian PD: stable as sampled at the start?
+            warn_sampled_loop(robot, spec["name"], np.asarray(table["kp"], dtype=float),
+                              np.asarray(table["kd"], dtype=float), sample_time, q0,
+                              table.get("joint_damping"), given)
         controllers.append(table)
         logged: dict[str, Any]
         if tracked:  # the true error: the task on the plant's own kinematics

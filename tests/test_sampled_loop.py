@@ -1,0 +1,149 @@
+"""The stabilising PD as sampled (ocr.control.loop_modes.sampled_radius and its warning).
+
+The one-period matrix is checked against central differences of the nonlinear arm integrated
+over one period with the PD held (configurations moved with pin.integrate, gravity cancelled by
+the model's g(q) at the sample), on arms with prismatic joints (random-382), continuous ones
+(random-293, nq ≠ nv) and redundant ones (planar-3dof, kinova); and the radius against the
+growth of a disturbance in the simulation itself.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ocr.control.loop_modes import (
+    SAMPLED_TOLERANCE,
+    SampledLoopWarning,
+    sampled_radius,
+    stable_sample_time,
+    warn_sampled_loop,
+)
+from ocr.control.types_basic import pid_defaults
+from ocr.experiments.config import parse_config
+from ocr.experiments.runner import run_experiment
+from ocr.experiments.toml_writer import dumps_toml
+from ocr.kinematics import TaskKinematics
+from ocr.robots import load_robot
+
+STEP = 1e-7
+SUBSTEPS = 40  # RK4 steps over one period for the reference
+
+
+def _gains(robot, q):
+    d = pid_defaults(robot, q, integral=False)
+    return d["kp"], d["kd"], d["joint_damping"]
+
+
+def _period_matrix(robot, q, kp, kd, damping, ts):
+    """∂(δq, v)_{k+1}/∂(δq, v)_k of the arm over one period with the PD held, by central
+    differences, of shape (2n, 2n)."""
+    model, data = robot.model, robot.model.createData()
+    kin = TaskKinematics(robot)
+    x0, n = kin.position(q), model.nv
+
+    def period(state):
+        qk = pin.integrate(model, q, state[:n])
+        vk = state[n:].copy()
+        jac = kin.jacobian(qk)
+        force = -kp * (kin.position(qk) - x0) - kd * jac.dot(vk)
+        tau = pin.computeGeneralizedGravity(model, data, qk) + jac.T.dot(force) - damping * vk
+        h = ts / SUBSTEPS
+        qq, vv = qk, vk
+        for _ in range(SUBSTEPS):  # RK4 on (q, v) with τ held
+            def f(qs, vs):
+                return vs, pin.aba(model, data, qs, vs, tau)
+            k1 = f(qq, vv)
+            k2 = f(pin.integrate(model, qq, 0.5 * h * k1[0]), vv + 0.5 * h * k1[1])
+            k3 = f(pin.integrate(model, qq, 0.5 * h * k2[0]), vv + 0.5 * h * k2[1])
+            k4 = f(pin.integrate(model, qq, h * k3[0]), vv + h * k3[1])
+            qq = pin.integrate(model, qq, h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]))
+            vv = vv + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        return np.concatenate([pin.difference(model, q, qq), vv])
+
+    cols = []
+    for i in range(2 * n):
+        d = np.zeros(2 * n)
+        d[i] = STEP
+        cols.append((period(d) - period(-d)) / (2 * STEP))
+    return np.array(cols).T
+
+
+@pytest.mark.parametrize("arm", ["random-382", "random-293", "planar-3dof", "kinova"])
+def test_the_radius_is_the_one_period_map_s_by_central_differences(arm):
+    robot = load_robot(arm)  # 382: three prismatic joints; 293, kinova: nq ≠ nv
+    q = pin.integrate(robot.model, robot.q_home, np.full(robot.nv, 0.05))
+    kp, kd, damping = _gains(robot, q)
+    for ts in (1e-3, 4e-4):
+        reference = np.max(np.abs(np.linalg.eigvals(
+            _period_matrix(robot, q, kp, kd, damping, ts))))
+        assert sampled_radius(robot, kp, kd, ts, q, damping) == pytest.approx(reference,
+                                                                                rel=2e-3)
+
+
+def test_the_default_pd_of_random_382_is_unstable_as_sampled_at_1_ms_and_stable_faster():
+    """Three near-coplanar prismatic joints: Λ strongly oblique, a damping mode past 2/T_s."""
+    robot = load_robot("random-382")
+    q = robot.q_home
+    kp, kd, damping = _gains(robot, q)
+    assert sampled_radius(robot, kp, kd, 1e-3, q, damping) > 1.5
+    t_ok = stable_sample_time(robot, kp, kd, 1e-3, q, damping)
+    assert 2e-4 < t_ok < 1e-3
+    assert sampled_radius(robot, kp, kd, t_ok, q, damping) <= 1 + SAMPLED_TOLERANCE
+    assert sampled_radius(robot, kp, kd, 1.05 * t_ok, q, damping) > 1 + SAMPLED_TOLERANCE
+
+
+@pytest.mark.parametrize("arm", ["paper-arm", "planar-3dof", "panda", "ur5", "random-0"])
+def test_the_default_pd_of_other_arms_is_stable_as_sampled(arm):
+    robot = load_robot(arm)
+    kp, kd, damping = _gains(robot, robot.q_home)
+    assert sampled_radius(robot, kp, kd, 1e-3, robot.q_home, damping) <= 1 + SAMPLED_TOLERANCE
+    assert stable_sample_time(robot, kp, kd, 1e-3, robot.q_home, damping) == 1e-3
+
+
+def _pid_error(arm, sample_time, disturbance):
+    """The pid+g run of ``arm`` holding the task position of its home, started
+    ``disturbance`` (each joint coordinate, rad or m) off it: the error norm per sample."""
+    robot = load_robot(arm)
+    q0 = pin.integrate(robot.model, robot.q_home, np.full(robot.nv, disturbance))
+    x_home = TaskKinematics(robot).position(robot.q_home)
+    table = {"experiment": {"duration": 30 * sample_time},
+             "control": {"sample_time": sample_time, "backend": "python"},
+             "plant": {"substeps": 4},
+             "robot": {"name": arm, "q0": q0.tolist()},
+             "trajectory": {"type": "constant", "x": x_home.tolist()},
+             "controllers": [{"type": "pid+g", "name": "pid+g", "ki": 0.0}]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = run_experiment(parse_config(dumps_toml(table), source=arm))
+    res = run.results["pid+g"]
+    return np.linalg.norm(res.x_d - res.x, axis=1)
+
+
+def test_a_disturbance_grows_in_the_simulation_as_the_radius_says():
+    """random-382's default pid+g holding its home: at 1 ms a 1e-13 disturbance grows by ρ per
+    period once its dominant mode leads (here from about the 15th period, until the torques
+    reach their bounds near the 28th); at half the stable sample time it decays."""
+    robot = load_robot("random-382")
+    kp, kd, damping = _gains(robot, robot.q_home)
+    rho = sampled_radius(robot, kp, kd, 1e-3, robot.q_home, damping)
+    err = _pid_error("random-382", 1e-3, 1e-13)
+    growth = (err[27] / err[15]) ** (1 / 12)
+    assert growth == pytest.approx(rho, rel=1e-2)
+    t_half = 0.5 * stable_sample_time(robot, kp, kd, 1e-3, robot.q_home, damping)
+    calm = _pid_error("random-382", t_half, 1e-13)
+    assert calm[-1] < calm[1]
+
+
+def test_the_warning_names_the_controller_and_the_sample_time_that_is_stable():
+    robot = load_robot("random-382")
+    kp, kd, damping = _gains(robot, robot.q_home)
+    with pytest.warns(SampledLoopWarning, match=r"controller 'pid': .* unstable as sampled at "
+                      r"T_s = 1 ms .* sample time to 0\.\d+ ms or less"):
+        warn_sampled_loop(robot, "pid", kp, kd, 1e-3, robot.q_home, damping)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warn_sampled_loop(robot, "pid", kp, kd, 2e-4, robot.q_home, damping)
