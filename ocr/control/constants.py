@@ -6,7 +6,8 @@ One home for each number: signatures, the registry's keys and the arm-scaled def
 
 from __future__ import annotations
 
-__all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_REARM", "GUARD_RISES", "GUARD_WINDOW",
+__all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_REARM", "GUARD_RETRIP",
+           "GUARD_RISES", "GUARD_WINDOW",
            "LIMIT_BAND", "LIMIT_DAMPING", "LIMIT_DAMPING_BAND", "LIMIT_DAMPING_HOLD", "LIMIT_RATIO",
            "LM_DAMPING", "LOOP_RATIO", "MAX_TAU_O", "MAX_TIME_CONSTANT", "NULL_REGULARISATION",
            "SAMPLE_TIME", "TIME_CONSTANT"]
@@ -59,6 +60,11 @@ GUARD_REARM = 5
 window-mean cost I is still above the tripping window's: the hand-back has not brought the
 cost down, so the PID it handed to is losing the path too (random-311: the task inertia grows
 19× along the path and the fixed-gain PID loses it, 25.3 mm handed back, 2.61 re-armed)."""
+GUARD_RETRIP = 2.0
+"""A re-armed optimiser is handed back again when a window-mean cost I exceeds this many times
+the window's that re-armed it, however slowly it got there (random-33 on the realistic plant:
+the cost grew 1.5× per window after its re-arm, under :data:`GUARD_GROWTH`, to 9× in 0.75 s;
+66 mm re-armed, 21.5 with this, 21.9 handed back for good)."""
 GUARD_INTEGRAL_TIME = 1.0
 """Integral time T_i [s] of the PID the guard hands the loop to: K_i = K_p / T_i (the default
 PID's, :func:`ocr.control.defaults.default_pid_gains`)."""

@@ -37,7 +37,8 @@ while it helps (``rearm``, :func:`handback_step`): when, :data:`~ocr.control.con
 windows after the trip, an unsaturated window's mean cost is still above the tripping
 window's, the PID is losing the path as well, and the optimiser takes the loop again from the
 force the hand-back reached, with fresh sensitivities (a trip on non-finite values is never
-re-armed).
+re-armed). A re-armed optimiser is on probation: it is handed back again as soon as a window's
+mean cost exceeds :data:`~ocr.control.constants.GUARD_RETRIP` times the re-arming window's.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ import numpy as np
 from ocr.control.constants import (
     GUARD_GROWTH,
     GUARD_REARM,
+    GUARD_RETRIP,
     GUARD_RISES,
     GUARD_WINDOW,
     LM_DAMPING,
@@ -58,7 +60,8 @@ from ocr.control.gains import as_vector
 from ocr.exceptions import GainError
 
 __all__ = ["GUARD_OFF", "GUARD_TRIPPED", "HANDBACKS", "UPDATE_RULES", "GaussNewtonGains", "Guard",
-           "clamp_task_force", "gauss_newton_step", "guard_step", "handback_step", "tripped_guard"]
+           "clamp_task_force", "gauss_newton_step", "guard_step", "handback_step", "rearmed_level",
+           "tripped_guard"]
 
 UPDATE_RULES = ("gradient", "gauss-newton")
 HANDBACKS = ("pid", "barrier", "nullspace")
@@ -175,7 +178,9 @@ def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.
 
 GUARD_OFF = (0.0, 0.0, 0.0, 0, False)
 """The guard's state at the start of a run: (sum of I in the window, previous window's mean of
-I, highest window mean of I so far, consecutive rises, tripped)."""
+I, highest window mean of I so far, consecutive rises, tripped). After a re-arm the third entry
+is instead −(the re-arming window's mean), negative: the level of the probation
+(:func:`handback_step`, :func:`rearmed_level`); a guard that never tripped has it ≥ 0."""
 GUARD_TRIPPED = (1.0, np.inf, 0.0, 0, True)
 """The guard's state when it trips on a step or sensitivities that are not finite: a tripped
 guard holds (share of the null-space torque still applied, fading from 1; the tripping
@@ -209,7 +214,15 @@ def guard_step(guard: Guard, cost: float, samples: int, window: int) -> Guard:
         return total, previous, record, rises, False
     mean = total / window
     rises = rises + 1 if previous > 0.0 and mean > GUARD_GROWTH * previous else 0
+    if record < 0.0:  # re-armed: on probation at the re-arming level (the record is not kept)
+        return 0.0, mean, record, rises, bool(rises >= GUARD_RISES
+                                              or mean > GUARD_RETRIP * -record)
     return 0.0, mean, max(record, mean), rises, rises >= GUARD_RISES and mean > record
+
+
+def rearmed_level(guard: Guard) -> float | None:
+    """The re-arming window's mean of I of a re-armed guard on probation, or None."""
+    return None if guard[-1] or guard[2] >= 0.0 else -guard[2]
 
 
 def tripped_guard(guard: Guard) -> Guard:
@@ -234,8 +247,9 @@ def handback_step(guard: Guard, cost: float, window: int, saturated: bool = Fals
     Returns:
         The next state and False; or, at the end of a window at least ``after`` windows after
         the trip, without a saturated sample, whose mean of I is above the tripping window's
-        (the hand-back has not brought the cost down), a guard watching again
-        (:data:`GUARD_OFF` with that mean as its previous window and its record) and True.
+        (the hand-back has not brought the cost down), a guard watching again on probation
+        (:data:`GUARD_OFF` with that mean as its previous window and −mean as its record: it
+        also trips above :data:`GUARD_RETRIP` times that mean, :func:`guard_step`) and True.
     """
     share, tripping, total, count, _ = guard
     after = GUARD_REARM if after is None else after
@@ -244,5 +258,5 @@ def handback_step(guard: Guard, cost: float, window: int, saturated: bool = Fals
         return (share, tripping, total, count, True), False
     mean = total / window
     if count >= after * window and mean > tripping:
-        return (0.0, mean, mean, 0, False), True
+        return (0.0, mean, -mean, 0, False), True
     return (share, tripping, 0.0, count, True), False
