@@ -361,3 +361,11 @@ def test_inspect_and_run_say_when_the_default_pd_is_unstable_as_sampled(capsys, 
     said = [x for x in capsys.readouterr().err.splitlines() if "unstable as sampled" in x]
     assert len(said) == 1 and said[0].startswith("ocr: warning: controller 'pid': "), said
     assert said[0].endswith("or the sample time to 0.64 ms or less"), said  # (osc: no Cartesian PD)
+
+
+def test_verify_says_when_it_softens_a_pd_unstable_as_sampled_and_passes(capsys):
+    assert main(["verify", "random-382", "--samples", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "closed-loop check: the PD is unstable as sampled at 1 ms here; its bandwidth is " \
+           "halved 1x" in out, out
+    assert "all checks passed" in out, out

@@ -3,8 +3,9 @@
 The one-period matrix is checked against central differences of the nonlinear arm integrated
 over one period with the PD held (configurations moved with pin.integrate, gravity cancelled by
 the model's g(q) at the sample), on arms with prismatic joints (random-382), continuous ones
-(random-293, nq ≠ nv) and redundant ones (planar-3dof, kinova); and the radius against the
-growth of a disturbance in the simulation itself.
+(random-293, nq ≠ nv) and redundant ones (planar-3dof, kinova); the radius against the
+growth of a disturbance in the simulation itself; and what ``ocr verify`` does with it (and
+with a check whose central differences are truncated, not wrong).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from ocr.checks.closed_loop import compare_sensitivities, sampled_softening, verify_closed_loop
+from ocr.control.defaults import default_joint_damping, default_pid_gains
 from ocr.control.loop_modes import (
     SAMPLED_TOLERANCE,
     SampledLoopWarning,
@@ -24,6 +27,7 @@ from ocr.control.loop_modes import (
 )
 from ocr.control.types_basic import pid_defaults
 from ocr.experiments.config import parse_config
+from ocr.experiments.presets import default_start
 from ocr.experiments.runner import run_experiment
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.kinematics import TaskKinematics
@@ -147,3 +151,33 @@ def test_the_warning_names_the_controller_and_the_sample_time_that_is_stable():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warn_sampled_loop(robot, "pid", kp, kd, 2e-4, robot.q_home, damping)
+
+
+def test_ocr_verify_softens_a_pd_unstable_as_sampled_and_then_is_exact():
+    """random-382: at its default gains the check's loop grows 2.1x per period and its
+    differences overflow (1e93 before); halved once, the PD is stable and every row exact."""
+    robot = load_robot("random-382")
+    q0 = robot.q_home
+    base = default_pid_gains(robot, q=q0)
+    softened, halvings = sampled_softening(robot, base, q0)
+    assert halvings == 1
+    np.testing.assert_allclose(softened.kd, base.kd / 2)
+    assert sampled_radius(robot, softened.kp, softened.kd, 1e-3, q0,
+                          default_joint_damping(robot, q=q0)) <= 1 + SAMPLED_TOLERANCE
+    rows = verify_closed_loop(robot, q0=q0)
+    assert len(rows) == 6 and all(r.ok for r in rows), rows
+    assert max(r.rel_error for r in rows) < 1e-6
+
+
+def test_richardson_removes_the_truncation_of_a_strongly_nonlinear_check():
+    """random-470-zero from its moved start (8 joints, nq ≠ nv, |S| about 2000): the plain
+    central difference's error scales as h² and misses 1e-5 at h = 1e-5; extrapolated, it is
+    orders of magnitude below, so verify's retry tells truncation from a wrong derivative."""
+    robot = load_robot("random-470-zero")
+    q0, _ = default_start(robot)
+    rel = {}
+    for richardson in (False, True):
+        c = compare_sensitivities(robot, q0=q0, update="gradient", richardson=richardson)
+        rel[richardson] = np.max(np.abs(c.s_q - c.fd_s_q)) / np.max(np.abs(c.fd_s_q))
+    assert 3e-6 < rel[False] < 1e-4, rel  # truncation, at the check's own h
+    assert rel[True] < 1e-2 * rel[False] and rel[True] < 1e-7, rel

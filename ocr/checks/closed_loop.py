@@ -19,11 +19,13 @@ from numpy.typing import ArrayLike
 
 from ocr.checks.kinematics import Check
 from ocr.control import OnlineOptimalController, OptimalGains, PIDGains, Target
+from ocr.control.constants import SAMPLE_TIME
 from ocr.control.defaults import (
     default_joint_damping,
     default_nullspace_gains,
     default_pid_gains,
 )
+from ocr.control.loop_modes import SAMPLED_TOLERANCE, sampled_radius
 from ocr.control.nullspace import NullSpaceGains
 from ocr.exceptions import DivergenceError
 from ocr.kinematics import TaskKinematics
@@ -32,7 +34,8 @@ from ocr.robots.model import RobotModel
 from ocr.sim.plant import Plant
 from ocr.sim.simulate import simulate
 
-__all__ = ["SensitivityComparison", "compare_sensitivities", "verify_closed_loop"]
+__all__ = ["SensitivityComparison", "compare_sensitivities", "sampled_softening",
+           "verify_closed_loop"]
 
 
 class SensitivityComparison(NamedTuple):
@@ -104,7 +107,7 @@ def compare_sensitivities(
     scheme: str = "rk4", substeps: int = 1, plant_substeps: int = 1,
     joint_damping: ArrayLike | None = None, update: str = "gradient",
     gravity_feedforward: bool = False, nullspace: NullSpaceGains | None = None,
-    task: Task | None = None,
+    task: Task | None = None, richardson: bool = False,
 ) -> SensitivityComparison:
     """Run the frozen closed loop nominally and with its optimiser state at ±h e_j; compare
     the controller's sensitivities and gradient with the central differences at the last
@@ -125,6 +128,10 @@ def compare_sensitivities(
         gravity_feedforward, nullspace: The extra terms of the controller.
         task: The task (default the robot's position task); an orientation or pose task
             follows a wiggle of its position and a turn about a fixed oblique axis.
+        richardson: Also difference with h/2 and extrapolate, (4 D(h/2) − D(h)) / 3: the
+            O(h²) truncation error cancels. Where the loop is strongly nonlinear over the
+            run (|S| in the thousands), the plain difference's truncation alone can exceed
+            the check's tolerance (random-470-zero: 2.0e-5 at h = 1e-5, 2.0e-7 at 1e-6).
     """
     q0 = robot.q_home if q0 is None else np.asarray(q0, dtype=float)
     m = robot.m if task is None else task.m
@@ -154,15 +161,24 @@ def compare_sensitivities(
     s_q, s_v, _ = ctrl.sample_sensitivities
     s_q, s_v = s_q[:, :cols], s_v[:, :cols]
     n = robot.nv
-    fd_q, fd_v, fd_g = np.zeros((n, cols)), np.zeros((n, cols)), np.zeros(cols)
-    for j in range(cols):
-        delta = np.zeros(cols)
-        delta[j] = h
-        plus, _ = run(delta)
-        minus, _ = run(-delta)
-        fd_q[:, j] = pin.difference(robot.model, minus.q[-1], plus.q[-1]) / (2 * h)
-        fd_v[:, j] = (plus.v[-1] - minus.v[-1]) / (2 * h)
-        fd_g[j] = (plus.cost[-1] - minus.cost[-1]) / (2 * h)
+
+    def differences(step):
+        fd_q, fd_v, fd_g = np.zeros((n, cols)), np.zeros((n, cols)), np.zeros(cols)
+        for j in range(cols):
+            delta = np.zeros(cols)
+            delta[j] = step
+            plus, _ = run(delta)
+            minus, _ = run(-delta)
+            fd_q[:, j] = pin.difference(robot.model, minus.q[-1], plus.q[-1]) / (2 * step)
+            fd_v[:, j] = (plus.v[-1] - minus.v[-1]) / (2 * step)
+            fd_g[j] = (plus.cost[-1] - minus.cost[-1]) / (2 * step)
+        return fd_q, fd_v, fd_g
+
+    fd_q, fd_v, fd_g = differences(h)
+    if richardson:
+        half_q, half_v, half_g = differences(0.5 * h)
+        fd_q, fd_v, fd_g = ((4.0 * half_q - fd_q) / 3.0, (4.0 * half_v - fd_v) / 3.0,
+                            (4.0 * half_g - fd_g) / 3.0)
     return SensitivityComparison(s_q, s_v, ctrl.gradient[:cols].copy(), fd_q, fd_v, fd_g,
                                  float(nominal.saturated.any(axis=1).mean()))
 
@@ -186,8 +202,11 @@ def verify_closed_loop(robot: RobotModel, seed: int = 0, tolerance: float = 1e-5
     scale-free update with every extra term the defaults use (state F_o: gravity feed-forward,
     and on a redundant arm the null-space posture and joint-limit barrier).
 
-    The check is about derivatives, not tuning: gains that make the short check run diverge
-    are softened (bandwidth halved, up to four times) until it stays bounded.
+    The check is about derivatives, not tuning: gains that make the short check run diverge,
+    or whose PD is unstable as sampled (:func:`sampled_softening`), are softened (bandwidth
+    halved, up to four times) until it stays bounded. A case whose central differences miss
+    the tolerance is differenced again with Richardson extrapolation (``richardson``), which
+    removes their truncation error, before it is reported.
 
     Args:
         robot: The arm and its task.
@@ -208,17 +227,46 @@ def verify_closed_loop(robot: RobotModel, seed: int = 0, tolerance: float = 1e-5
               {"update": "gauss-newton", "gravity_feedforward": True, "nullspace": null}))
     rows: list[Check] = []
     for what, state, options in cases:
-        gains = base
+        gains, _ = sampled_softening(robot, base, q0, task)
         for _ in range(5):
             try:
                 cmp = compare_sensitivities(robot, pid=gains, q0=q0, task=task, **options)
                 break
             except DivergenceError:
-                gains = PIDGains.create(gains.m, gains.kp / 4.0, gains.kd / 2.0,
-                                        gains.ki / 4.0, gains.integral_limit)
+                gains = _softened(gains)
         else:
             rows.append(Check(f"{what}{label}: the check run diverged", np.inf, np.inf,
                               tolerance))
             continue
-        rows += _rows(cmp, what + label, state, tolerance)
+        found = _rows(cmp, what + label, state, tolerance)
+        if not all(c.ok for c in found):  # truncation or a real error: extrapolate to tell
+            found = _rows(compare_sensitivities(robot, pid=gains, q0=q0, task=task,
+                                                richardson=True, **options),
+                          what + label, state, tolerance)
+        rows += found
     return rows
+
+
+def _softened(gains: PIDGains) -> PIDGains:
+    """The PID's bandwidth halved: K_p and K_i / 4, K_d / 2."""
+    return PIDGains.create(gains.m, gains.kp / 4.0, gains.kd / 2.0, gains.ki / 4.0,
+                           gains.integral_limit)
+
+
+def sampled_softening(robot: RobotModel, pid: PIDGains, q0: np.ndarray,
+                      task: Task | None = None, sample_time: float = SAMPLE_TIME
+                      ) -> tuple[PIDGains, int]:
+    """The check's PID softened until its PD is stable as sampled at q0, and how many halvings
+    of the bandwidth that took (0: as given; at most 4).
+
+    An unstable sampled loop (:func:`~ocr.control.loop_modes.sampled_radius`; random-382's
+    default PD at 1 ms) grows a disturbance by ρ per period, and over the check's 500 periods
+    its finite differences overflow: that says nothing about the derivatives.
+    """
+    damping = default_joint_damping(robot, q=q0, task=task)
+    for halvings in range(5):
+        rho = sampled_radius(robot, pid.kp, pid.kd, sample_time, q0, damping, task)
+        if rho <= 1 + SAMPLED_TOLERANCE or halvings == 4:
+            return pid, halvings
+        pid = _softened(pid)
+    raise AssertionError("unreachable")  # pragma: no cover

@@ -134,6 +134,20 @@ def _sampled_text(robot, gains: dict, q: np.ndarray) -> str:
             f"{1e3 * stable_sample_time(*args):.2g} ms)")
 
 
+def _say_softening(robot, pid, q0, task) -> None:
+    """One line when the closed-loop check softens a PD that is unstable as sampled."""
+    from ocr.checks.closed_loop import sampled_softening
+    from ocr.control.defaults import default_pid_gains
+
+    q = robot.q_home if q0 is None else q0
+    gains = pid or default_pid_gains(robot, q=q, task=task)
+    _, halvings = sampled_softening(robot, gains, q, task)
+    if halvings:
+        print(f"closed-loop check: the PD is unstable as sampled at 1 ms here; its bandwidth "
+              f"is halved {halvings}x for the check (a derivative check, not tuning: "
+              "`ocr inspect` gives the stable sample time)")
+
+
 def default_frame_of(args: argparse.Namespace) -> str:
     """The frame the robot would use without ``--frame``."""
     return robot_from_args(argparse.Namespace(**{**vars(args), "frame": None})).frame
@@ -209,6 +223,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if second is not None:
         checks.append(second)
     if not args.no_closed_loop:
+        _say_softening(robot, pid, q0, task)
         checks += verify_closed_loop(robot, seed=args.seed, q0=q0, pid=pid, task=task)
     if scheme in LOW_ORDER:  # against its own definition, and what it approximates
         checks += verify_scheme(robot, scheme, samples=args.samples, seed=args.seed, q0=q0,
