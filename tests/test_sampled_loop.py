@@ -181,3 +181,19 @@ def test_richardson_removes_the_truncation_of_a_strongly_nonlinear_check():
         rel[richardson] = np.max(np.abs(c.s_q - c.fd_s_q)) / np.max(np.abs(c.fd_s_q))
     assert 3e-6 < rel[False] < 1e-4, rel  # truncation, at the check's own h
     assert rel[True] < 1e-2 * rel[False] and rel[True] < 1e-7, rel
+
+
+def test_a_wrong_closed_loop_sensitivity_still_fails_after_the_extrapolated_retry(monkeypatch):
+    """S_q scaled by 1 + 1e-4: above the tolerance whatever the reference's accuracy."""
+    from ocr.control import OnlineOptimalController
+
+    original = OnlineOptimalController.sample_sensitivities.fget
+
+    def broken(self):
+        s_q, s_v, s_z = original(self)
+        return s_q * (1 + 1e-4), s_v, s_z
+
+    monkeypatch.setattr(OnlineOptimalController, "sample_sensitivities", property(broken))
+    rows = verify_closed_loop(load_robot("paper-arm"))
+    failed = [r.quantity for r in rows if not r.ok]
+    assert failed == ["closed-loop S_q = dq/dtau_o", "closed-loop (gauss-newton, g) S_q = dq/dF_o"]
