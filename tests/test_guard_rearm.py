@@ -170,6 +170,7 @@ def test_random_311_re_armed_beats_the_pid_that_the_hand_back_alone_loses_to():
     assert meta["guard_tripped_at"] + 0.1 * GUARD_REARM <= meta["guard_rearmed_at"] < 2.3, meta
     assert run.results["for-good"].meta["guard_tripped_at"] == meta["guard_tripped_at"]
     assert "guard_rearmed_at" not in run.results["for-good"].meta
+    assert [what for _, what in meta["guard_events"]] == ["tripped", "re-armed"]
     assert rms["pid+g+oc"] * 2 < rms["pid"] < rms["for-good"], rms
     assert np.isfinite(run.results["pid+g+oc"].tau).all()
 
@@ -192,5 +193,9 @@ def test_random_33_re_armed_on_probation_is_handed_back_before_it_runs_away():
     run, rms = _against_for_good("random-33", {"trajectory": RANDOM_33, "plant": REALISTIC_1F})
     meta = run.results["pid+g+oc"].meta
     assert "guard_rearmed_at" in meta, meta
+    events = meta["guard_events"]  # the first trip, the re-arm, the trip on probation
+    assert [what for _, what in events] == ["tripped", "re-armed", "tripped"], events
+    assert events[0][0] == meta["guard_tripped_at"] and events[1][0] == meta["guard_rearmed_at"]
+    assert events[1][0] < events[2][0] < events[1][0] + 0.6, events
     assert rms["pid+g+oc"] < 1.5 * rms["for-good"], rms
     assert rms["pid+g+oc"] < 0.5 * rms["pid"], rms

@@ -152,6 +152,9 @@ class OnlineOptimalController(Controller):
         self.rearm_time: float | None = None
         """Sample time [s] at which the guard first gave the loop back to the optimiser after
         a trip (:func:`ocr.control.updates.handback_step`), or None."""
+        self.guard_events: list[tuple[float, str]] = []
+        """Every hand-back and re-arm of this run, in order: (sample time [s], ``"tripped"``
+        or ``"re-armed"``); a re-armed optimiser on probation may trip again."""
         self._backend_arg = backend
         self._attach_backend()
 
@@ -194,6 +197,7 @@ class OnlineOptimalController(Controller):
         self._gradient = np.zeros(self.params.columns)
         self._signals = None
         self.guard_time = self.rearm_time = None
+        self.guard_events = []
         null = self.workspace.null
         if null is not None and self._rest_from_start and q is not None:
             rest = check_posture(q, self.robot, self.model)
@@ -239,10 +243,13 @@ class OnlineOptimalController(Controller):
         self._sample_state = state = self.state
         period = optimal_period(self.params, self.workspace, state, t, q, v, target)
         self.state, self._signals, self._gradient = period.state, period.signals, period.gradient
-        if self.guard_time is None and period.state.guard[-1]:
-            self.guard_time = t
-        elif self.rearm_time is None and state.guard[-1] and not period.state.guard[-1]:
-            self.rearm_time = t
+        if period.state.guard[-1] != state.guard[-1]:
+            tripped = bool(period.state.guard[-1])
+            self.guard_events.append((t, "tripped" if tripped else "re-armed"))
+            if tripped and self.guard_time is None:
+                self.guard_time = t
+            elif not tripped and self.rearm_time is None:
+                self.rearm_time = t
         return period.tau
 
     @property

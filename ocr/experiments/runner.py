@@ -221,6 +221,8 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         rearm_time = getattr(ctrl, "rearm_time", None)
         if rearm_time is not None:
             res.meta["guard_rearmed_at"] = rearm_time
+            res.meta["guard_events"] = [[time, what]
+                                        for time, what in getattr(ctrl, "guard_events", ())]
         results[ctrl.name] = res
         if res.status == "interrupted":
             break
