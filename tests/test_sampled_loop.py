@@ -16,7 +16,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ocr.checks.closed_loop import compare_sensitivities, sampled_softening, verify_closed_loop
+from ocr.checks.closed_loop import (
+    SHORT_CHECK,
+    compare_sensitivities,
+    sampled_softening,
+    verify_closed_loop,
+)
 from ocr.control.defaults import default_joint_damping, default_pid_gains
 from ocr.control.loop_modes import (
     SAMPLED_TOLERANCE,
@@ -197,3 +202,15 @@ def test_a_wrong_closed_loop_sensitivity_still_fails_after_the_extrapolated_retr
     rows = verify_closed_loop(load_robot("paper-arm"))
     failed = [r.quantity for r in rows if not r.ok]
     assert failed == ["closed-loop S_q = dq/dtau_o", "closed-loop (gauss-newton, g) S_q = dq/dF_o"]
+
+
+def test_a_loop_too_sensitive_for_differences_is_checked_over_a_shorter_horizon():
+    """random-485 (an 11 g, 0.0035 N m wrist) from its start: over 0.5 s the frozen pid+oc's
+    S_q reaches 1.4e6 and no usable step's difference is linear; over SHORT_CHECK every row
+    is exact, and the rows say which horizon they are."""
+    robot = load_robot("random-485")
+    q0, _ = default_start(robot)
+    rows = verify_closed_loop(robot, q0=q0)
+    assert all(r.ok for r in rows), rows
+    assert all(f"over {SHORT_CHECK:g} s" in r.quantity for r in rows), rows
+    assert max(r.rel_error for r in rows) < 1e-6
