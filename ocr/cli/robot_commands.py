@@ -137,13 +137,15 @@ def _sampled_text(robot, gains: dict, q: np.ndarray) -> str:
 def _say_softening(robot, pid, q0, task) -> None:
     """One line when the closed-loop check softens a PD that is unstable as sampled."""
     from ocr.checks.closed_loop import sampled_softening
+    from ocr.control.constants import SAMPLE_TIME
     from ocr.control.defaults import default_pid_gains
 
     q = robot.q_home if q0 is None else q0
     gains = pid or default_pid_gains(robot, q=q, task=task)
-    _, halvings = sampled_softening(robot, gains, q, task)
+    _, halvings = sampled_softening(robot, gains, q, task, SAMPLE_TIME)
     if halvings:
-        print(f"closed-loop check: the PD is unstable as sampled at 1 ms here; its bandwidth "
+        print(f"closed-loop check: the PD is unstable as sampled at {1e3 * SAMPLE_TIME:g} ms "
+              f"here; its bandwidth "
               f"is halved {halvings}x for the check (a derivative check, not tuning: "
               "`ocr inspect` gives the stable sample time)")
 

@@ -18,7 +18,7 @@ The fastest modes matter too: the PD is computed once per sample period T_s and 
 mode faster than about 2/T_s is unstable *as sampled* (:func:`sampled_radius`). The diagonal
 default puts one where Λ is strongly oblique: on random-382 (three near-coplanar prismatic
 joints) its fastest mode is 3.1/T_s at T_s = 1 ms, and every controller sharing it chatters at
-its torque bounds (docs/comparison.md, "Where ours loses").
+its torque bounds (docs/comparison.md, "Held-out arms", random-382).
 """
 
 from __future__ import annotations
