@@ -214,3 +214,22 @@ def test_a_loop_too_sensitive_for_differences_is_checked_over_a_shorter_horizon(
     assert all(r.ok for r in rows), rows
     assert all(f"over {SHORT_CHECK:g} s" in r.quantity for r in rows), rows
     assert max(r.rel_error for r in rows) < 1e-6
+
+
+def test_only_the_cartesian_pid_family_is_checked_as_sampled():
+    """OSC's kp, kd are a task acceleration's gains [1/s², 1/s], not a force through Jᵀ: given
+    the very numbers of random-382's unstable PD, the OSC run must not warn, the pid run must."""
+    robot = load_robot("random-382")
+    kp, kd, _ = _gains(robot, robot.q_home)
+    gains = {"kp": kp.tolist(), "kd": kd.tolist()}
+    table = {"experiment": {"duration": 0.01}, "robot": {"name": "random-382"},
+             "trajectory": {"type": "constant",
+                            "x": TaskKinematics(robot).position(robot.q_home).tolist()},
+             "controllers": [{"type": "osc", "name": "osc", **gains},
+                             {"type": "pid", "name": "pid", **gains}]}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run_experiment(parse_config(dumps_toml(table), source="random-382"),
+                       on_divergence="stop")
+    said = [str(w.message) for w in caught if issubclass(w.category, SampledLoopWarning)]
+    assert len(said) == 1 and said[0].startswith("controller 'pid'"), said

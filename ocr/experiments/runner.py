@@ -193,7 +193,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
             raise ConfigError(f"{config.source}: controller {spec['name']!r} ([[controllers]] "
                               f"or the shared [{'], ['.join(ctype.shared_tables) or 'pid'}]): "
                               f"{exc}") from None
-        if "kp" in table and "kd" in table:  # a Cartesian PD: stable as sampled at the start?
+        if "pid" in ctype.shared_tables:  # the Cartesian PID's PD: stable as sampled there?
             warn_sampled_loop(robot, spec["name"], np.asarray(table["kp"], dtype=float),
                               np.asarray(table["kd"], dtype=float), sample_time, q0,
                               table.get("joint_damping"), given)
