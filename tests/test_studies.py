@@ -296,3 +296,42 @@ def test_cli_sweep_end_to_end(tmp_path, capsys):
     assert "gamma-sweep" in capsys.readouterr().out
     assert main(["sweep", "no-such-study"]) == 2
     assert "unknown study" in capsys.readouterr().err
+
+
+def test_a_sweep_stopped_while_writing_the_study_copy_leaves_a_folder_the_next_one_takes(
+        tiny, tmp_path, monkeypatch):
+    """The study record is written before the copy; a sweep killed while it wrote the copy in
+    place left it truncated, and every later sweep refused the folder ("not written by ocr":
+    the killed-sweep test of tests/test_faults.py, seen under load). Stopped at the same point
+    (the copy's text half written), the folder keeps no partial copy and resumes."""
+    import io
+    import os
+
+    real = os.fdopen
+
+    class Stopped(Exception):
+        pass
+
+    class HalfThenStop(io.TextIOWrapper):
+        def write(self, text):
+            if text == tiny.text:
+                super().write(text[: len(text) // 2])
+                self.flush()
+                raise Stopped
+            return super().write(text)
+
+    def fdopen(fd, mode="r", *args, **kwargs):
+        if "w" in mode:
+            return HalfThenStop(real(fd, mode.replace("w", "wb"), buffering=0),
+                                encoding=kwargs.get("encoding", "utf-8"))
+        return real(fd, mode, *args, **kwargs)
+
+    monkeypatch.setattr(os, "fdopen", fdopen)
+    with pytest.raises(Stopped):
+        run_study(tiny, tmp_path, progress=False)
+    monkeypatch.undo()
+    assert not (tmp_path / "study.toml").exists()
+    assert not [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+    done = run_study(tiny, tmp_path, progress=False)
+    assert done.executed == 4
+    assert (tmp_path / "study.toml").read_text(encoding="utf-8") == tiny.text

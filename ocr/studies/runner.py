@@ -11,6 +11,7 @@ dropped. Errors are in metres, torques in N m, times in seconds.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -207,15 +208,28 @@ def _preflight(runs: list[RunSpec]) -> None:
 
 
 def _write_file(path: Path, text: str, *, replace: bool) -> None:
-    """Write a file of the study folder, never through a symbolic link planted there; an
-    existing file is kept unless ``replace``."""
-    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if replace else os.O_EXCL)
+    """Write a file of the study folder whole or not at all (a temporary file renamed over
+    it, under the folder's lock), never through a symbolic link planted there; an existing
+    file is kept unless ``replace``.
+
+    A sweep killed while writing in place left a truncated ``study.toml``, which the next
+    sweep then refused as "not written by ocr" (tests/test_faults.py, the killed sweep).
+    """
+    if os.path.lexists(path):
+        if not replace:
+            return
+        os.close(open_no_follow(path, os.O_RDONLY, "a study results folder", ResultsError))
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    fd = open_no_follow(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, "a study results folder",
+                        ResultsError)
     try:
-        fd = open_no_follow(path, flags, "a study results folder", ResultsError)
-    except FileExistsError:
-        return
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(text)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)  # replaces a link itself, never its target
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def _runs_folder(path: Path) -> None:
