@@ -14,17 +14,18 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["BOOL", "INT", "KINDS", "LOCK", "NUMBER", "NUMBERS", "STR", "TABLE", "Key", "fits",
-           "suggest"]
+__all__ = ["BOOL", "GAIN", "INT", "KINDS", "LOCK", "NUMBER", "NUMBERS", "STR", "TABLE", "Key",
+           "fits", "suggest"]
 
 NUMBER = "a number"
 NUMBERS = "a number or a list of numbers"
+GAIN = "a number, a list of numbers or a matrix (a list of rows of numbers)"
 INT = "a whole number"
 BOOL = "true or false"
 STR = "a string"
 LOCK = "a table of joint = value, or a list of names"
 TABLE = "a table"
-KINDS = (NUMBER, NUMBERS, INT, BOOL, STR, LOCK, TABLE)
+KINDS = (NUMBER, NUMBERS, GAIN, INT, BOOL, STR, LOCK, TABLE)
 """The value kinds a key can hold, as the words error messages use."""
 
 
@@ -83,6 +84,10 @@ def fits(value: Any, kind: str) -> bool:
     if kind == NUMBERS:
         return _is_number(value) or (isinstance(value, list) and bool(value)
                                      and all(_is_number(v) for v in value))
+    if kind == GAIN:
+        return fits(value, NUMBERS) or (isinstance(value, list) and bool(value) and all(
+            isinstance(row, list) and bool(row) and all(_is_number(v) for v in row)
+            for row in value))
     if kind == INT:
         return isinstance(value, int) and not isinstance(value, bool)
     if kind == BOOL:

@@ -9,6 +9,9 @@ import pytest
 from conftest import DATA, REPO
 
 from ocr.cli import main
+from ocr.experiments.toml_writer import dumps_toml
+from ocr.kinematics import TaskKinematics
+from ocr.robots import load_robot
 
 PAPER_URDF = (REPO / "robots" / "paper_arm.urdf").read_text()
 
@@ -350,22 +353,43 @@ def test_inspect_gives_the_default_pds_slowest_mode_and_time_constant(capsys):
     assert "time constant 20 ms; stable as sampled at 1 ms" in out
 
 
-def test_inspect_and_run_say_when_the_default_pd_is_unstable_as_sampled(capsys, tmp_path):
-    """random-382: a damping mode at 3.1/T_s (docs/comparison.md); the run warns per controller
-    and goes on."""
+def _diagonal_382(tmp_path, *controllers):
+    """An experiment file: random-382 holding its home, ``controllers`` with the diagonal PD."""
+    robot = load_robot("random-382")
+    table = {"experiment": {"duration": 0.05}, "robot": {"name": "random-382"},
+             "trajectory": {"type": "constant",
+                            "x": TaskKinematics(robot).position(robot.q_home).tolist()},
+             "controllers": [{"type": c, "name": c, "pd_shape": "diagonal"} if c != "osc"
+                             else {"type": c, "name": c} for c in controllers]}
+    path = tmp_path / "diagonal.toml"
+    path.write_text(dumps_toml(table))
+    return path
+
+
+def test_inspect_and_run_say_when_a_pd_is_unstable_as_sampled(capsys, tmp_path):
+    """random-382: the diagonal PD has a damping mode at 3.1/T_s (docs/comparison.md), so the
+    default is the full matrix, and inspect says both; a run given the diagonal one warns per
+    controller and goes on; the default run does not warn."""
     assert main(["inspect", "random-382"]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("default PD"))
-    assert "UNSTABLE as sampled at 1 ms (x2.1 per period; stable from 0.64 ms)" in line, line
-    assert main(["run", "random-382", "--controller", "pid,osc", "--duration", "0.05",
-                 "--out", str(tmp_path / "r"), "--quiet", "--no-plots"]) == 0
+    assert "ms; stable as sampled at 1 ms; full-matrix K from Λ, as the diagonal one is " \
+           "UNSTABLE as sampled at 1 ms (x2.1 per period; stable from 0.64 ms)" in line, line
+    assert main(["run", str(_diagonal_382(tmp_path, "pid", "osc")), "--out",
+                 str(tmp_path / "r"), "--quiet", "--no-plots"]) == 0
     said = [x for x in capsys.readouterr().err.splitlines() if "unstable as sampled" in x]
     assert len(said) == 1 and said[0].startswith("ocr: warning: controller 'pid': "), said
     assert said[0].endswith("or the sample time to 0.64 ms or less"), said  # (osc: no Cartesian PD)
+    assert main(["run", "random-382", "--controller", "pid,pid+g+oc", "--duration", "0.05",
+                 "--out", str(tmp_path / "d"), "--quiet", "--no-plots"]) == 0
+    assert "unstable as sampled" not in capsys.readouterr().err
 
 
-def test_verify_says_when_it_softens_a_pd_unstable_as_sampled_and_passes(capsys):
-    assert main(["verify", "random-382", "--samples", "2"]) == 0
+def test_verify_says_when_it_softens_a_pd_unstable_as_sampled_and_passes(capsys, tmp_path):
+    assert main(["verify", str(_diagonal_382(tmp_path, "pid+g+oc")), "--samples", "2"]) == 0
     out = capsys.readouterr().out
     assert "closed-loop check: the PD is unstable as sampled at 1 ms here; its bandwidth is " \
            "halved 1x" in out, out
     assert "all checks passed" in out, out
+    assert main(["verify", "random-382", "--samples", "2"]) == 0  # the default: full, stable
+    out = capsys.readouterr().out
+    assert "softens" not in out and "halved" not in out and "all checks passed" in out, out

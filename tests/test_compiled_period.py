@@ -36,6 +36,9 @@ from ocr.sim.plant import Plant
 
 ARMS = ["paper-arm", "planar-3dof", "panda", "kinova"]
 RTOL = 1e-12
+RTOL_FULL = 1e-10
+"""With full gain matrices: numpy's and Eigen's products sum in different orders, and the
+Gauss-Newton step's solve amplifies that rounding (kinova's gradient: 5e-12 by sample 964)."""
 SAMPLES = 1000
 
 
@@ -50,9 +53,12 @@ def _controller(name: str, case: str, backend: str, **extra) -> OnlineOptimalCon
     null space), "gradient+g+limit" (gradient rule with gravity, an integral limit, reduced
     sensitivity, 2 substeps, no clamp), "gn+g+null" (the default pid+g+oc: the inertia metric),
     "gradient+null" (the identity metric); both null-space cases with the joint-limit barrier's
-    band widened to 45 % of each range, so that it acts on most samples."""
+    band widened to 45 % of each range, so that it acts on most samples. A case ending in
+    "+full" is that case with the full-matrix PD (K from the matrix Λ)."""
     arm = robot(name)
-    pid = default_pid_gains(arm)
+    full = case.endswith("+full")
+    case = case.removesuffix("+full")
+    pid = default_pid_gains(arm, shape="full" if full else "auto")
     kwargs: dict = {"joint_damping": default_joint_damping(arm)}
     if case == "gn+g":
         kwargs.update(update="gauss-newton", gauss_newton=default_gauss_newton_gains(),
@@ -65,7 +71,7 @@ def _controller(name: str, case: str, backend: str, **extra) -> OnlineOptimalCon
             kwargs.update(update="gauss-newton", gauss_newton=default_gauss_newton_gains(),
                           gravity_feedforward=True)
     elif case == "gradient+g+limit":
-        pid = PIDGains(pid.kp, pid.kd, pid.ki + 50.0, np.full(arm.m, 2e-4))
+        pid = PIDGains(pid.kp, pid.kd, pid.ki + 50.0, np.full(arm.m, 2e-4))  # (full: every entry)
         kwargs.update(gravity_feedforward=True, sensitivity="reduced", substeps=2,
                       clamp_tau_o=False, max_tau_o=1e30)
     kwargs.update(extra)
@@ -83,8 +89,9 @@ def _samples(arm, steps: int, seed: int = 0):
         yield 1e-3 * k, q, 0.5 * rng.standard_normal(arm.nv), target
 
 
-def _agree(a: np.ndarray, b: np.ndarray, what: str) -> None:
-    """Each sample's (first axis) arrays agree within RTOL relative to the sample's largest."""
+def _agree(a: np.ndarray, b: np.ndarray, what: str, rtol: float = RTOL) -> None:
+    """Each sample's (first axis) arrays agree within ``rtol`` relative to the sample's
+    largest."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     assert a.shape == b.shape, f"{what}: shapes {a.shape} != {b.shape}"
     axes = tuple(range(1, a.ndim))
@@ -92,7 +99,7 @@ def _agree(a: np.ndarray, b: np.ndarray, what: str) -> None:
     diff = np.max(np.abs(a - b), axis=axes) if axes else np.abs(a - b)
     rel = np.where(scale > 0, diff / np.where(scale > 0, scale, 1.0), diff)
     k = int(np.argmax(rel))
-    assert rel[k] <= RTOL, f"{what}: relative difference {rel[k]:.3g} > {RTOL:g} at sample {k}"
+    assert rel[k] <= rtol, f"{what}: relative difference {rel[k]:.3g} > {rtol:g} at sample {k}"
 
 
 FIELDS = ("tau", "e", "edot", "force", "tau_task", "tau_o", "cost", "gradient", "decision",
@@ -102,6 +109,7 @@ FIELDS = ("tau", "e", "edot", "force", "tau_task", "tau_o", "cost", "gradient", 
 def _compare(name: str, case: str, **extra) -> int:
     """Run the Python controller over the samples; at each, the compiled period from the same
     state. Returns how many samples saturated."""
+    rtol = RTOL_FULL if case.endswith("+full") else RTOL
     py = _controller(name, case, "python", **extra)
     cc = _controller(name, case, "compiled", **extra)
     assert (py.backend, cc.backend) == ("python", "compiled"), cc.backend_note
@@ -122,9 +130,9 @@ def _compare(name: str, case: str, **extra) -> int:
                 out[f].append(getattr(state, f))
         assert got.state.samples == py.state.samples
         assert got.state.guard[3:] == py.state.guard[3:]  # the Gauss-Newton guard: not tripped
-        np.testing.assert_allclose(got.state.guard[:3], py.state.guard[:3], rtol=RTOL)
+        np.testing.assert_allclose(got.state.guard[:3], py.state.guard[:3], rtol=rtol)
     for f in FIELDS:
-        _agree(np.array(theirs[f]), np.array(ours[f]), f"{name} {case} {f}")
+        _agree(np.array(theirs[f]), np.array(ours[f]), f"{name} {case} {f}", rtol)
     saturated = np.array(theirs["saturated"])
     np.testing.assert_array_equal(saturated, np.array(ours["saturated"]))
     assert float(np.max(np.abs(py.state.s_q))) > 0, "the sensitivities should grow"
@@ -134,8 +142,9 @@ def _compare(name: str, case: str, **extra) -> int:
 
 
 # (case, torque bound as a fraction of the effort limits: saturating on a good share of samples)
-CASES = [("paper", None), ("gn+g", 0.15), ("gradient+g+limit", 0.15)]
-NULL_CASES = [("gn+g+null", 0.15), ("gradient+null", None)]
+CASES = [("paper", None), ("gn+g", 0.15), ("gradient+g+limit", 0.15), ("gn+g+full", 0.15),
+         ("gradient+g+limit+full", 0.15)]
+NULL_CASES = [("gn+g+null", 0.15), ("gradient+null", None), ("gn+g+null+full", 0.15)]
 REDUNDANT = ["planar-3dof", "panda", "kinova"]
 
 

@@ -31,19 +31,20 @@ def _no_forced_backend(monkeypatch):
     monkeypatch.delenv("OCR_BACKEND", raising=False)
 
 
-def _pid(name: str, gravity: bool, **kwargs) -> CartesianPID:
+def _pid(name: str, gravity: bool, shape: str = "auto", **kwargs) -> CartesianPID:
     arm = robot(name)
-    g = default_pid_gains(arm)
+    g = default_pid_gains(arm, shape=shape)  # full: K_p, K_d and K_i (+ 50 each entry) matrices
     gains = PIDGains(g.kp, g.kd, g.ki + 50.0, np.full(arm.m, 2e-4))
     return CartesianPID(arm, gains, torque_limit=0.15 * np.asarray(arm.effort_limit),
                         gravity_compensation=gravity, joint_damping=default_joint_damping(arm),
                         **kwargs)
 
 
+@pytest.mark.parametrize("shape", ["auto", "full"])
 @pytest.mark.parametrize("gravity", [False, True])
 @pytest.mark.parametrize("name", ARMS)
-def test_the_compiled_pid_equals_the_python_pid(compiled, name, gravity):
-    ctrl = _pid(name, gravity)
+def test_the_compiled_pid_equals_the_python_pid(compiled, name, gravity, shape):
+    ctrl = _pid(name, gravity, shape)
     assert ctrl.backend == "compiled", ctrl.backend_note
     native = native_pid(compiled_module(), ctrl)
     n, m = ctrl.n, ctrl.m

@@ -33,7 +33,7 @@ def _closed_loop_matrix(robot, q, kp, kd, damping):
     def accel(dq, v):
         qq = pin.integrate(model, q, dq)
         jac = kin.jacobian(qq)
-        force = -kp * (kin.position(qq) - x0) - kd * jac.dot(v)
+        force = -_times(kp, kin.position(qq) - x0) - _times(kd, jac.dot(v))
         tau = pin.computeGeneralizedGravity(model, data, qq) + jac.T.dot(force) - damping * v
         return pin.aba(model, data, qq, v, tau)
 
@@ -46,16 +46,21 @@ def _closed_loop_matrix(robot, q, kp, kd, damping):
     return np.array(cols).T
 
 
-def _gains(robot, q):
-    d = pid_defaults(robot, q, integral=False)
-    return d["kp"], d["kd"], d["joint_damping"]
+def _gains(robot, q, shape="auto"):
+    d = pid_defaults(robot, q, integral=False, shape=shape)
+    return np.asarray(d["kp"]), np.asarray(d["kd"]), d["joint_damping"]
 
 
+def _times(gain, x):
+    return gain * x if gain.ndim == 1 else gain @ x
+
+
+@pytest.mark.parametrize("shape", ["auto", "full"])
 @pytest.mark.parametrize("arm", ["paper-arm", "random-219", "random-233", "random-293"])
-def test_the_modes_of_an_arm_with_as_many_joints_as_axes_are_the_closed_loop_s(arm):
+def test_the_modes_of_an_arm_with_as_many_joints_as_axes_are_the_closed_loop_s(arm, shape):
     robot = load_robot(arm)  # 293: continuous joints (nq 5, nv 3); 233: two prismatic ones
     q = pin.integrate(robot.model, robot.q_home, np.full(robot.nv, 0.05))
-    kp, kd, damping = _gains(robot, q)
+    kp, kd, damping = _gains(robot, q, shape)
     modes = loop_modes(robot, kp, kd, q, damping)
     reference = np.linalg.eigvals(_closed_loop_matrix(robot, q, kp, kd, damping))
     key = lambda z: (round(z.real, 3), z.imag)  # noqa: E731
@@ -64,13 +69,14 @@ def test_the_modes_of_an_arm_with_as_many_joints_as_axes_are_the_closed_loop_s(a
     assert modes.decay == pytest.approx(min(-reference.real), rel=1e-5)
 
 
+@pytest.mark.parametrize("shape", ["auto", "full"])
 @pytest.mark.parametrize("arm", ["planar-3dof", "panda", "kinova"])
-def test_on_a_redundant_arm_without_joint_damping_the_task_modes_are_exact(arm):
+def test_on_a_redundant_arm_without_joint_damping_the_task_modes_are_exact(arm, shape):
     """With B = 0 the joint-space loop has the m task pairs and 2(n − m) zero eigenvalues of the
     undriven self-motion (kinova: nq ≠ nv)."""
     robot = load_robot(arm)
     q = pin.integrate(robot.model, robot.q_home, np.full(robot.nv, 0.05))
-    kp, kd, _ = _gains(robot, q)
+    kp, kd, _ = _gains(robot, q, shape)
     zero = np.zeros(robot.nv)
     modes = loop_modes(robot, kp, kd, q, zero)
     reference = np.linalg.eigvals(_closed_loop_matrix(robot, q, kp, kd, zero))

@@ -2,7 +2,7 @@
 
 The one-period matrix is checked against central differences of the nonlinear arm integrated
 over one period with the PD held (configurations moved with pin.integrate, gravity cancelled by
-the model's g(q) at the sample), on arms with prismatic joints (random-382), continuous ones
+g(q) throughout, as the matrix assumes), on arms with prismatic joints (random-382), continuous ones
 (random-293, nq ≠ nv) and redundant ones (planar-3dof, kinova); the radius against the
 growth of a disturbance in the simulation itself; and what ``ocr verify`` does with it (and
 with a check whose central differences are truncated, not wrong).
@@ -22,10 +22,16 @@ from ocr.checks.closed_loop import (
     sampled_softening,
     verify_closed_loop,
 )
-from ocr.control.defaults import default_joint_damping, default_pid_gains
+from ocr.control.defaults import (
+    default_joint_damping,
+    default_pid_gains,
+    pd_shape,
+    task_inertia_matrix,
+)
 from ocr.control.loop_modes import (
     SAMPLED_TOLERANCE,
     SampledLoopWarning,
+    loop_modes,
     sampled_radius,
     stable_sample_time,
     warn_sampled_loop,
@@ -42,9 +48,14 @@ STEP = 1e-7
 SUBSTEPS = 40  # RK4 steps over one period for the reference
 
 
-def _gains(robot, q):
-    d = pid_defaults(robot, q, integral=False)
-    return d["kp"], d["kd"], d["joint_damping"]
+def _gains(robot, q, shape="diagonal"):
+    """The diagonal default PD (random-382's is unstable as sampled), or ``shape``'s."""
+    d = pid_defaults(robot, q, integral=False, shape=shape)
+    return np.asarray(d["kp"]), np.asarray(d["kd"]), d["joint_damping"]
+
+
+def _times(gain, x):
+    return gain * x if gain.ndim == 1 else gain @ x
 
 
 def _period_matrix(robot, q, kp, kd, damping, ts):
@@ -58,13 +69,14 @@ def _period_matrix(robot, q, kp, kd, damping, ts):
         qk = pin.integrate(model, q, state[:n])
         vk = state[n:].copy()
         jac = kin.jacobian(qk)
-        force = -kp * (kin.position(qk) - x0) - kd * jac.dot(vk)
-        tau = pin.computeGeneralizedGravity(model, data, qk) + jac.T.dot(force) - damping * vk
+        force = -_times(kp, kin.position(qk) - x0) - _times(kd, jac.dot(vk))
+        tau = jac.T.dot(force) - damping * vk
         h = ts / SUBSTEPS
         qq, vv = qk, vk
-        for _ in range(SUBSTEPS):  # RK4 on (q, v) with τ held
+        for _ in range(SUBSTEPS):  # RK4 on (q, v) with the PD's τ held, gravity cancelled
             def f(qs, vs):
-                return vs, pin.aba(model, data, qs, vs, tau)
+                grav = pin.computeGeneralizedGravity(model, data, qs)
+                return vs, pin.aba(model, data, qs, vs, tau + grav)
             k1 = f(qq, vv)
             k2 = f(pin.integrate(model, qq, 0.5 * h * k1[0]), vv + 0.5 * h * k1[1])
             k3 = f(pin.integrate(model, qq, 0.5 * h * k2[0]), vv + 0.5 * h * k2[1])
@@ -81,11 +93,12 @@ def _period_matrix(robot, q, kp, kd, damping, ts):
     return np.array(cols).T
 
 
+@pytest.mark.parametrize("shape", ["diagonal", "full"])
 @pytest.mark.parametrize("arm", ["random-382", "random-293", "planar-3dof", "kinova"])
-def test_the_radius_is_the_one_period_map_s_by_central_differences(arm):
+def test_the_radius_is_the_one_period_map_s_by_central_differences(arm, shape):
     robot = load_robot(arm)  # 382: three prismatic joints; 293, kinova: nq ≠ nv
     q = pin.integrate(robot.model, robot.q_home, np.full(robot.nv, 0.05))
-    kp, kd, damping = _gains(robot, q)
+    kp, kd, damping = _gains(robot, q, shape)
     for ts in (1e-3, 4e-4):
         reference = np.max(np.abs(np.linalg.eigvals(
             _period_matrix(robot, q, kp, kd, damping, ts))))
@@ -93,7 +106,7 @@ def test_the_radius_is_the_one_period_map_s_by_central_differences(arm):
                                                                                 rel=2e-3)
 
 
-def test_the_default_pd_of_random_382_is_unstable_as_sampled_at_1_ms_and_stable_faster():
+def test_the_diagonal_pd_of_random_382_is_unstable_as_sampled_at_1_ms_and_stable_faster():
     """Three near-coplanar prismatic joints: Λ strongly oblique, a damping mode past 2/T_s."""
     robot = load_robot("random-382")
     q = robot.q_home
@@ -106,11 +119,29 @@ def test_the_default_pd_of_random_382_is_unstable_as_sampled_at_1_ms_and_stable_
 
 
 @pytest.mark.parametrize("arm", ["paper-arm", "planar-3dof", "panda", "ur5", "random-0"])
-def test_the_default_pd_of_other_arms_is_stable_as_sampled(arm):
+def test_the_default_pd_of_other_arms_is_diagonal_and_stable_as_sampled(arm):
     robot = load_robot(arm)
-    kp, kd, damping = _gains(robot, robot.q_home)
+    kp, kd, damping = _gains(robot, robot.q_home, "auto")
+    assert kp.ndim == 1 and pd_shape(robot, sample_time=1e-3) == "diagonal"
     assert sampled_radius(robot, kp, kd, 1e-3, robot.q_home, damping) <= 1 + SAMPLED_TOLERANCE
     assert stable_sample_time(robot, kp, kd, 1e-3, robot.q_home, damping) == 1e-3
+
+
+def test_the_default_pd_of_random_382_is_the_full_matrix_and_stable_as_sampled():
+    """Where the diagonal PD cannot run, the default is K = ω² Λ: every mode near ω at home
+    (the regularisation slows the heavy direction), none past 2/T_s; at T_s = 0.5 ms, where
+    the diagonal one is stable, the default stays diagonal."""
+    robot = load_robot("random-382")
+    q = robot.q_home
+    kp, kd, damping = _gains(robot, q, "auto")
+    assert kp.shape == (3, 3) and kd.shape == (3, 3)
+    np.testing.assert_allclose(kp, 625.0 * task_inertia_matrix(robot, q), rtol=1e-12)
+    assert sampled_radius(robot, kp, kd, 1e-3, q, damping) <= 1 + SAMPLED_TOLERANCE
+    modes = loop_modes(robot, kp, kd, q, damping)
+    assert 24.0 < np.max(-modes.eigenvalues.real) < 26.0  # the diagonal one's: 3 080/s
+    assert modes.decay > 5.0  # the diagonal one's slowest: 2.1/s
+    assert pd_shape(robot, q, sample_time=5e-4) == "diagonal"
+    assert pid_defaults(robot, q, sample_time=5e-4)["kp"].ndim == 1
 
 
 def _pid_error(arm, sample_time, disturbance):
@@ -124,7 +155,8 @@ def _pid_error(arm, sample_time, disturbance):
              "plant": {"substeps": 4},
              "robot": {"name": arm, "q0": q0.tolist()},
              "trajectory": {"type": "constant", "x": x_home.tolist()},
-             "controllers": [{"type": "pid+g", "name": "pid+g", "ki": 0.0}]}
+             "controllers": [{"type": "pid+g", "name": "pid+g", "ki": 0.0,
+                              "pd_shape": "diagonal"}]}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         run = run_experiment(parse_config(dumps_toml(table), source=arm))
@@ -159,19 +191,22 @@ def test_the_warning_names_the_controller_and_the_sample_time_that_is_stable():
 
 
 def test_ocr_verify_softens_a_pd_unstable_as_sampled_and_then_is_exact():
-    """random-382: at its default gains the check's loop grows 2.1x per period and its
-    differences overflow (1e93 before); halved once, the PD is stable and every row exact."""
+    """random-382: with the diagonal PD the check's loop grows 2.1x per period and its
+    differences overflow (1e93 before); halved once, the PD is stable and every row exact.
+    The default (full-matrix) PD needs no softening, and is exact too."""
     robot = load_robot("random-382")
     q0 = robot.q_home
-    base = default_pid_gains(robot, q=q0)
+    base = default_pid_gains(robot, q=q0, shape="diagonal")
     softened, halvings = sampled_softening(robot, base, q0)
     assert halvings == 1
     np.testing.assert_allclose(softened.kd, base.kd / 2)
     assert sampled_radius(robot, softened.kp, softened.kd, 1e-3, q0,
                           default_joint_damping(robot, q=q0)) <= 1 + SAMPLED_TOLERANCE
-    rows = verify_closed_loop(robot, q0=q0)
-    assert len(rows) == 6 and all(r.ok for r in rows), rows
-    assert max(r.rel_error for r in rows) < 1e-6
+    for pid in (base, None):
+        rows = verify_closed_loop(robot, q0=q0, pid=pid)
+        assert len(rows) == 6 and all(r.ok for r in rows), rows
+        assert max(r.rel_error for r in rows) < 1e-6
+    assert sampled_softening(robot, default_pid_gains(robot, q=q0), q0)[1] == 0
 
 
 def test_richardson_removes_the_truncation_of_a_strongly_nonlinear_check():

@@ -115,9 +115,14 @@ def _pd_modes_line(robot) -> str:
     if modes.decay == 0.0:
         return (f"default PD at home: singular (no decay); Gauss-Newton time constant "
                 f"{1e3 * tc:.0f} ms")
-    return (f"default PD at home: slowest mode {modes.frequency:.3g} rad/s, decays at "
+    text = (f"default PD at home: slowest mode {modes.frequency:.3g} rad/s, decays at "
             f"{modes.decay:.3g}/s; Gauss-Newton time constant {1e3 * tc:.0f} ms; "
             f"{_sampled_text(robot, gains, q)}")
+    if np.ndim(gains["kp"]) == 2:  # pd_shape auto chose the full matrix
+        diagonal = pid_defaults(robot, q, integral=False, shape="diagonal")
+        text += (f"; full-matrix K from Λ, as the diagonal one is "
+                 f"{_sampled_text(robot, diagonal, q)}")
+    return text
 
 
 def _sampled_text(robot, gains: dict, q: np.ndarray) -> str:
@@ -165,17 +170,19 @@ def _verify_subject(args: argparse.Namespace):
         from ocr.control.registry import controller_type
         from ocr.control.types_basic import pid_gains
         from ocr.experiments.config import load_config
+        from ocr.experiments.schema import default
 
         config = load_config(args.robot)
         robot = build_robot(config)
         q0 = initial_configuration(robot, config.robot)
         pid, scheme = None, None
+        ts = float(config.control.get("sample_time", default("control.sample_time")))
         for spec in config.controllers:
             ctype = controller_type(spec["type"])
             if pid is None and "kp" in ctype.key_names and ctype.shared_tables:
-                pid = pid_gains(robot, ctype.effective(robot, spec, q0))
+                pid = pid_gains(robot, ctype.effective(robot, spec, q0, sample_time=ts))
             if scheme is None and "scheme" in ctype.key_names:
-                scheme = ctype.effective(robot, spec, q0).get("scheme")
+                scheme = ctype.effective(robot, spec, q0, sample_time=ts).get("scheme")
         return robot, q0, pid, scheme
     robot = robot_from_args(args)
     if not args.q0:

@@ -24,11 +24,12 @@ from ocr.robots.model import RobotModel
 __all__ = ["COMMON_KEYS", "COMMON_NAMES", "BuildContext", "ControllerType", "bandwidth_scale",
            "plain", "times"]
 
-Defaults = Callable[[RobotModel, np.ndarray, Mapping[str, Any], "Task | None"], dict[str, Any]]
-"""``defaults(robot, q0, given, task)``: the arm-scaled default of every key that has one, at
-the start posture q0, for the task's axes (None: the robot's position task); ``given`` (the
-user's keys) lets a default depend on a choice (the update rule decides whether the PID keeps
-an integral)."""
+Defaults = Callable[[RobotModel, np.ndarray, Mapping[str, Any], "Task | None", float],
+                    dict[str, Any]]
+"""``defaults(robot, q0, given, task, sample_time)``: the arm-scaled default of every key that
+has one, at the start posture q0, for the task's axes (None: the robot's position task) and
+the control period T_s [s]; ``given`` (the user's keys) lets a default depend on a choice (the
+update rule decides whether the PID keeps an integral)."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,8 @@ COMMON_NAMES = tuple(k.name for k in COMMON_KEYS)
 def plain(value: Any) -> Any:
     """Numbers and arrays as Python floats and lists (what a TOML file holds)."""
     if isinstance(value, np.ndarray):
+        if value.ndim == 2:  # a gain matrix: a list of rows
+            return [[float(v) for v in row] for row in value]
         return [float(v) for v in value.reshape(-1)]
     if isinstance(value, (np.floating, np.integer)):
         return float(value)
@@ -102,10 +105,12 @@ class ControllerType:
         return tuple(k.name for k in self.keys)
 
     def effective(self, robot: RobotModel, table: Mapping[str, Any],
-                  q0: np.ndarray | None = None, task: Task | None = None) -> dict[str, Any]:
+                  q0: np.ndarray | None = None, task: Task | None = None,
+                  sample_time: float = SAMPLE_TIME) -> dict[str, Any]:
         """The complete table a controller of this type runs with on ``robot``: ``table``'s
         gains over the arm's defaults at the start posture ``q0`` (default home) for ``task``
-        (default the robot's position task), numbers as plain floats (TOML-ready).
+        (default the robot's position task) and the control period ``sample_time`` [s],
+        numbers as plain floats (TOML-ready).
 
         Raises:
             ConfigError: ``table`` has a key this type does not take.
@@ -116,16 +121,18 @@ class ControllerType:
                               f"{suggest(extra[0], self.key_names, 'its keys')}")
         given = {k: v for k, v in table.items() if k not in COMMON_NAMES}
         start = robot.q_home if q0 is None else np.asarray(q0, dtype=float)
-        out = {k: plain(v) for k, v in self.defaults(robot, start, given, task).items()}
+        defaults = self.defaults(robot, start, given, task, float(sample_time))
+        out = {k: plain(v) for k, v in defaults.items()}
         out.update(given)
         return out
 
     def scaled(self, robot: RobotModel, table: Mapping[str, Any], s: float,
-               q0: np.ndarray | None = None, task: Task | None = None) -> dict[str, Any]:
+               q0: np.ndarray | None = None, task: Task | None = None,
+               sample_time: float = SAMPLE_TIME) -> dict[str, Any]:
         """The complete table with the main gains scaled by ``s`` > 0 (see :attr:`scale`)."""
         if not (s > 0 and np.isfinite(s)):
             raise ConfigError(f"gain scale {s!r} must be a positive number")
-        out = self.scale(self.effective(robot, table, q0, task), float(s))
+        out = self.scale(self.effective(robot, table, q0, task, sample_time), float(s))
         return {k: plain(v) for k, v in out.items()}
 
     def build(self, robot: RobotModel, table: Mapping[str, Any],
@@ -138,8 +145,8 @@ class ControllerType:
         """
         context = context or BuildContext()
         name = str(table.get("name", self.name))
-        return self.make(robot, self.effective(robot, table, context.q0, context.task), context,
-                         name)
+        return self.make(robot, self.effective(robot, table, context.q0, context.task,
+                                               context.sample_time), context, name)
 
 
 def times(table: dict[str, Any], factors: Mapping[str, float]) -> dict[str, Any]:

@@ -2,7 +2,9 @@
 
 The Cartesian PID is tuned per axis as a mass-spring-damper: with Λ the task-space inertia at the
 start posture q (a gain-design quantity, computed once; the controller itself never inverts a
-Jacobian), K_p = Λ_ii ω², K_d = 2 ζ Λ_ii ω, K_i = K_p / T_i. Λ is regularised relative to the
+Jacobian), K_p = Λ_ii ω², K_d = 2 ζ Λ_ii ω, K_i = K_p / T_i, or the full matrices K_p = Λ ω²,
+K_d = 2 ζ Λ ω, K_i = K_p / T_i where that diagonal PD would be unstable as sampled
+(:func:`default_pid_gains`). Λ is regularised relative to the
 arm's own scale, Λ = (J M⁻¹ Jᵀ + ε I)⁻¹ with ε = ε_rel trace(J M⁻¹ Jᵀ)/m, so that a singular
 posture (an arm straight up) bounds the stiff axis at about 1/ε_rel times a regular one instead of
 producing gains of 1e11. Joint-space gains are scaled by 1/(M⁻¹)_ii, the inertia a joint feels
@@ -21,18 +23,24 @@ from ocr.control.constants import (
     LM_DAMPING,
     LOOP_RATIO,
     MAX_TIME_CONSTANT,
+    SAMPLE_TIME,
     TIME_CONSTANT,
 )
 from ocr.control.gains import OptimalGains, PIDGains
-from ocr.control.loop_modes import loop_modes
+from ocr.control.loop_modes import SAMPLED_TOLERANCE, loop_modes, sampled_radius
 from ocr.control.nullspace import NullSpaceGains
 from ocr.control.updates import GaussNewtonGains
+from ocr.exceptions import GainError
 from ocr.kinematics.tasks import PositionTask, Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["constrains_orientation", "default_gauss_newton_gains", "default_joint_damping",
            "default_nullspace_gains", "default_optimal_gains", "default_pid_gains",
-           "default_time_constant", "joint_inertia", "task_inertia", "task_size"]
+           "default_time_constant", "joint_inertia", "pd_shape", "task_inertia",
+           "task_inertia_matrix", "task_size"]
+
+PD_SHAPES = ("auto", "diagonal", "full")
+"""The forms of the default PD: ``"auto"`` is diagonal unless that is unstable as sampled."""
 
 TASK_REGULARISATION = 1e-2
 """ε_rel of the task-space inertia used for default gains."""
@@ -86,19 +94,43 @@ def task_inertia(robot: RobotModel, q: np.ndarray | None = None,
         task: The task (default the robot's position task).
         rotational_conditioning: Largest ratio between two rotational axes' Λ_W,ii.
     """
-    q = robot.q_home if q is None else np.asarray(q, dtype=float)
     task = _task(robot, task)
     weights = task.weights
-    jac = weights[:, None] * task_jacobian(task, q)
-    m = jac.shape[0]
-    inv_lambda = jac @ np.linalg.solve(_mass(robot, q), jac.T)
-    eps = regularisation * max(float(np.trace(inv_lambda)) / m, 1e-12)
-    lam = np.clip(np.diag(np.linalg.inv(inv_lambda + eps * np.eye(m))), 1e-3, None)
+    lam = np.clip(np.diag(_regularised_inertia(robot, q, task, regularisation)), 1e-3, None)
     for kind in set(task.units):  # the cap within each kind of axis: a light wrist's roll
         rows = np.array([u == kind for u in task.units])  # must not soften the position
         cap = rotational_conditioning if kind == "rad" else conditioning
         lam[rows] = np.minimum(lam[rows], cap * lam[rows].min())
     return lam * weights**2
+
+
+def task_inertia_matrix(robot: RobotModel, q: np.ndarray | None = None,
+                        regularisation: float = TASK_REGULARISATION,
+                        task: Task | None = None) -> np.ndarray:
+    """The regularised task-space inertia Λ at q (default home), the full matrix of shape
+    (m, m), in the units of :func:`task_inertia`.
+
+    Λ = W (W J M⁻¹ Jᵀ W + ε I)⁻¹ W with ε as in :func:`task_inertia`, and no cap: a PD
+    K = ω² Λ puts every task mode near ω whatever Λ's principal axes, so a heavy direction
+    gets a stiffness its inertia matches (the regularisation bounds it near a singularity).
+    """
+    task = _task(robot, task)
+    weights = task.weights
+    lam = _regularised_inertia(robot, q, task, regularisation)
+    return weights[:, None] * lam * weights[None, :]
+
+
+def _regularised_inertia(robot: RobotModel, q: np.ndarray | None, task: Task,
+                         regularisation: float) -> np.ndarray:
+    """Λ_W = (W J M⁻¹ Jᵀ W + ε I)⁻¹ at q (default home), symmetric, of shape (m, m), with
+    ε = ``regularisation`` · trace(W J M⁻¹ Jᵀ W)/m."""
+    q = robot.q_home if q is None else np.asarray(q, dtype=float)
+    jac = task.weights[:, None] * task_jacobian(task, q)
+    m = jac.shape[0]
+    inv_lambda = jac @ np.linalg.solve(_mass(robot, q), jac.T)
+    eps = regularisation * max(float(np.trace(inv_lambda)) / m, 1e-12)
+    lam = np.linalg.inv(inv_lambda + eps * np.eye(m))
+    return 0.5 * (lam + lam.T)
 
 
 def constrains_orientation(task: Task | None) -> bool:
@@ -124,18 +156,57 @@ def joint_inertia(robot: RobotModel, q: np.ndarray | None = None) -> np.ndarray:
 
 def default_pid_gains(robot: RobotModel, bandwidth: float = 25.0, damping: float = 1.0,
                       integral_time: float | None = 1.0, q: np.ndarray | None = None,
-                      task: Task | None = None) -> PIDGains:
+                      task: Task | None = None, sample_time: float | None = SAMPLE_TIME,
+                      shape: str = "auto") -> PIDGains:
     """PID gains giving each task axis a natural frequency ``bandwidth`` [rad/s] at q
     (N/m on linear axes, N m/rad on rotational ones: :func:`task_inertia`).
 
     The integral gain is K_p / integral_time [1/s], which removes the gravity sag of an arm
     without gravity compensation in about ``integral_time`` seconds; None gives K_i = 0 (when
     the Gauss-Newton optimiser owns the steady state).
+
+    ``shape`` (:func:`pd_shape`): ``"diagonal"`` scales each axis by Λ_ii; ``"full"`` uses the
+    matrix Λ (:func:`task_inertia_matrix`), which places every mode near ``bandwidth``;
+    ``"auto"`` is diagonal unless that PD is unstable as sampled at ``sample_time`` [s] (None:
+    not checked, diagonal). Where Λ's principal axes are strongly oblique the diagonal PD puts one
+    damping mode far past the bandwidth (random-382: 3 080/s, past 2/T_s at 1 ms) and slows
+    others; the full one does neither, but it would change the stabilising part of every arm,
+    so it is the default only where the diagonal one cannot run.
     """
-    lam = task_inertia(robot, q, task=task)
+    if pd_shape(robot, q, task, sample_time, shape, bandwidth, damping) == "full":
+        lam = task_inertia_matrix(robot, q, task=task)
+    else:
+        lam = task_inertia(robot, q, task=task)
     kp = lam * bandwidth**2
     ki = 0.0 if integral_time is None else kp / integral_time
-    return PIDGains.create(lam.size, kp, 2.0 * damping * lam * bandwidth, ki)
+    return PIDGains.create(lam.shape[0], kp, 2.0 * damping * lam * bandwidth, ki)
+
+
+def pd_shape(robot: RobotModel, q: np.ndarray | None = None, task: Task | None = None,
+             sample_time: float | None = None, shape: str = "auto", bandwidth: float = 25.0,
+             damping: float = 1.0) -> str:
+    """The form of the default PD, ``"diagonal"`` or ``"full"`` (:func:`default_pid_gains`).
+
+    ``"auto"`` is ``"full"`` where the diagonal default (``bandwidth`` [rad/s] and ``damping``
+    ratio, with the default joint damping) has a spectral radius past 1 as sampled at
+    ``sample_time`` (:func:`ocr.control.loop_modes.sampled_radius`), else ``"diagonal"``; on a
+    task with rotational axes it is always ``"diagonal"``: on the pose task of the random
+    family the full matrix was mixed (docs/method.md, "The PD's form"), and the run's warning
+    says when the diagonal one is unstable as sampled.
+
+    Raises:
+        GainError: ``shape`` is not one of :data:`PD_SHAPES`.
+    """
+    if shape not in PD_SHAPES:
+        raise GainError(f"pd_shape = {shape!r}: must be one of {', '.join(map(repr, PD_SHAPES))}")
+    if shape != "auto":
+        return shape
+    if sample_time is None or constrains_orientation(task):
+        return "diagonal"
+    lam = task_inertia(robot, q, task=task)
+    rho = sampled_radius(robot, bandwidth**2 * lam, 2.0 * damping * bandwidth * lam,
+                         sample_time, q, default_joint_damping(robot, q=q, task=task), task)
+    return "full" if rho > 1 + SAMPLED_TOLERANCE else "diagonal"
 
 
 def default_optimal_gains(robot: RobotModel, gamma: float = 0.1, q: np.ndarray | None = None,

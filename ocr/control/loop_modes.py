@@ -57,8 +57,8 @@ def loop_modes(robot: RobotModel, kp: np.ndarray, kd: np.ndarray, q: np.ndarray 
 
     Args:
         robot: The arm.
-        kp: K_p per task axis [N/m, N m/rad], of shape (m,).
-        kd: K_d per task axis [N s/m, N m s/rad], of shape (m,).
+        kp: K_p per task axis [N/m, N m/rad], of shape (m,), or a matrix (m, m).
+        kd: K_d per task axis [N s/m, N m s/rad], of shape (m,), or a matrix (m, m).
         q: Posture, of shape (nq,); default the robot's home.
         joint_damping: B per joint [N m s/rad], of shape (n,), or None for none.
         task: The task (default the robot's position task).
@@ -70,22 +70,36 @@ def loop_modes(robot: RobotModel, kp: np.ndarray, kd: np.ndarray, q: np.ndarray 
     task = task if task is not None else PositionTask(robot)
     jac = task_jacobian(task, q)
     m = jac.shape[0]
-    kp = np.broadcast_to(np.asarray(kp, dtype=float).reshape(-1), (m,))
-    kd = np.broadcast_to(np.asarray(kd, dtype=float).reshape(-1), (m,))
+    stiffness, damping = _gain_matrix(kp, m), _gain_matrix(kd, m)
     minv_jt = np.linalg.solve(robot.mass_matrix(q), jac.T)
     inv_lambda = jac @ minv_jt
-    root = np.sqrt(kp)
-    stiff = np.linalg.eigvalsh(root[:, None] * inv_lambda * root[None, :])[0]
-    if not stiff > 1e-12 * float(np.trace(root[:, None] * inv_lambda * root[None, :])):
+    # ω² are the eigenvalues of Λ⁻¹ K_p, real and >= 0: similar to K_p^½ Λ⁻¹ K_p^½
+    root = _sqrt_psd(stiffness)
+    scaled = root @ inv_lambda @ root
+    stiff = np.linalg.eigvalsh(0.5 * (scaled + scaled.T))[0]
+    if not stiff > 1e-12 * float(np.trace(scaled)):
         return LoopModes(np.zeros(2 * m, dtype=complex), 0.0, 0.0)
-    damping = np.diag(kd)
     if joint_damping is not None and np.any(joint_damping):
         bar = np.linalg.solve(inv_lambda, minv_jt.T)  # J̄ᵀ = Λ J M⁻¹, (m, n)
         damping = damping + bar @ (np.asarray(joint_damping, dtype=float)[:, None] * bar.T)
     system = np.block([[np.zeros((m, m)), np.eye(m)],
-                       [-inv_lambda * kp[None, :], -inv_lambda @ damping]])
+                       [-inv_lambda @ stiffness, -inv_lambda @ damping]])
     eigenvalues = np.linalg.eigvals(system)
     return LoopModes(eigenvalues, float(np.sqrt(stiff)), float(np.min(-eigenvalues.real)))
+
+
+def _gain_matrix(gain: np.ndarray, m: int) -> np.ndarray:
+    """A per-axis gain (a scalar, (m,) or (m, m)) as an (m, m) matrix."""
+    arr = np.asarray(gain, dtype=float)
+    if arr.ndim == 2:
+        return arr
+    return np.diag(np.broadcast_to(arr.reshape(-1), (m,)))
+
+
+def _sqrt_psd(a: np.ndarray) -> np.ndarray:
+    """The symmetric square root of a symmetric positive semi-definite matrix."""
+    w, v = np.linalg.eigh(0.5 * (a + a.T))
+    return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
 
 
 class SampledLoopWarning(UserWarning):
@@ -96,10 +110,8 @@ def _one_period(robot: RobotModel, kp: np.ndarray, kd: np.ndarray, sample_time: 
                 q: np.ndarray, joint_damping: np.ndarray | None, task: Task) -> np.ndarray:
     jac = task_jacobian(task, q)
     m, n = jac.shape
-    kp = np.broadcast_to(np.asarray(kp, dtype=float).reshape(-1), (m,))
-    kd = np.broadcast_to(np.asarray(kd, dtype=float).reshape(-1), (m,))
-    stiff = jac.T @ (kp[:, None] * jac)
-    damp = jac.T @ (kd[:, None] * jac)
+    stiff = jac.T @ _gain_matrix(kp, m) @ jac
+    damp = jac.T @ _gain_matrix(kd, m) @ jac
     if joint_damping is not None:
         damp = damp + np.diag(np.broadcast_to(np.asarray(joint_damping, dtype=float), (n,)))
     mass = robot.mass_matrix(q)
@@ -123,8 +135,8 @@ def sampled_radius(robot: RobotModel, kp: np.ndarray, kd: np.ndarray, sample_tim
 
     Args:
         robot: The arm.
-        kp: K_p per task axis, of shape (m,).
-        kd: K_d per task axis, of shape (m,).
+        kp: K_p per task axis, of shape (m,), or a matrix (m, m).
+        kd: K_d per task axis, of shape (m,), or a matrix (m, m).
         sample_time: T_s [s].
         q: Posture, of shape (nq,); default the robot's home.
         joint_damping: B per joint [N m s/rad], of shape (n,), or None for none.
@@ -170,6 +182,7 @@ def warn_sampled_loop(robot: RobotModel, name: str, kp: np.ndarray, kd: np.ndarr
             f"controller {name!r}: its Cartesian PD is unstable as sampled at T_s = "
             f"{1e3 * sample_time:.3g} ms on this arm at the start (a disturbance grows "
             f"{rho:.3g}x per period), so it will chatter at the torque bounds; lower kp and kd, "
-            f"or the sample time to {1e3 * t_ok:.2g} ms or less", SampledLoopWarning,
+            f"set pd_shape = \"full\" (K from the task inertia matrix), or the sample time to "
+            f"{1e3 * t_ok:.2g} ms or less", SampledLoopWarning,
             stacklevel=2)
     return rho

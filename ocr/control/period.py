@@ -34,9 +34,9 @@ import numpy as np
 
 from ocr.control.base import AnyTarget, ControlSignals, check_finite, saturate
 from ocr.control.constants import GUARD_INTEGRAL_TIME, MAX_TAU_O
-from ocr.control.gains import OptimalGains, PIDGains
+from ocr.control.gains import OptimalGains, PIDGains, gain_rows, gain_times
 from ocr.control.nullspace import GravityTerm, NullSpaceTerm
-from ocr.control.pid import advance_integral
+from ocr.control.pid import advance_integral, pid_force
 from ocr.control.sensitivity import SensitivityPropagator
 from ocr.control.updates import (
     GUARD_OFF,
@@ -225,11 +225,11 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
     JT = J.T
     e, edot = ks.e, ks.edot
     g = p.pid
-    force = g.kp * e + g.kd * edot + g.ki * state.z
+    force = pid_force(g, e, edot, state.z)
     tau_c = JT.dot(force)
-    kd = g.kd[:, None]
-    t_q = -JT.dot(g.kp[:, None] * J + kd * N)
-    t_v = (-JT).dot(kd * J)
+    kd_j = gain_rows(g.kd, J)
+    t_q = -JT.dot(gain_rows(g.kp, J) + gain_rows(g.kd, N))
+    t_v = (-JT).dot(kd_j)
     if p.damped:
         tau_c = tau_c - p.joint_damping * v
         t_v.reshape(-1)[::p.n + 1] -= p.joint_damping  # t_v - diag(B)
@@ -261,7 +261,7 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
     signals = ControlSignals(e, edot, force, tau_c, tau_o.copy(), tau, saturated,
                              0.5 * float(w.dot(kw)))
     if p.sensitivity == "closed-loop":
-        d = direct + t_q.dot(s_q) + t_v.dot(s_v) + JT.dot(g.ki[:, None] * s_z)
+        d = direct + t_q.dot(s_q) + t_v.dot(s_v) + JT.dot(gain_rows(g.ki, s_z))
     else:
         d = direct.copy()
     if True in saturated.tolist():  # (a Python scan: cheaper than the masked assignment)
@@ -307,7 +307,7 @@ def _handed_back(p: OptimiserParams, state: OptimiserState, tau: np.ndarray,
     ki = p.pid.kp / GUARD_INTEGRAL_TIME
     decay = 1.0 - p.sample_time / p.gauss_newton.time_constant
     if state.guard[-1]:
-        force = decay * (state.decision - ki * state.z) + ki * z
+        force = decay * (state.decision - gain_times(ki, state.z)) + gain_times(ki, z)
     else:  # the tripping sample: the integral starts from zero
         force, z = decay * state.decision, np.zeros_like(z)
     if p.clamp:

@@ -9,7 +9,7 @@ from numpy.typing import ArrayLike
 from ocr.backend import requested, resolve
 from ocr.control.base import AnyTarget, Controller, ControlSignals, check_finite
 from ocr.control.constants import SAMPLE_TIME
-from ocr.control.gains import PIDGains, as_vector
+from ocr.control.gains import PIDGains, as_vector, gain_times
 from ocr.exceptions import BackendError, GainError
 from ocr.kinematics.tasks import Task
 from ocr.numerics import all_finite
@@ -111,8 +111,10 @@ def check_pid_size(gains: PIDGains, task: Task) -> None:
 
 
 def pid_force(gains: PIDGains, e: np.ndarray, edot: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """F_PID = K_p e + K_d ė + K_i z [N], of shape (m,)."""
-    return gains.kp * e + gains.kd * edot + gains.ki * z
+    """F_PID = K_p e + K_d ė + K_i z [N], of shape (m,) (diagonal or full gains)."""
+    if not gains.full:
+        return gains.kp * e + gains.kd * edot + gains.ki * z
+    return gain_times(gains.kp, e) + gain_times(gains.kd, edot) + gain_times(gains.ki, z)
 
 
 def advance_integral(z: np.ndarray, e: np.ndarray, sample_time: float,

@@ -11,23 +11,27 @@ import numpy as np
 
 from ocr.control.base import Controller
 from ocr.control.baselines import DifferentialIKPD, IKPDGains, OperationalSpaceController, OSCGains
+from ocr.control.constants import SAMPLE_TIME
 from ocr.control.controller_type import BuildContext, ControllerType, bandwidth_scale, times
 from ocr.control.defaults import default_joint_damping, default_pid_gains, task_size
 from ocr.control.gains import PIDGains
 from ocr.control.pid import CartesianPID
-from ocr.keys import NUMBER, NUMBERS, Key
+from ocr.keys import GAIN, NUMBER, NUMBERS, STR, Key
 from ocr.kinematics.tasks import Task
 from ocr.robots.model import RobotModel
 
 __all__ = ["BASIC_TYPES", "PID_KEYS", "pid_defaults", "pid_gains", "pid_scale"]
 
 PID_KEYS = (
-    Key("kp", NUMBERS, "N/m", None, "Cartesian stiffness K_p per task axis",
-        "Λ_ii(q0) ω², ω = 25 rad/s"),
-    Key("kd", NUMBERS, "N s/m", None, "Cartesian damping K_d per task axis",
-        "2 Λ_ii ω (critical)"),
-    Key("ki", NUMBERS, "N/(m s)", None, "Cartesian integral gain K_i per task axis (any sign)",
-        "K_p / (1 s); 0 with the gauss-newton update"),
+    Key("kp", GAIN, "N/m", None, "Cartesian stiffness K_p per task axis, or a symmetric "
+        "positive definite matrix", "Λ_ii(q0) ω², ω = 25 rad/s (Λ(q0) ω² with pd_shape full)"),
+    Key("kd", GAIN, "N s/m", None, "Cartesian damping K_d per task axis, or a matrix",
+        "2 Λ_ii ω (critical; 2 Λ ω with pd_shape full)"),
+    Key("ki", GAIN, "N/(m s)", None, "Cartesian integral gain K_i per task axis (any sign), "
+        "or a matrix", "K_p / (1 s); 0 with the gauss-newton update"),
+    Key("pd_shape", STR, "", "auto", "form of the default K_p, K_d, K_i: diagonal from "
+        "Λ_ii(q0), full from the matrix Λ(q0), or auto: diagonal unless that one is unstable "
+        "as sampled at the sample time", choices=("auto", "diagonal", "full")),
     Key("integral_limit", NUMBERS, "m s", None, "anti-windup clamp |z_i| <= limit", "off"),
     Key("joint_damping", NUMBERS, "N m s/rad", None,
         "joint damping -B q̇ for the null space of redundant arms",
@@ -57,9 +61,13 @@ _OSC_KEYS = (
 
 
 def pid_defaults(robot: RobotModel, q0: np.ndarray, integral: bool = True,
-                 task: Task | None = None) -> dict[str, Any]:
-    """The PID's defaults at q0 for the task's axes (``integral``: K_i = K_p / 1 s, else 0)."""
-    gains = default_pid_gains(robot, integral_time=1.0 if integral else None, q=q0, task=task)
+                 task: Task | None = None, sample_time: float = SAMPLE_TIME,
+                 shape: str = "auto") -> dict[str, Any]:
+    """The PID's defaults at q0 for the task's axes (``integral``: K_i = K_p / 1 s, else 0) at
+    the control period ``sample_time`` [s]; ``shape`` is the PD's form
+    (:func:`ocr.control.defaults.pd_shape`)."""
+    gains = default_pid_gains(robot, integral_time=1.0 if integral else None, q=q0, task=task,
+                              sample_time=sample_time, shape=shape)
     return {"kp": gains.kp, "kd": gains.kd, "ki": gains.ki,
             "joint_damping": default_joint_damping(robot, q=q0, task=task)}
 
@@ -75,8 +83,10 @@ def pid_scale(t: dict[str, Any], s: float) -> dict[str, Any]:
     return times(t, {"kp": s * s, "kd": s, "ki": s * s})
 
 
-def _pid_defaults(robot: RobotModel, q0: np.ndarray, _given, task) -> dict[str, Any]:
-    return pid_defaults(robot, q0, task=task)
+def _pid_defaults(robot: RobotModel, q0: np.ndarray, given, task, sample_time: float
+                  ) -> dict[str, Any]:
+    return pid_defaults(robot, q0, task=task, sample_time=sample_time,
+                        shape=given.get("pd_shape", "auto"))
 
 
 def _make_pid(gravity: bool):
@@ -88,7 +98,8 @@ def _make_pid(gravity: bool):
     return make
 
 
-def _ikpd_defaults(robot: RobotModel, q0: np.ndarray, _given, task) -> dict[str, Any]:
+def _ikpd_defaults(robot: RobotModel, q0: np.ndarray, _given, task, _sample_time
+                   ) -> dict[str, Any]:
     g = IKPDGains.from_bandwidth(robot, q=q0, task=task)
     return {"joint_kp": g.kp, "joint_kd": g.kd, "ik_gain": g.ik_gain, "damping": g.damping,
             "null_gain": g.null_gain}
@@ -101,7 +112,8 @@ def _make_ikpd(robot, t, ctx: BuildContext, name: str) -> Controller:
                             name=name, task=ctx.task)
 
 
-def _osc_defaults(robot: RobotModel, q0: np.ndarray, _given, task) -> dict[str, Any]:
+def _osc_defaults(robot: RobotModel, q0: np.ndarray, _given, task, _sample_time
+                  ) -> dict[str, Any]:
     g = OSCGains.from_bandwidth(robot, q=q0, task=task)
     return {"kp": g.kp, "kd": g.kd, "null_kp": g.null_kp, "null_kd": g.null_kd,
             "regularisation": g.regularisation}

@@ -17,7 +17,13 @@ import numpy as np
 import pinocchio as pin
 
 from ocr.control.base import Controller
-from ocr.control.constants import LIMIT_BAND, LIMIT_RATIO, NULL_REGULARISATION, TIME_CONSTANT
+from ocr.control.constants import (
+    LIMIT_BAND,
+    LIMIT_RATIO,
+    NULL_REGULARISATION,
+    SAMPLE_TIME,
+    TIME_CONSTANT,
+)
 from ocr.control.controller_type import BuildContext, ControllerType, times
 from ocr.control.defaults import (
     constrains_orientation,
@@ -107,12 +113,14 @@ _GRADIENT_KEYS = ("gamma_units",)
 
 
 def _defaults(gravity: bool):
-    def defaults(robot: RobotModel, q0: np.ndarray, given: dict[str, Any], task=None
-                 ) -> dict[str, Any]:
+    def defaults(robot: RobotModel, q0: np.ndarray, given: dict[str, Any], task=None,
+                 sample_time: float = SAMPLE_TIME) -> dict[str, Any]:
         update = given.get("update", GN)
         gn = update == GN
         gains = default_optimal_gains(robot, q=q0, task=task)
-        out = {**pid_defaults(robot, q0, integral=not gn, task=task), "k_o": gains.k_o,
+        pid = pid_defaults(robot, q0, integral=not gn, task=task, sample_time=sample_time,
+                           shape=given.get("pd_shape", "auto"))
+        out = {**pid, "k_o": gains.k_o,
                "alpha": gains.alpha, "update": update, "gravity_feedforward": gravity}
         keys = {k.name: k for k in OPTIMAL_KEYS}
         if gn:

@@ -187,7 +187,7 @@ def run_experiment(config: ExperimentConfig, *, duration: float | None = None,
         ctype = controller_type(spec["type"])
         try:
             table = {"name": spec["name"], "type": spec["type"],
-                     **ctype.effective(robot, spec, q0, given)}
+                     **ctype.effective(robot, spec, q0, given, sample_time)}
             ctrl = ctype.build(robot, table, context)
         except (GainError, ConfigError) as exc:
             raise ConfigError(f"{config.source}: controller {spec['name']!r} ([[controllers]] "

@@ -10,6 +10,7 @@ import numpy as np
 
 from ocr.control.registry import CONTROLLERS
 from ocr.experiments.config import parse_config
+from ocr.experiments.schema import default
 from ocr.experiments.toml_writer import dumps_toml
 
 __all__ = ["scaled_gains", "scaled_gamma"]
@@ -52,5 +53,6 @@ def scaled_gains(data: dict, ctrl: dict, scale: float, source: str) -> dict:
     q0 = initial_configuration(robot, config.robot)
     task = build_task(config, robot) if config.robot.get("task", "position") != "position" \
         else None
+    sample_time = float(config.control.get("sample_time", default("control.sample_time")))
     return {"name": spec["name"], "type": spec["type"],
-            **ctype.scaled(robot, spec, scale, q0, task)}
+            **ctype.scaled(robot, spec, scale, q0, task, sample_time)}

@@ -42,6 +42,44 @@ inline Eigen::VectorXd as_vector(const std::vector<double> &x, long size, const 
   return Eigen::Map<const Eigen::VectorXd>(x.data(), size);
 }
 
+// A Cartesian PID gain from Python: `size` entries (a diagonal, which the periods apply entry
+// by entry, as before full matrices) or size * size (a full matrix, row-major: numpy's
+// flattening). `matrix` holds either as a matrix, for a period whose gains are not all
+// diagonal.
+struct Gain {
+  bool full = false;
+  Eigen::VectorXd diagonal;
+  Eigen::MatrixXd matrix;
+};
+
+inline Gain as_gain(const std::vector<double> &x, long size, const char *name) {
+  Gain g;
+  if (static_cast<long>(x.size()) == size * size && size > 1) {
+    g.full = true;
+    g.matrix = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                              Eigen::RowMajor>>(x.data(), size, size);
+    g.diagonal = g.matrix.diagonal();
+    return g;
+  }
+  g.diagonal = as_vector(x, size, name);
+  g.matrix = g.diagonal.asDiagonal();
+  return g;
+}
+
+// F = K_p e + K_d ė + K_i z: the matrices' products when `full`, else entry by entry.
+template <class Out, class E, class D, class Z>
+inline void pid_force(const Gain &kp, const Gain &kd, const Gain &ki, bool full, const E &e,
+                      const D &edot, const Z &z, Out &&force) {
+  if (full) {
+    force.noalias() = kp.matrix * e;
+    force.noalias() += kd.matrix * edot;
+    force.noalias() += ki.matrix * z;
+  } else {
+    force = (kp.diagonal.cwiseProduct(e) + kd.diagonal.cwiseProduct(edot)) +
+            ki.diagonal.cwiseProduct(z);
+  }
+}
+
 // The classical RK4 loop of a period: `substeps` steps of h = dt / substeps, each
 //   begin(s); rates(0); stage(1, 0, h/2); rates(1); stage(2, 1, h/2); rates(2);
 //   stage(3, 2, h); rates(3); combine(h/6); end(s);

@@ -91,9 +91,10 @@ public:
     if (substeps < 1) throw nb::value_error("substeps must be >= 1");
     check_size("vectors", vectors.size(), 10);
     check_size("scalars", scalars.size(), 4);
-    kp_ = as_vector(vectors[0], m_, "kp");
-    kd_ = as_vector(vectors[1], m_, "kd");
-    ki_ = as_vector(vectors[2], m_, "ki");
+    kp_ = as_gain(vectors[0], m_, "kp");
+    kd_ = as_gain(vectors[1], m_, "kd");
+    ki_ = as_gain(vectors[2], m_, "ki");
+    full_ = kp_.full || kd_.full || ki_.full;
     limited_ = !vectors[3].empty();
     if (limited_) limit_ = as_vector(vectors[3], m_, "integral_limit");
     alpha_ = as_vector(vectors[4], m_, "alpha");
@@ -229,10 +230,16 @@ public:
 
     kinematics(qm, vm, xp, xdp, e, edot);
     const Matrix &J = J_, &N = N_;
-    force = (kp_.cwiseProduct(e) + kd_.cwiseProduct(edot)) + ki_.cwiseProduct(z);
+    pid_force(kp_, kd_, ki_, full_, e, edot, z, force);
     tau_c.noalias() = J.transpose() * force;
-    tq_.noalias() = -(J.transpose() * (kp_.asDiagonal() * J + kd_.asDiagonal() * N));
-    tv_.noalias() = -(J.transpose() * (kd_.asDiagonal() * J));
+    if (full_) {
+      tq_.noalias() = -(J.transpose() * (kp_.matrix * J + kd_.matrix * N));
+      tv_.noalias() = -(J.transpose() * (kd_.matrix * J));
+    } else {  // the diagonal gains' expressions, as before full matrices
+      tq_.noalias() = -(J.transpose() * (kp_.diagonal.asDiagonal() * J +
+                                         kd_.diagonal.asDiagonal() * N));
+      tv_.noalias() = -(J.transpose() * (kd_.diagonal.asDiagonal() * J));
+    }
     if (damped_) {
       tau_c -= damping_.cwiseProduct(vm);
       tv_.diagonal() -= damping_;
@@ -278,7 +285,10 @@ public:
     if (closed_loop_) {
       d_.noalias() += tq_ * s_q;
       d_.noalias() += tv_ * s_v;
-      d_.noalias() += J.transpose() * (ki_.asDiagonal() * s_z);
+      if (full_)
+        d_.noalias() += J.transpose() * (ki_.matrix * s_z);
+      else
+        d_.noalias() += J.transpose() * (ki_.diagonal.asDiagonal() * s_z);
     }
     for (long j = 0; j < n; ++j)
       if (sat[j]) d_.row(j).setZero();
@@ -605,7 +615,9 @@ private:
   int substeps_;
   long n_ = 0, nq_ = 0, m_ = 0, c_ = 0, state_size_ = 0, signal_size_ = 0;
   bool flat_ = true, limited_ = false, damped_ = false;
-  Vector kp_, kd_, ki_, limit_, alpha_, cost_, k_o_, step_scale_, bound_, damping_;
+  Gain kp_, kd_, ki_;
+  bool full_ = false;  // some gain is a full matrix
+  Vector limit_, alpha_, cost_, k_o_, step_scale_, bound_, damping_;
   double ts_ = 0.0, max_tau_o_ = 0.0, tc_ = 1.0, lm_ = 0.0;
   Eigen::Matrix<double, 6, Eigen::Dynamic> jac6_;
   Matrix J_, N_, tq_, tv_, dg_, minv_;

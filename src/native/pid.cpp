@@ -56,9 +56,10 @@ public:
       check_task_axes(kind_, axes_);
     }
     check_size("vectors", vectors.size(), 6);
-    kp_ = as_vector(vectors[0], m_, "kp");
-    kd_ = as_vector(vectors[1], m_, "kd");
-    ki_ = as_vector(vectors[2], m_, "ki");
+    kp_ = as_gain(vectors[0], m_, "kp");
+    kd_ = as_gain(vectors[1], m_, "kd");
+    ki_ = as_gain(vectors[2], m_, "ki");
+    full_ = kp_.full || kd_.full || ki_.full;
     limited_ = !vectors[3].empty();
     if (limited_) limit_ = as_vector(vectors[3], m_, "integral_limit");
     bound_ = as_vector(vectors[4], n_, "tau_max");
@@ -109,7 +110,7 @@ public:
       TaskTerms out{sg, sg + m, J_, N_, H_};
       task_terms(kind_, f, axes_, Eigen::Ref<const Vector>(v), xp, xdp, out);
     }
-    force = (kp_.cwiseProduct(e) + kd_.cwiseProduct(edot)) + ki_.cwiseProduct(z);
+    pid_force(kp_, kd_, ki_, full_, e, edot, z, force);
     tau_c.noalias() = J_.transpose() * force;
     if (damped_) tau_c -= damping_.cwiseProduct(v);
     if (gravity_)
@@ -141,7 +142,9 @@ private:
   TaskKind kind_;
   std::vector<double> H_;
   long n_ = 0, nq_ = 0, m_ = 0;
-  Vector kp_, kd_, ki_, limit_, bound_, damping_, x_;
+  Gain kp_, kd_, ki_;
+  bool full_ = false;  // some gain is a full matrix
+  Vector limit_, bound_, damping_, x_;
   Eigen::Matrix<double, 6, Eigen::Dynamic> jac6_;
   Eigen::MatrixXd J_, N_;
 };
