@@ -13,7 +13,10 @@ barrier's 10 % band or at its bound (random-31 lost to the PID; non-redundant ra
 at 0.06 mm with a joint 0.26 rad past its limit): the fit keeps the band's margin since.
 random-219 (3 joints, seed 219 of the slice the defaults were judged on) has a PD mode at
 2.7/s: at the old fixed 20 ms time constant pid+g+oc was 0.61 mm against pid's 0.33
-(ocr.control.loop_modes).
+(ocr.control.loop_modes). random-382 (three near-coplanar prismatic joints) has a diagonal PD
+unstable as sampled at 1 ms, so its default is the full matrix (ocr.control.defaults.pd_shape):
+with the diagonal one every controller chattered at its bounds, and on the realistic plant
+pid+g+oc was worse than the PID.
 """
 
 from __future__ import annotations
@@ -48,7 +51,8 @@ def _excess(run, name: str) -> float:
 
 
 SLOW = pytest.mark.slow
-FULL = {"random-31": 4.0, "random-57": 4.0, "random-22-zero": 4.0, "random-219": 4.0}
+FULL = {"random-31": 4.0, "random-57": 4.0, "random-22-zero": 4.0, "random-219": 4.0,
+        "random-382": 4.0}
 """Arms run for the family's 4 s: with the old 5 % fit, random-31's guard tripped at 3.1 s and
 random-57's joint passed its limit after 3 s, so a 3 s run would pass either way; random-22-zero
 passed at 3 s and not at 4 (0.93 mm against pid 2.94) until the fit checked the route that holds
@@ -60,7 +64,8 @@ the start posture (ocr.sim.route)."""
                                  pytest.param("random-38", marks=SLOW), "random-57",
                                  pytest.param("random-31", marks=SLOW),
                                  pytest.param("random-17-zero", marks=SLOW),
-                                 pytest.param("random-22-zero", marks=SLOW), "random-219"])
+                                 pytest.param("random-22-zero", marks=SLOW), "random-219",
+                                 "random-382"])
 def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     run = _run(arm, FULL.get(arm, 3.0))
     s = run.summaries
@@ -69,6 +74,37 @@ def test_pid_g_oc_meets_the_targets_on_a_sample_of_random_arms(arm):
     assert ours * 10 <= pid, f"{arm}: pid+g+oc {ours:.3g} m against pid {pid:.3g} m"
     assert ours <= gravity, f"{arm}: pid+g+oc {ours:.3g} m against pid+g {gravity:.3g} m"
     assert _excess(run, "pid+g+oc") <= LIMIT_TOLERANCE
+
+
+REALISTIC_1F = {"mismatch": {"mass": 0.2, "inertia": 0.2, "seed": 1},
+                "friction": {"viscous": 0.01, "coulomb": 0.02, "effort_share": 0.02},
+                "encoder": {"counts_per_rev": 318000, "velocity_from_positions": True}}
+"""The family contest's ``realistic-1f`` plant (scripts/contest.py)."""
+
+
+@pytest.mark.parametrize("shape", ["auto", "diagonal"])
+def test_random_382_on_the_realistic_plant_with_the_full_and_the_diagonal_pd(shape):
+    """With the default (full-matrix) PD pid+g+oc is at least 5x below the PID (9.4x measured)
+    and below pid+g; with the diagonal one, unstable as sampled, it was worse than the PID
+    (3.02 mm against 2.3, every controller saturated on 76-87 % of the samples)."""
+    import dataclasses
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        config = default_config("random-382", controllers=("pid", "pid+g", "pid+g+oc"),
+                                duration=4.0)
+        config = dataclasses.replace(
+            config, plant={**config.plant, **REALISTIC_1F},
+            controllers=tuple({**c, "pd_shape": shape} for c in config.controllers))
+        run = run_experiment(config)
+    s = run.summaries
+    ours, pid, gravity = (s[c].worst_rms_second_half for c in ("pid+g+oc", "pid", "pid+g"))
+    saturated = float(np.mean(run.results["pid"].saturated.any(axis=1)))
+    if shape == "auto":
+        assert ours * 5 <= pid and ours <= gravity, (ours, pid, gravity)
+        assert saturated < 0.1, saturated  # 3.5 % measured (76-87 % with the diagonal PD)
+    else:
+        assert ours > pid and saturated > 0.5, (ours, pid, saturated)
 
 
 def test_a_singular_default_start_is_moved_and_said():
