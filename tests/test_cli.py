@@ -381,7 +381,13 @@ def test_inspect_and_run_say_when_a_pd_is_unstable_as_sampled(capsys, tmp_path):
     assert said[0].endswith("or the sample time to 0.64 ms or less"), said  # (osc: no Cartesian PD)
     assert main(["run", "random-382", "--controller", "pid,pid+g+oc", "--duration", "0.05",
                  "--out", str(tmp_path / "d"), "--quiet", "--no-plots"]) == 0
-    assert "unstable as sampled" not in capsys.readouterr().err
+    said = capsys.readouterr()
+    assert "unstable as sampled" not in said.err
+    assert "PD: the full matrix K = ω² Λ(q0) for pid, pid+g+oc (the diagonal default is " \
+           "unstable as sampled on this arm" in said.out, said.out
+    assert main(["run", str(_diagonal_382(tmp_path, "pid")), "--out", str(tmp_path / "g"),
+                 "--quiet", "--no-plots"]) == 0
+    assert "PD: the full matrix" not in capsys.readouterr().out  # pd_shape given: not said
 
 
 def test_verify_says_when_it_softens_a_pd_unstable_as_sampled_and_passes(capsys, tmp_path):

@@ -174,6 +174,20 @@ def _fitted_time_constants(config: ExperimentConfig, run) -> str:
     return ", ".join(parts)
 
 
+def _full_pd_controllers(config: ExperimentConfig, run) -> str:
+    """The controllers whose default PD ``pd_shape = "auto"`` made the full matrix (a table that
+    sets neither ``kp`` nor ``pd_shape``), e.g. ``"pid, pid+g+oc"``; empty when none."""
+    names = []
+    for table in config.controllers:
+        res = run.results.get(table["name"])
+        if res is None or "kp" in table or "pd_shape" in table:
+            continue
+        kp = res.meta.get("controller", {}).get("kp")
+        if isinstance(kp, list) and kp and isinstance(kp[0], list):
+            names.append(table["name"])
+    return ", ".join(names)
+
+
 def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str) -> int:
     from ocr.experiments.factory import describe_plant
     from ocr.experiments.outputs import check_output_file
@@ -202,6 +216,10 @@ def _run_and_report(config: ExperimentConfig, args: argparse.Namespace, out: str
     if fitted:
         print(f"time constant: {fitted} (the PD's slowest mode at the start is slow; "
               "`time_constant` sets it: docs/method.md)")
+    full = _full_pd_controllers(config, run)
+    if full:
+        print(f"PD: the full matrix K = ω² Λ(q0) for {full} (the diagonal default is "
+              "unstable as sampled on this arm; `ocr inspect`, docs/method.md \"The PD's form\")")
     margins = {name: joint_limit_margin(res, run.robot).margin for name, res in run.results.items()
                if len(res.t)}
     joints = JointInfo.of(run.robot)
