@@ -11,10 +11,12 @@ with rotational axes).
 from __future__ import annotations
 
 import argparse
+import sys
 import warnings
 
 from ocr.control.defaults import default_joint_damping, pd_shape, task_inertia
 from ocr.control.loop_modes import SAMPLED_TOLERANCE, sampled_radius
+from ocr.exceptions import OcrError
 from ocr.experiments.config import parse_config
 from ocr.experiments.runner import build_robot, build_task, initial_configuration
 from ocr.experiments.schema import default
@@ -60,7 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the start checks' warnings: not what is counted here
         for path in args.studies:
-            count, found = survey(path, args.unstable)
+            try:
+                count, found = survey(path, args.unstable)
+            except (OSError, OcrError) as exc:
+                print(f"pd_shape_survey: {exc}", file=sys.stderr)
+                return 2
             what = "diagonal PD unstable as sampled" if args.unstable else "full-matrix PD"
             print(f"{path}: {count} cases, {what} on {len(found)}: {', '.join(found) or 'none'}")
     return 0

@@ -124,3 +124,40 @@ def test_a_task_with_rotational_axes_keeps_the_diagonal_pd_and_the_run_warns():
     assert sampled_radius(robot, full.kp, full.kd, 1e-3, q, task=task) <= 1 + 1e-6
     with pytest.warns(SampledLoopWarning, match='set pd_shape = "full"'):
         warn_sampled_loop(robot, "pid+g+oc", 625.0 * lam, 50.0 * lam, 1e-3, q, task=task)
+
+
+def test_the_survey_script_names_the_cases_where_auto_chooses_the_full_matrix(tmp_path):
+    """scripts/pd_shape_survey.py on a study of random-382 (position and pose) and panda: auto
+    is full on random-382's position case only; ``--unstable`` also names the pose case of an
+    arm whose diagonal pose PD is unstable as sampled (random-4)."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    study = tmp_path / "study.toml"
+    study.write_text('''name = "survey"
+[base.experiment]
+duration = 0.1
+[base.robot]
+name = "panda"
+[grid]
+controller = ["pid"]
+[[grid.case]]
+label = "random-382"
+robot = {name = "random-382"}
+[[grid.case]]
+label = "panda"
+robot = {name = "panda"}
+[[grid.case]]
+label = "random-4-pose"
+robot = {name = "random-4", task = "pose", axes = "x y z rx ry rz"}
+''')
+    script = str(REPO / "scripts" / "pd_shape_survey.py")
+    out = subprocess.run([sys.executable, script, str(study)], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip().endswith("3 cases, full-matrix PD on 1: random-382"), out
+    out = subprocess.run([sys.executable, script, "--unstable", str(study)],
+                         capture_output=True, text=True, check=True).stdout
+    assert out.strip().endswith("diagonal PD unstable as sampled on 2: random-382, "
+                                "random-4-pose"), out
