@@ -48,14 +48,16 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("study")
     parser.add_argument("case")
-    parser.add_argument("plant", help="the plant kind's label (nominal, realistic-1f, ...)")
+    parser.add_argument("plant", help="the plant kind's label (nominal, realistic-1f, ...; "
+                        "any word for a study without a plant_kind axis)")
     parser.add_argument("times", nargs="+", type=float, help="sample times [s]")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     with open(args.study, encoding="utf-8") as f:
         study = parse_study(f.read(), source=args.study)
     spec = next((s for s in study.runs() if s.controller == "pid+g+oc"
-                 and s.params["case"] == args.case and s.params["plant_kind"] == args.plant),
+                 and s.params.get("case") == args.case
+                 and s.params.get("plant_kind", args.plant) == args.plant),
                 None)
     if spec is None:
         print(f"loop_terms: no pid+g+oc run of {args.case} on {args.plant} in {args.study}",

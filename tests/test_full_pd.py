@@ -161,3 +161,37 @@ robot = {name = "random-4", task = "pose", axes = "x y z rx ry rz"}
                          capture_output=True, text=True, check=True).stdout
     assert out.strip().endswith("diagonal PD unstable as sampled on 2: random-382, "
                                 "random-4-pose"), out
+
+
+def test_the_loop_terms_script_prints_the_growth_rate_with_each_term_removed(tmp_path):
+    """scripts/loop_terms.py (docs/comparison.md, random-263-zero) on a short planar-3dof run:
+    one row per time, with |F_o| and four rates; a stable loop at rest is not growing; a case
+    that is not in the study is a one-line error with exit code 2."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    study = tmp_path / "study.toml"
+    study.write_text('''name = "terms"
+[base.experiment]
+duration = 0.2
+[base.robot]
+name = "planar-3dof"
+[grid]
+controller = ["pid+g+oc"]
+[[grid.case]]
+label = "planar"
+robot = {name = "planar-3dof"}
+''')
+    script = str(REPO / "scripts" / "loop_terms.py")
+    done = subprocess.run([sys.executable, script, str(study), "planar", "default", "0.0", "0.1"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = [line.split() for line in done.stdout.splitlines()[1:]]
+    assert [r[0] for r in rows] == ["0.00", "0.10"], done.stdout
+    assert all(len(r) == 6 for r in rows), done.stdout
+    assert float(rows[0][2]) <= 1e-6, done.stdout  # at rest on its start: nothing grows
+    missing = subprocess.run([sys.executable, script, str(study), "nothing", "default", "0.1"],
+                             capture_output=True, text=True)
+    assert missing.returncode == 2 and "no pid+g+oc run of nothing" in missing.stderr
