@@ -28,6 +28,7 @@ os.environ["OCR_BACKEND"] = "python"  # the period's internals are read between 
 
 from ocr.control.controller_type import BuildContext  # noqa: E402
 from ocr.control.gains import gain_rows  # noqa: E402
+from ocr.control.pid import pid_force  # noqa: E402
 from ocr.control.registry import controller_type  # noqa: E402
 from ocr.experiments.config import parse_config  # noqa: E402
 from ocr.experiments.factory import make_plant  # noqa: E402
@@ -51,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("plant", help="the plant kind's label (nominal, realistic-1f, ...; "
                         "any word for a study without a plant_kind axis)")
     parser.add_argument("times", nargs="+", type=float, help="sample times [s]")
+    parser.add_argument("--joints", action="store_true",
+                        help="also each joint's negative stiffness from H F_o (the diagonal of "
+                             "H F_o) and its posture spring K_n [N m/rad]")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     with open(args.study, encoding="utf-8") as f:
@@ -83,8 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         if k in marks:
             ks = work.task.evaluate(q, v, trajectory(t))
             g, decision = p.pid, ctrl.state.decision
-            force = g.kp * ks.e + g.kd * ks.edot if not g.full else \
-                gain_rows(g.kp, ks.e[:, None])[:, 0] + gain_rows(g.kd, ks.edot[:, None])[:, 0]
+            force = pid_force(g, ks.e, ks.edot, ctrl.state.z)  # the period's own F
             t_q = -ks.J.T @ (gain_rows(g.kp, ks.J) + gain_rows(g.kd, ks.N))
             t_v = -ks.J.T @ gain_rows(g.kd, ks.J) - (np.diag(p.joint_damping) if p.damped else 0)
             if work.gravity is not None:  # the feed-forward's ∂g/∂q against the plant's
@@ -102,6 +105,10 @@ def main(argv: list[str] | None = None) -> int:
                      _growth(mass_inv, full_q - geo_f, full_v))
             print(f"{t:5.2f}  {np.linalg.norm(decision):9.3g}  " +
                   "  ".join(f"{r:+7.2f}" for r in rates))
+            if args.joints:
+                spring = work.null.gains.stiffness if work.null is not None else np.zeros(n)
+                print("       H F_o diagonal: " + " ".join(f"{x:.3g}" for x in np.diag(geo_o)))
+                print("       posture spring: " + " ".join(f"{x:.3g}" for x in spring))
         tau = ctrl.step(t, q, v, trajectory(t))
         q, v = plant.step(q, v, tau, dt)
     return 0

@@ -126,15 +126,23 @@ def test_a_task_with_rotational_axes_keeps_the_diagonal_pd_and_the_run_warns():
         warn_sampled_loop(robot, "pid+g+oc", 625.0 * lam, 50.0 * lam, 1e-3, q, task=task)
 
 
-def test_the_survey_script_names_the_cases_where_auto_chooses_the_full_matrix(tmp_path):
-    """scripts/pd_shape_survey.py on a study of random-382 (position and pose) and panda: auto
-    is full on random-382's position case only; ``--unstable`` also names the pose case of an
-    arm whose diagonal pose PD is unstable as sampled (random-4)."""
+def _script(name, *args, code=0):
+    """scripts/NAME run with ``args`` in a subprocess; its exit code must be ``code``."""
     import subprocess
     import sys
 
     from conftest import REPO
 
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / name), *map(str, args)],
+                          capture_output=True, text=True)
+    assert done.returncode == code, done.stdout + done.stderr
+    return done
+
+
+def test_the_survey_script_names_the_cases_where_auto_chooses_the_full_matrix(tmp_path):
+    """scripts/pd_shape_survey.py on a study of random-382 (position and pose) and panda: auto
+    is full on random-382's position case only; ``--unstable`` also names the pose case of an
+    arm whose diagonal pose PD is unstable as sampled (random-4)."""
     study = tmp_path / "study.toml"
     study.write_text('''name = "survey"
 [base.experiment]
@@ -153,12 +161,9 @@ robot = {name = "panda"}
 label = "random-4-pose"
 robot = {name = "random-4", task = "pose", axes = "x y z rx ry rz"}
 ''')
-    script = str(REPO / "scripts" / "pd_shape_survey.py")
-    out = subprocess.run([sys.executable, script, str(study)], capture_output=True, text=True,
-                         check=True).stdout
+    out = _script("pd_shape_survey.py", study).stdout
     assert out.strip().endswith("3 cases, full-matrix PD on 1: random-382"), out
-    out = subprocess.run([sys.executable, script, "--unstable", str(study)],
-                         capture_output=True, text=True, check=True).stdout
+    out = _script("pd_shape_survey.py", "--unstable", study).stdout
     assert out.strip().endswith("diagonal PD unstable as sampled on 2: random-382, "
                                 "random-4-pose"), out
 
@@ -167,11 +172,6 @@ def test_the_loop_terms_script_prints_the_growth_rate_with_each_term_removed(tmp
     """scripts/loop_terms.py (docs/comparison.md, random-263-zero) on a short planar-3dof run:
     one row per time, with |F_o| and four rates; a stable loop at rest is not growing; a case
     that is not in the study is a one-line error with exit code 2."""
-    import subprocess
-    import sys
-
-    from conftest import REPO
-
     study = tmp_path / "study.toml"
     study.write_text('''name = "terms"
 [base.experiment]
@@ -184,14 +184,10 @@ controller = ["pid+g+oc"]
 label = "planar"
 robot = {name = "planar-3dof"}
 ''')
-    script = str(REPO / "scripts" / "loop_terms.py")
-    done = subprocess.run([sys.executable, script, str(study), "planar", "default", "0.0", "0.1"],
-                          capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
+    done = _script("loop_terms.py", study, "planar", "default", "0.0", "0.1")
     rows = [line.split() for line in done.stdout.splitlines()[1:]]
     assert [r[0] for r in rows] == ["0.00", "0.10"], done.stdout
     assert all(len(r) == 6 for r in rows), done.stdout
     assert float(rows[0][2]) <= 1e-6, done.stdout  # at rest on its start: nothing grows
-    missing = subprocess.run([sys.executable, script, str(study), "nothing", "default", "0.1"],
-                             capture_output=True, text=True)
+    missing = _script("loop_terms.py", study, "nothing", "default", "0.1", code=2)
     assert missing.returncode == 2 and "no pid+g+oc run of nothing" in missing.stderr

@@ -9,6 +9,7 @@ and :func:`gain_rows` apply either form.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -94,9 +95,13 @@ def as_gain(value: ArrayLike, size: int, name: str, *, sign: str | None = None) 
     return arr
 
 
-def as_matrix(gain: np.ndarray) -> np.ndarray:
-    """A gain of either form as an (m, m) matrix (a vector as its diagonal)."""
-    return np.diag(gain) if gain.ndim == 1 else gain
+def as_matrix(gain: ArrayLike, size: int) -> np.ndarray:
+    """A per-axis gain (a scalar, ``size`` numbers or a matrix) as a (size, size) matrix: a
+    scalar or a vector as its diagonal."""
+    arr = np.asarray(gain, dtype=float)
+    if arr.ndim == 2:
+        return arr
+    return np.diag(np.broadcast_to(arr.reshape(-1), (size,)))
 
 
 def gain_times(gain: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -140,9 +145,9 @@ class PIDGains:
         return cls(as_gain(kp, m, "kp", sign="positive"),
                    as_gain(kd, m, "kd", sign="nonnegative"), as_gain(ki, m, "ki"), limit)
 
-    @property
+    @cached_property
     def full(self) -> bool:
-        """Whether any of K_p, K_d, K_i is a full matrix."""
+        """Whether any of K_p, K_d, K_i is a full matrix (computed once: every period asks)."""
         return any(k.ndim == 2 for k in (self.kp, self.kd, self.ki))
 
     @property

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ocr.control.base import task_jacobian
+from ocr.control.gains import as_matrix
 from ocr.kinematics.tasks import PositionTask, Task
 from ocr.robots.model import RobotModel
 
@@ -70,7 +71,7 @@ def loop_modes(robot: RobotModel, kp: np.ndarray, kd: np.ndarray, q: np.ndarray 
     task = task if task is not None else PositionTask(robot)
     jac = task_jacobian(task, q)
     m = jac.shape[0]
-    stiffness, damping = _gain_matrix(kp, m), _gain_matrix(kd, m)
+    stiffness, damping = as_matrix(kp, m), as_matrix(kd, m)
     minv_jt = np.linalg.solve(robot.mass_matrix(q), jac.T)
     inv_lambda = jac @ minv_jt
     # ω² are the eigenvalues of Λ⁻¹ K_p, real and >= 0: similar to K_p^½ Λ⁻¹ K_p^½
@@ -88,14 +89,6 @@ def loop_modes(robot: RobotModel, kp: np.ndarray, kd: np.ndarray, q: np.ndarray 
     return LoopModes(eigenvalues, float(np.sqrt(stiff)), float(np.min(-eigenvalues.real)))
 
 
-def _gain_matrix(gain: np.ndarray, m: int) -> np.ndarray:
-    """A per-axis gain (a scalar, (m,) or (m, m)) as an (m, m) matrix."""
-    arr = np.asarray(gain, dtype=float)
-    if arr.ndim == 2:
-        return arr
-    return np.diag(np.broadcast_to(arr.reshape(-1), (m,)))
-
-
 def _sqrt_psd(a: np.ndarray) -> np.ndarray:
     """The symmetric square root of a symmetric positive semi-definite matrix."""
     w, v = np.linalg.eigh(0.5 * (a + a.T))
@@ -110,8 +103,8 @@ def _one_period(robot: RobotModel, kp: np.ndarray, kd: np.ndarray, sample_time: 
                 q: np.ndarray, joint_damping: np.ndarray | None, task: Task) -> np.ndarray:
     jac = task_jacobian(task, q)
     m, n = jac.shape
-    stiff = jac.T @ _gain_matrix(kp, m) @ jac
-    damp = jac.T @ _gain_matrix(kd, m) @ jac
+    stiff = jac.T @ as_matrix(kp, m) @ jac
+    damp = jac.T @ as_matrix(kd, m) @ jac
     if joint_damping is not None:
         damp = damp + np.diag(np.broadcast_to(np.asarray(joint_damping, dtype=float), (n,)))
     mass = robot.mass_matrix(q)
