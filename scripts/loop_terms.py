@@ -30,6 +30,7 @@ from ocr.control.controller_type import BuildContext  # noqa: E402
 from ocr.control.gains import gain_rows  # noqa: E402
 from ocr.control.pid import pid_force  # noqa: E402
 from ocr.control.registry import controller_type  # noqa: E402
+from ocr.exceptions import OcrError  # noqa: E402
 from ocr.experiments.config import parse_config  # noqa: E402
 from ocr.experiments.factory import make_plant  # noqa: E402
 from ocr.experiments.runner import build_robot, initial_configuration  # noqa: E402
@@ -57,8 +58,12 @@ def main(argv: list[str] | None = None) -> int:
                              "H F_o) and its posture spring K_n [N m/rad]")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
-    with open(args.study, encoding="utf-8") as f:
-        study = parse_study(f.read(), source=args.study)
+    try:
+        with open(args.study, encoding="utf-8") as f:
+            study = parse_study(f.read(), source=args.study)
+    except (OSError, OcrError) as exc:
+        print(f"loop_terms: {exc}", file=sys.stderr)
+        return 2
     spec = next((s for s in study.runs() if s.controller == "pid+g+oc"
                  and s.params.get("case") == args.case
                  and s.params.get("plant_kind", args.plant) == args.plant),

@@ -191,3 +191,5 @@ robot = {name = "planar-3dof"}
     assert float(rows[0][2]) <= 1e-6, done.stdout  # at rest on its start: nothing grows
     missing = _script("loop_terms.py", study, "nothing", "default", "0.1", code=2)
     assert missing.returncode == 2 and "no pid+g+oc run of nothing" in missing.stderr
+    absent = _script("loop_terms.py", tmp_path / "none.toml", "planar", "default", "0.1", code=2)
+    assert absent.stderr.startswith("loop_terms: ") and "Traceback" not in absent.stderr
