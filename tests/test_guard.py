@@ -69,6 +69,31 @@ def test_guard_settings_are_validated_and_the_window_is_in_time_constants():
     assert default_gauss_newton_gains().guard
     with pytest.raises(GainError, match="guard"):
         GaussNewtonGains.create(0.02, guard="yes")
+    assert GaussNewtonGains.create(0.02, window=1.5).guard_window(1e-3) == 30
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(GainError, match="guard_window"):
+            GaussNewtonGains.create(0.02, window=bad)
+
+
+def test_the_guard_window_key_reaches_both_backends():
+    """``guard_window`` (in T_c) sets the period's window; the compiled period still takes the
+    configuration (its guard reads the window from the parameters)."""
+    from ocr.control.compiled import unsupported
+    from ocr.control.controller_type import BuildContext
+    from ocr.control.registry import controller_type
+    from ocr.experiments.presets import default_config
+    from ocr.experiments.runner import build_robot, initial_configuration
+
+    config = default_config("panda", controllers=("pid+g+oc",))
+    robot = build_robot(config)
+    q0 = initial_configuration(robot, config.robot)
+    table = {**config.controllers[0], "guard_window": 1.5}
+    ctrl = controller_type("pid+g+oc").build(robot, table, BuildContext(1e-3, q0=q0))
+    assert ctrl.params.guard_window == round(1.5 * ctrl.params.gauss_newton.time_constant / 1e-3)
+    assert unsupported(ctrl.params, ctrl.workspace) is None
+    with pytest.raises(GainError, match="guard_window"):
+        controller_type("pid+g+oc").build(robot, {**table, "guard_window": 0.0},
+                                          BuildContext(1e-3, q0=q0))
 
 
 def _controller(name, guard=True):

@@ -57,7 +57,7 @@ _FIELDS = {
     PIDGains: {"kp", "kd", "ki", "integral_limit"},
     OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
     GaussNewtonGains: {"time_constant", "damping", "ramp", "guard", "handback",
-                       "rearm"},  # the hand-back and its re-arm run in Python
+                       "rearm", "window"},  # the hand-back and its re-arm run in Python
     Workspace: {"task", "propagator", "gravity", "null", "eye"},
     NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_damping", "limit_band",
                      "regularisation", "metric"},

@@ -75,6 +75,9 @@ OPTIMAL_KEYS = (
     Key("guard_rearm", BOOL, "", _GN_DEFAULT.rearm, "gauss-newton update: give the loop back "
         "to the optimiser when, 5 guard windows after a trip, the cost is still above the "
         "tripping window's (the PID is losing the path too); false: hand back for good"),
+    Key("guard_window", NUMBER, "T_c", _GN_DEFAULT.window, "gauss-newton update: the guard's "
+        "window, in time constants T_c: shorter catches a fast burst sooner and trips on "
+        "faster noise (docs/comparison.md, \"The guard's window\")"),
     Key("gravity_feedforward", BOOL, "", False, "add the model's g(q), with ∂g/∂q in the "
         "sensitivities", "false (pid+oc), true (pid+g+oc)"),
     Key("nullspace", BOOL, "", None, "null-space posture and joint-limit terms (n > m)",
@@ -108,7 +111,8 @@ OPTIMAL_KEYS = (
 )
 """Keys of the optimal part (the ``[optimal]`` table)."""
 _FIXED = ("sensitivity", "scheme", "substeps", "clamp_tau_o")
-_GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard", "guard_handback", "guard_rearm")
+_GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard", "guard_handback", "guard_rearm",
+            "guard_window")
 _GRADIENT_KEYS = ("gamma_units",)
 
 
@@ -183,7 +187,8 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
         gauss_newton = GaussNewtonGains.create(t["time_constant"], t["lm_damping"], t["ramp"],
                                                t.get("guard", _GN_DEFAULT.guard),
                                                t.get("guard_handback", _GN_DEFAULT.handback),
-                                               t.get("guard_rearm", _GN_DEFAULT.rearm))
+                                               t.get("guard_rearm", _GN_DEFAULT.rearm),
+                                               t.get("guard_window", _GN_DEFAULT.window))
     null = None
     if t.get("nullspace"):
         if robot.nv <= m:

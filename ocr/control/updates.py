@@ -83,6 +83,8 @@ class GaussNewtonGains:
             keeps the joint-limit barrier, ``"nullspace"`` keeps them all.
         rearm: Give the loop back to the optimiser when the hand-back has not brought the
             cost down (:func:`handback_step`); false keeps the hand-back for the rest of the run.
+        window: The guard's window, in time constants T_c (:meth:`guard_window`), > 0: shorter
+            windows catch a fast burst sooner and trip on faster noise.
     """
 
     time_constant: float = TIME_CONSTANT
@@ -91,29 +93,31 @@ class GaussNewtonGains:
     guard: bool = True
     handback: str = "barrier"
     rearm: bool = True
+    window: float = GUARD_WINDOW
 
     @classmethod
     def create(cls, time_constant: float = TIME_CONSTANT, damping: float = LM_DAMPING,
                ramp: bool = True, guard: bool = True, handback: str = "barrier",
-               rearm: bool = True) -> GaussNewtonGains:
+               rearm: bool = True, window: float = GUARD_WINDOW) -> GaussNewtonGains:
         """Validated settings.
 
         Raises:
-            GainError: a non-positive or non-finite time constant or damping, or an unknown
-                hand-back.
+            GainError: a non-positive or non-finite time constant, damping or window, or an
+                unknown hand-back.
         """
         tc = float(as_vector(time_constant, 1, "time_constant", sign="positive")[0])
         lam = float(as_vector(damping, 1, "damping", sign="positive")[0])
+        span = float(as_vector(window, 1, "guard_window", sign="positive")[0])
         for key, value in (("ramp", ramp), ("guard", guard), ("guard_rearm", rearm)):
             if not isinstance(value, bool):
                 raise GainError(f"{key} must be true or false, got {value!r}")
         if handback not in HANDBACKS:
             raise GainError(f"guard_handback {handback!r} is not one of {', '.join(HANDBACKS)}")
-        return cls(tc, lam, ramp, guard, handback, rearm)
+        return cls(tc, lam, ramp, guard, handback, rearm, span)
 
     def guard_window(self, sample_time: float) -> int:
-        """Samples per window of the guard: GUARD_WINDOW T_c / T_s, at least 1."""
-        return max(1, round(GUARD_WINDOW * self.time_constant / sample_time))
+        """Samples per window of the guard: ``window`` T_c / T_s, at least 1."""
+        return max(1, round(self.window * self.time_constant / sample_time))
 
     def rate(self, elapsed: float, sample_time: float) -> float:
         """η at ``elapsed`` seconds since the start: T_s / T_c, ramped over the first T_c."""
