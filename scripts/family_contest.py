@@ -30,7 +30,9 @@ import sys
 import warnings
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
+import tomllib
 from contest import PLANTS, REPO, _rows, worst, worst_of
 
 from ocr.exceptions import ConfigError
@@ -98,8 +100,12 @@ def cases(names: list[str], duration: float) -> list[dict]:
 
 
 def study_text(names: list[str], duration: float, controllers: list[str],
-               plants: list[str]) -> str:
-    """The study file of the contest on the family."""
+               plants: list[str], settings: dict[str, Any] | None = None) -> str:
+    """The study file of the contest on the family; ``settings`` (controller keys) go to
+    pid+g+oc, which keeps its name (a variant of the defaults, compared in the same rows)."""
+    if settings:
+        controllers = [{"name": c, "type": c, **settings} if c == "pid+g+oc" else c
+                       for c in controllers]
     grid = {"case": cases(names, duration), "controller": controllers,
             "plant_kind": [{"label": p, **PLANTS[p]} for p in plants]}
     base = {"experiment": {"duration": duration}, "control": {"sample_time": 1e-3},
@@ -258,6 +264,20 @@ def report(folders: list[Path]) -> None:
     print(f"wrote {doc}")
 
 
+def _settings(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` items as a table, each value read as TOML (a bare word as a string)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set {item!r} is not KEY=VALUE (e.g. --set guard_window=1.5)")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/family")
@@ -272,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bundled", action="store_true", help="the bundled arms as well")
     parser.add_argument("--report", action="store_true", help="only rewrite the docs block")
     parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a pid+g+oc setting (a controller key, the value in TOML: "
+                        "--set guard_window=1.5); repeatable")
     parser.add_argument("--task", choices=("position", "pose"), default="position")
     parser.add_argument("--min-joints", type=int, default=6,
                         help="a pose contest's arms: at least this many joints")
@@ -280,6 +303,11 @@ def main(argv: list[str] | None = None) -> int:
                         "in another --out; --report takes the folders comma-separated)")
     args = parser.parse_args(argv)
     TASK["kind"] = args.task
+    try:
+        settings = _settings(args.set)
+    except ValueError as exc:
+        print(f"family_contest: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     if not args.report:
         out.mkdir(parents=True, exist_ok=True)
@@ -287,8 +315,8 @@ def main(argv: list[str] | None = None) -> int:
         names = (pose_arms(args.count, args.min_joints, args.offset) if args.task == "pose"
                  else arms(args.count, args.bundled, args.start))
         if not study.exists():
-            study.write_text(study_text(names, args.duration,
-                                        args.controllers.split(","), args.plants.split(",")),
+            study.write_text(study_text(names, args.duration, args.controllers.split(","),
+                                        args.plants.split(","), settings),
                              encoding="utf-8")
         try:
             run_study(parse_study(study.read_text(encoding="utf-8"), source=str(study)),
