@@ -11,6 +11,12 @@ on the controller's model at the run's state, and prints its largest real eigenv
 [1/s] (> 0: a mode that grows) with all terms and with one removed at a time: the null-space
 posture and barrier, the geometric stiffness of the PID's force F and of the optimiser's F_o
 (H F, H F_o with H = ∂Jᵀ/∂q). random-263-zero (docs/comparison.md) is what it was written for.
+
+``--forces`` also prints, at each T, the self-motion's stiffness: the smallest eigenvalue of
+Zᵀ sym(−T_q) Z [N m/rad] (Z an orthonormal basis of the null space of J; < 0: the self-motion
+buckles), with all terms and without H F_o; and the task forces [N] the optimiser's F_o stands
+against: Λ J M⁻¹ τ (the force that gives the tool the same acceleration, Λ = (J M⁻¹ Jᵀ)⁻¹) of
+the joint damping −B q̇ and of the null-space torque τ_n, beside F_o and the PID's F.
 """
 
 from __future__ import annotations
@@ -46,6 +52,19 @@ def _growth(mass_inv: np.ndarray, t_q: np.ndarray, t_v: np.ndarray) -> float:
     return float(np.max(np.linalg.eigvals(system).real))
 
 
+def _self_motion_stiffness(J: np.ndarray, t_q: np.ndarray) -> float:
+    """The smallest eigenvalue of Zᵀ sym(−T_q) Z, Z an orthonormal basis of null(J) [N m/rad]
+    (infinite when J has no null space)."""
+    basis = np.linalg.svd(J)[2][J.shape[0]:].T
+    if not basis.size:
+        return float("inf")
+    return float(np.linalg.eigvalsh(basis.T @ (-0.5 * (t_q + t_q.T)) @ basis).min())
+
+
+def _vector(x: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:+.3g}" for v in x) + ")"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("study")
@@ -56,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--joints", action="store_true",
                         help="also each joint's negative stiffness from H F_o (the diagonal of "
                              "H F_o) and its posture spring K_n [N m/rad]")
+    parser.add_argument("--forces", action="store_true",
+                        help="also the self-motion's stiffness with and without H F_o, and the "
+                             "task forces of the joint damping and the null-space torque")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     try:
@@ -110,6 +132,17 @@ def main(argv: list[str] | None = None) -> int:
                      _growth(mass_inv, full_q - geo_f, full_v))
             print(f"{t:5.2f}  {np.linalg.norm(decision):9.3g}  " +
                   "  ".join(f"{r:+7.2f}" for r in rates))
+            if args.forces:
+                tau_n = (work.null.evaluate(q, v, ks.J, ks.H)[0] if work.null is not None
+                         else np.zeros(n))
+                lam = np.linalg.inv(ks.J @ mass_inv @ ks.J.T)
+                damping = -p.joint_damping * v if p.damped else np.zeros(n)
+                print(f"       self-motion stiffness: {_self_motion_stiffness(ks.J, full_q):+.3g}"
+                      f", without H F_o {_self_motion_stiffness(ks.J, full_q - geo_o):+.3g}"
+                      " N m/rad")
+                print(f"       F_o {_vector(decision)}, F {_vector(force)}, joint damping "
+                      f"{_vector(lam @ ks.J @ mass_inv @ damping)}, null space "
+                      f"{_vector(lam @ ks.J @ mass_inv @ tau_n)} N")
             if args.joints:
                 spring = work.null.gains.stiffness if work.null is not None else np.zeros(n)
                 print("       H F_o diagonal: " + " ".join(f"{x:.3g}" for x in np.diag(geo_o)))

@@ -189,6 +189,11 @@ robot = {name = "planar-3dof"}
     assert [r[0] for r in rows] == ["0.00", "0.10"], done.stdout
     assert all(len(r) == 6 for r in rows), done.stdout
     assert float(rows[0][2]) <= 1e-6, done.stdout  # at rest on its start: nothing grows
+    forces = _script("loop_terms.py", "--forces", study, "planar", "default", "0.1").stdout
+    stiff = [line for line in forces.splitlines() if "self-motion stiffness" in line]
+    pulls = [line for line in forces.splitlines() if "joint damping (" in line]
+    assert len(stiff) == 1 and len(pulls) == 1, forces
+    assert float(stiff[0].split(":")[1].split(",")[0]) > 0, forces  # the posture holds it
     missing = _script("loop_terms.py", study, "nothing", "default", "0.1", code=2)
     assert missing.returncode == 2 and "no pid+g+oc run of nothing" in missing.stderr
     absent = _script("loop_terms.py", tmp_path / "none.toml", "planar", "default", "0.1", code=2)
