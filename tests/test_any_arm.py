@@ -230,24 +230,27 @@ def test_verify_checks_the_closed_loop_from_the_start_ocr_run_uses(capsys):
     assert "closed-loop check from the start of `ocr run`: moved from q = 0" in out
 
 
-def test_random_263_zero_on_the_realistic_plant_with_two_guard_windows():
-    """The family's last run worse than the PID (docs/comparison.md, "The guard's window"): the
-    optimiser's task force buckles the light wrist's self-motion at 2.1 s and the error bursts
-    from 1 to 36 mm in 0.2 s. The default guard (windows of 5 T_c) trips only at 2.4 s, after
-    the peak, and pid+g+oc ends above the PID (7.22 mm against 5.11 measured); windows of
-    1.5 T_c trip at 2.22 s and it ends at 2.22 mm. A default of 1.5 T_c was not taken: over the
-    family it makes two other runs worse than the PID."""
+def test_random_263_zero_on_the_realistic_plant_is_handed_back_by_the_fast_windows(compiled):
+    """The family's last run worse than the PID until the guard's fast windows (docs/comparison.md,
+    "The guard's window"): the optimiser's task force buckles the light wrist's self-motion at
+    2.1 s and the error bursts from 1 to 36 mm in 0.2 s. The long windows (5 T_c) alone trip
+    only at 2.40 s, after the peak, and pid+g+oc ended above the PID (7.22 mm against 5.11
+    measured); the fast windows (1.5 T_c) trip at 2.23 s (2.55 mm). Both backends trip at the
+    same sample (the compiled run's guard is C++, src/native/run.cpp)."""
     import dataclasses
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         config = default_config("random-263-zero", controllers=("pid", "pid+g+oc"),
                                 duration=4.0)
-        ours = {"name": "short", "type": "pid+g+oc", "guard_window": 1.5}
+        long_only = {"name": "long", "type": "pid+g+oc", "guard_fast_window": 0.0}
         config = dataclasses.replace(config, plant={**config.plant, **REALISTIC_1F},
-                                     controllers=(*config.controllers, ours))
-        run = run_experiment(config)
-    s = {k: v.worst_rms_second_half for k, v in run.summaries.items()}
-    trips = {k: run.results[k].meta.get("guard_tripped_at") for k in ("pid+g+oc", "short")}
-    assert trips["short"] < 2.3 < trips["pid+g+oc"], trips
-    assert s["short"] < s["pid"] and 2 * s["short"] < s["pid+g+oc"], s
+                                     controllers=(*config.controllers, long_only))
+        runs = {b: run_experiment(config, backend=b) for b in ("compiled", "python")}
+    trips = {b: {k: r.results[k].meta.get("guard_tripped_at") for k in ("pid+g+oc", "long")}
+             for b, r in runs.items()}
+    assert trips["compiled"] == trips["python"], trips
+    assert trips["python"]["pid+g+oc"] < 2.3 < trips["python"]["long"], trips
+    for run in runs.values():
+        s = {k: v.worst_rms_second_half for k, v in run.summaries.items()}
+        assert s["pid+g+oc"] < s["pid"] and 2 * s["pid+g+oc"] < s["long"], s

@@ -129,8 +129,10 @@ def _compare(name: str, case: str, **extra) -> int:
             for f in ("decision", "s_q", "s_v", "s_z", "z"):
                 out[f].append(getattr(state, f))
         assert got.state.samples == py.state.samples
-        assert got.state.guard[3:] == py.state.guard[3:]  # the Gauss-Newton guard: not tripped
-        np.testing.assert_allclose(got.state.guard[:3], py.state.guard[:3], rtol=rtol)
+        counts = (3, 7, 8)  # the guard's rise counts and its trip: equal; its sums and means close
+        assert [got.state.guard[i] for i in counts] == [py.state.guard[i] for i in counts]
+        np.testing.assert_allclose([got.state.guard[i] for i in (0, 1, 2, 4, 5, 6)],
+                                   [py.state.guard[i] for i in (0, 1, 2, 4, 5, 6)], rtol=rtol)
     for f in FIELDS:
         _agree(np.array(theirs[f]), np.array(ours[f]), f"{name} {case} {f}", rtol)
     saturated = np.array(theirs["saturated"])
@@ -397,7 +399,8 @@ def _primed(ctrl: OnlineOptimalController, arm, **fields) -> None:
     the window's mean cost is above 1e-300 (any cost is): GUARD_RISES - 1 rises so far."""
     window = ctrl.params.guard_window
     state = ctrl.state._replace(samples=window - 1,
-                                guard=(0.0, 1e-300, 1e-300, GUARD_RISES - 1, False), **fields)
+                                guard=(0.0, 1e-300, 1e-300, GUARD_RISES - 1, 0.0, 0.0, 0.0, 0,
+                                       False), **fields)
     ctrl.state = state
 
 

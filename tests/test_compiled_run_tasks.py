@@ -148,7 +148,9 @@ def test_a_compiled_rotation_run_equals_the_python_backend(compiled, case):
     cc, b = _run(case, "pid+g+oc", "compiled")
     assert py.meta["loop"] == "python" and cc.meta["loop"] == "compiled"
     assert getattr(a, "guard_time", None) == getattr(b, "guard_time", None)
-    _close(py, cc, case)
+    # kinova's run saturates and its guard's fast windows hand it back at 0.31 s; from there its
+    # rounding difference (1e-12 per period) grows to 1.1e-9 of τ by 0.6 s, so 5e-9 here
+    _close(py, cc, case, rtol=5 * RTOL)
 
 
 @pytest.mark.parametrize("case", ["kinova pose", "panda subset"])

@@ -141,7 +141,8 @@ def _compare(name: str, kind: str, axes: str, case: str, patch=None, samples: in
             for f in ("decision", "s_q", "s_v", "s_z", "z"):
                 out[f].append(getattr(state, f))
         assert got.state.samples == py.state.samples
-        assert got.state.guard[3:] == py.state.guard[3:]
+        counts = (3, 7, 8)  # the guard's rise counts and its trip
+        assert [got.state.guard[i] for i in counts] == [py.state.guard[i] for i in counts]
     label = f"{name} {kind} {axes!r} {case}"
     for f in FIELDS:
         rtol = DECISION_RTOL if f == "decision" and py.params.task_force else RTOL

@@ -22,7 +22,7 @@ from ocr.control.defaults import (
     default_pid_gains,
 )
 from ocr.control.period import optimal_period
-from ocr.control.updates import GUARD_OFF, GaussNewtonGains, guard_step
+from ocr.control.updates import GUARD_OFF, GaussNewtonGains, guard_step, tripped_guard
 from ocr.exceptions import GainError
 from ocr.experiments.config import parse_config
 from ocr.experiments.presets import default_config
@@ -55,6 +55,40 @@ def test_the_guard_trips_on_a_persistent_growth_past_every_earlier_level():
     assert _run(start + [1e-6 * 1.9**i for i in range(40)]) is None
 
 
+def _samples(costs, window, fast):
+    """The guard fed one cost per sample, windows of ``window`` and ``fast`` samples: the
+    sample it trips at and its tripped state, or None."""
+    guard = GUARD_OFF
+    for k, c in enumerate(costs):
+        guard = guard_step(guard, c, k, window, fast)
+        if guard[-1]:
+            return k, guard
+    return None
+
+
+def test_the_fast_windows_catch_a_burst_the_long_ones_catch_late():
+    """A start transient, a quiet stretch, then a cost tripling every 12 samples (a burst):
+    windows of 40 samples need three of their own rises (120 samples); windows of 12 trip
+    more than a long window sooner, and the tripped state holds the tripping fast window's
+    mean."""
+    costs = [1e-4] * 40 + [1e-6] * 200 + [1e-6 * 3 ** (i / 12) for i in range(240)]
+    slow = _samples(costs, 40, 0)
+    quick = _samples(costs, 40, 12)
+    assert slow is not None and quick is not None
+    assert quick[0] + 40 < slow[0], (quick[0], slow[0])
+    k = quick[0]
+    assert quick[1][1] == pytest.approx(np.mean(costs[k - 11:k + 1]))
+    assert tripped_guard(quick[1])[1] == quick[1][1]
+
+
+def test_a_slow_growth_is_still_caught_by_the_long_windows():
+    """A cost that grows 2.2x per long window (1.27x per fast one, never a fast rise) trips the
+    long windows whether or not the fast ones watch too, at the same sample."""
+    costs = [1e-2] * 40 + [1e-6] * 200 + [1e-6 * 2.2 ** (i / 40) for i in range(1200)]
+    slow, both = _samples(costs, 40, 0), _samples(costs, 40, 12)
+    assert slow is not None and both is not None and slow[0] == both[0]
+
+
 def test_the_guard_needs_its_rises_in_a_row():
     costs = [1.0, 0.01]
     for _ in range(3):
@@ -70,6 +104,11 @@ def test_guard_settings_are_validated_and_the_window_is_in_time_constants():
     with pytest.raises(GainError, match="guard"):
         GaussNewtonGains.create(0.02, guard="yes")
     assert GaussNewtonGains.create(0.02, window=1.5).guard_window(1e-3) == 30
+    assert GaussNewtonGains.create(0.02).guard_fast_window(1e-3) == 30  # 1.5 T_c by default
+    assert GaussNewtonGains.create(0.02, fast_window=0.0).guard_fast_window(1e-3) == 0
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(GainError, match="guard_fast_window"):
+            GaussNewtonGains.create(0.02, fast_window=bad)
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(GainError, match="guard_window"):
             GaussNewtonGains.create(0.02, window=bad)
@@ -227,7 +266,7 @@ def test_random_53_is_no_longer_worse_than_the_pid_and_stays_inside_its_limits()
 
 def _tripped(ctrl, arm, share):
     """The controller's state just after a trip, with the null-space share ``share``."""
-    return ctrl.state._replace(guard=(share, 0.0, 0.0, 0, True))
+    return ctrl.state._replace(guard=(share, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0, True))
 
 
 @pytest.mark.parametrize("name", ["panda", "planar-3dof"])

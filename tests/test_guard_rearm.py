@@ -52,7 +52,7 @@ def _trip(level):
 
 def test_the_hand_back_is_kept_while_it_brings_the_cost_down():
     tripped = _trip(1e-2)
-    assert tripped == (1.0, pytest.approx(1e-2), 0.0, 0, True)
+    assert tripped == (1.0, pytest.approx(1e-2), 0.0, 0, 0.0, 0.0, 0.0, 0, True)
     assert _after_trip(tripped, [5e-3] * 40)[0] is None  # below the trip: the PID helps
     assert _after_trip(tripped, [2e-2] * 2 + [5e-3] * 40)[0] is None  # a transient, then down
 
@@ -61,7 +61,8 @@ def test_the_optimiser_takes_the_loop_again_when_the_pid_loses_it_too():
     tripped = _trip(1e-2)
     at, guard = _after_trip(tripped, [5e-3] * 2 + [3e-2] * 40)
     assert at == GUARD_REARM - 1  # the first window at which the rule may act
-    assert guard == (0.0, pytest.approx(3e-2), pytest.approx(-3e-2), 0, False)  # on probation
+    assert guard == (0.0, pytest.approx(3e-2), pytest.approx(-3e-2), 0, 0.0, 0.0, 0.0, 0,
+                     False)  # on probation
     assert rearmed_level(guard) == pytest.approx(3e-2)
     at, _ = _after_trip(tripped, [5e-3] * 8 + [3e-2] * 40)
     assert at == 8  # later: as soon as a window is above the trip's again
@@ -96,7 +97,7 @@ def test_a_re_armed_optimiser_is_handed_back_when_its_cost_creeps_past_the_level
     first = next(i for i, c in enumerate(creep) if c > GUARD_RETRIP * 3e-2)
     trips = _windows(rearmed, creep)
     assert trips.index(True) == first == 1
-    fresh = _windows((0.0, 3e-2, 3e-2, 0, False), creep)
+    fresh = _windows((0.0, 3e-2, 3e-2, 0, 0.0, 0.0, 0.0, 0, False), creep)
     assert not any(fresh)
     # tripped again, it is a hand-back like the first one (and may re-arm again later)
     guard = rearmed

@@ -53,11 +53,12 @@ __all__ = ["CompiledPeriod", "unsupported"]
 _FIELDS = {
     OptimiserParams: {"pid", "optimal", "rule", "gauss_newton", "sample_time", "tau_max",
                       "joint_damping", "sensitivity", "clamp", "freeze", "max_tau_o", "weights",
-                      "step_scale", "damped", "cost_weight", "guarded", "guard_window"},
+                      "step_scale", "damped", "cost_weight", "guarded", "guard_window",
+                      "guard_fast_window"},
     PIDGains: {"kp", "kd", "ki", "integral_limit"},
     OptimalGains: {"k_o", "alpha", "gamma", "gamma_units"},
-    GaussNewtonGains: {"time_constant", "damping", "ramp", "guard", "handback",
-                       "rearm", "window"},  # the hand-back and its re-arm run in Python
+    GaussNewtonGains: {"time_constant", "damping", "ramp", "guard", "handback", "rearm",
+                       "window", "fast_window"},  # the hand-back and its re-arm run in Python
     Workspace: {"task", "propagator", "gravity", "null", "eye"},
     NullSpaceGains: {"stiffness", "damping", "limit_stiffness", "limit_damping", "limit_band",
                      "regularisation", "metric"},
@@ -307,7 +308,8 @@ class CompiledPeriod:
                                  saturated, float(sig[cost.start]))
         p = self.params
         if p.guarded:  # as the Python period: the cost's windows, then an overflow of the step
-            guard = guard_step(guard, signals.cost, samples, p.guard_window)
+            guard = guard_step(guard, signals.cost, samples, p.guard_window,
+                               p.guard_fast_window)
             if guard[-1] or not all_finite(nxt):
                 return None
         return tau_arr, signals, sig[gradient], nxt, guard

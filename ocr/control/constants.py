@@ -6,8 +6,8 @@ One home for each number: signatures, the registry's keys and the arm-scaled def
 
 from __future__ import annotations
 
-__all__ = ["GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_REARM", "GUARD_RETRIP",
-           "GUARD_RISES", "GUARD_WINDOW",
+__all__ = ["GUARD_FAST_WINDOW", "GUARD_GROWTH", "GUARD_INTEGRAL_TIME", "GUARD_REARM",
+           "GUARD_RETRIP", "GUARD_RISES", "GUARD_WINDOW",
            "LIMIT_BAND", "LIMIT_DAMPING", "LIMIT_DAMPING_BAND", "LIMIT_DAMPING_HOLD", "LIMIT_RATIO",
            "LM_DAMPING", "LOOP_RATIO", "MAX_TAU_O", "MAX_TIME_CONSTANT", "NULL_REGULARISATION",
            "SAMPLE_TIME", "TIME_CONSTANT"]
@@ -51,6 +51,11 @@ MAX_TAU_O = 1e4
 """Runaway bound on |τ_o| [N m]: exceeding it stops the run with an error."""
 GUARD_WINDOW = 5.0
 """Window of the Gauss-Newton guard, in time constants T_c: the cost I is averaged over it."""
+GUARD_FAST_WINDOW = 1.5
+"""The guard's fast windows, in time constants T_c, watched beside the :data:`GUARD_WINDOW`
+ones with the same rule: a burst that grows from 1 to 36 mm in 0.2 s (random-263-zero on the
+realistic plant) is caught 0.17 s sooner, while a cost that grows by less than 2× per fast
+window is still caught by the long ones (docs/comparison.md, "The guard's window")."""
 GUARD_GROWTH = 2.0
 """Growth of the window-mean cost I from one window to the next that counts as a rise."""
 GUARD_RISES = 3

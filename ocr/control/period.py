@@ -100,6 +100,8 @@ class OptimiserParams:
     """Whether the Gauss-Newton guard watches the cost (its rule and ``guard`` on)."""
     guard_window: int = field(init=False, repr=False)
     """Samples per window of the guard."""
+    guard_fast_window: int = field(init=False, repr=False)
+    """Samples per fast window of the guard (0: none)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "step_scale", self.optimal.step_scale(self.sample_time))
@@ -109,6 +111,8 @@ class OptimiserParams:
         object.__setattr__(self, "guarded", self.task_force and self.gauss_newton.guard
                            and not self.freeze)
         object.__setattr__(self, "guard_window", self.gauss_newton.guard_window(self.sample_time))
+        object.__setattr__(self, "guard_fast_window",
+                           self.gauss_newton.guard_fast_window(self.sample_time))
 
     @property
     def n(self) -> int:
@@ -281,7 +285,8 @@ def optimal_period(p: OptimiserParams, work: Workspace, state: OptimiserState, t
                 return _rearmed(state, tau, signals, z, guard, gradient)
         return _handed_back(p, state, tau, signals, z, guard, gradient, J)
     if p.guarded:
-        guard = guard_step(guard, signals.cost, state.samples, p.guard_window)
+        guard = guard_step(guard, signals.cost, state.samples, p.guard_window,
+                           p.guard_fast_window)
         if guard[-1]:
             return _handed_back(p, state, tau, signals, z, tripped_guard(guard), gradient, J)
     decision = state.decision if p.freeze else _update(p, state, t, J, dw, w, gradient, work)

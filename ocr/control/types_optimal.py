@@ -78,6 +78,9 @@ OPTIMAL_KEYS = (
     Key("guard_window", NUMBER, "T_c", _GN_DEFAULT.window, "gauss-newton update: the guard's "
         "window, in time constants T_c: shorter catches a fast burst sooner and trips on "
         "faster noise (docs/comparison.md, \"The guard's window\")"),
+    Key("guard_fast_window", NUMBER, "T_c", _GN_DEFAULT.fast_window, "gauss-newton update: "
+        "the guard's fast windows, in time constants T_c, watched beside the others with the "
+        "same rule (a burst that outgrows the long windows); 0: none"),
     Key("gravity_feedforward", BOOL, "", False, "add the model's g(q), with ∂g/∂q in the "
         "sensitivities", "false (pid+oc), true (pid+g+oc)"),
     Key("nullspace", BOOL, "", None, "null-space posture and joint-limit terms (n > m)",
@@ -112,7 +115,7 @@ OPTIMAL_KEYS = (
 """Keys of the optimal part (the ``[optimal]`` table)."""
 _FIXED = ("sensitivity", "scheme", "substeps", "clamp_tau_o")
 _GN_KEYS = ("time_constant", "lm_damping", "ramp", "guard", "guard_handback", "guard_rearm",
-            "guard_window")
+            "guard_window", "guard_fast_window")
 _GRADIENT_KEYS = ("gamma_units",)
 
 
@@ -188,7 +191,9 @@ def _make(robot: RobotModel, t, ctx: BuildContext, name: str) -> Controller:
                                                t.get("guard", _GN_DEFAULT.guard),
                                                t.get("guard_handback", _GN_DEFAULT.handback),
                                                t.get("guard_rearm", _GN_DEFAULT.rearm),
-                                               t.get("guard_window", _GN_DEFAULT.window))
+                                               t.get("guard_window", _GN_DEFAULT.window),
+                                               t.get("guard_fast_window",
+                                                     _GN_DEFAULT.fast_window))
     null = None
     if t.get("nullspace"):
         if robot.nv <= m:

@@ -24,7 +24,9 @@ hence I, shrinks on the time scale T_c. When the cost I averaged over windows of
 :data:`~ocr.control.constants.GUARD_WINDOW` T_c instead grows by more than
 :data:`~ocr.control.constants.GUARD_GROWTH` from each window to the next
 :data:`~ocr.control.constants.GUARD_RISES` times in a row, up to a level above every earlier
-window's (the start's transient included), the optimiser's own prediction has failed (its
+window's (the start's transient included), or does the same over the shorter windows of
+:data:`~ocr.control.constants.GUARD_FAST_WINDOW` T_c watched beside them (a burst that has
+peaked before three long windows are over), the optimiser's own prediction has failed (its
 sensitivity model no longer describes the loop: a joint held at a limit, a saturated wrist, a
 whip). It also trips when the step or the sensitivities stop being finite
 (a light joint chattering in and out of saturation makes the sampled loop's linearisation
@@ -48,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ocr.control.constants import (
+    GUARD_FAST_WINDOW,
     GUARD_GROWTH,
     GUARD_REARM,
     GUARD_RETRIP,
@@ -85,6 +88,8 @@ class GaussNewtonGains:
             cost down (:func:`handback_step`); false keeps the hand-back for the rest of the run.
         window: The guard's window, in time constants T_c (:meth:`guard_window`), > 0: shorter
             windows catch a fast burst sooner and trip on faster noise.
+        fast_window: The guard's fast windows, in time constants T_c
+            (:meth:`guard_fast_window`), watched beside the others; 0: none.
     """
 
     time_constant: float = TIME_CONSTANT
@@ -94,30 +99,39 @@ class GaussNewtonGains:
     handback: str = "barrier"
     rearm: bool = True
     window: float = GUARD_WINDOW
+    fast_window: float = GUARD_FAST_WINDOW
 
     @classmethod
     def create(cls, time_constant: float = TIME_CONSTANT, damping: float = LM_DAMPING,
                ramp: bool = True, guard: bool = True, handback: str = "barrier",
-               rearm: bool = True, window: float = GUARD_WINDOW) -> GaussNewtonGains:
+               rearm: bool = True, window: float = GUARD_WINDOW,
+               fast_window: float = GUARD_FAST_WINDOW) -> GaussNewtonGains:
         """Validated settings.
 
         Raises:
-            GainError: a non-positive or non-finite time constant, damping or window, or an
-                unknown hand-back.
+            GainError: a non-positive or non-finite time constant, damping or window, a
+                negative or non-finite fast window, or an unknown hand-back.
         """
         tc = float(as_vector(time_constant, 1, "time_constant", sign="positive")[0])
         lam = float(as_vector(damping, 1, "damping", sign="positive")[0])
         span = float(as_vector(window, 1, "guard_window", sign="positive")[0])
+        fast = float(as_vector(fast_window, 1, "guard_fast_window", sign="nonnegative")[0])
         for key, value in (("ramp", ramp), ("guard", guard), ("guard_rearm", rearm)):
             if not isinstance(value, bool):
                 raise GainError(f"{key} must be true or false, got {value!r}")
         if handback not in HANDBACKS:
             raise GainError(f"guard_handback {handback!r} is not one of {', '.join(HANDBACKS)}")
-        return cls(tc, lam, ramp, guard, handback, rearm, span)
+        return cls(tc, lam, ramp, guard, handback, rearm, span, fast)
 
     def guard_window(self, sample_time: float) -> int:
         """Samples per window of the guard: ``window`` T_c / T_s, at least 1."""
         return max(1, round(self.window * self.time_constant / sample_time))
+
+    def guard_fast_window(self, sample_time: float) -> int:
+        """Samples per fast window: ``fast_window`` T_c / T_s, at least 1, or 0 (none)."""
+        if not self.fast_window > 0.0:
+            return 0
+        return max(1, round(self.fast_window * self.time_constant / sample_time))
 
     def rate(self, elapsed: float, sample_time: float) -> float:
         """η at ``elapsed`` seconds since the start: T_s / T_c, ramped over the first T_c."""
@@ -180,21 +194,38 @@ def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.
     return force / ratio if ratio > 1.0 else force
 
 
-GUARD_OFF = (0.0, 0.0, 0.0, 0, False)
+GUARD_OFF = (0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0, False)
 """The guard's state at the start of a run: (sum of I in the window, previous window's mean of
-I, highest window mean of I so far, consecutive rises, tripped). After a re-arm the third entry
-is instead −(the re-arming window's mean), negative: the level of the probation
-(:func:`handback_step`, :func:`rearmed_level`); a guard that never tripped has it ≥ 0."""
-GUARD_TRIPPED = (1.0, np.inf, 0.0, 0, True)
+I, highest window mean of I so far, consecutive rises; the same four for the fast windows;
+tripped). After a re-arm the third entry is instead −(the re-arming window's mean), negative:
+the level of the probation (:func:`handback_step`, :func:`rearmed_level`); a guard that never
+tripped has it ≥ 0."""
+GUARD_TRIPPED = (1.0, np.inf, 0.0, 0, 0.0, 0.0, 0.0, 0, True)
 """The guard's state when it trips on a step or sensitivities that are not finite: a tripped
 guard holds (share of the null-space torque still applied, fading from 1; the tripping
 window's mean of I, here infinite: never re-armed; sum of I in the current window since the
-trip; samples since the trip; True)."""
+trip; samples since the trip; four zeros; True)."""
 
-Guard = tuple[float, float, float, int, bool]
+Guard = tuple[float, float, float, int, float, float, float, int, bool]
 
 
-def guard_step(guard: Guard, cost: float, samples: int, window: int) -> Guard:
+def _window_step(total: float, previous: float, record: float, rises: int, cost: float,
+                 samples: int, window: int) -> tuple[float, float, float, int, bool | None]:
+    """One sample of one time scale's windows: (total, previous, record, rises, trip), trip
+    None before a window's end."""
+    total += cost
+    if (samples + 1) % window:
+        return total, previous, record, rises, None
+    mean = total / window
+    rises = rises + 1 if previous > 0.0 and mean > GUARD_GROWTH * previous else 0
+    if record < 0.0:  # re-armed: on probation at the re-arming level (the record is not kept)
+        return 0.0, mean, record, rises, bool(rises >= GUARD_RISES
+                                              or mean > GUARD_RETRIP * -record)
+    return 0.0, mean, max(record, mean), rises, bool(rises >= GUARD_RISES and mean > record)
+
+
+def guard_step(guard: Guard, cost: float, samples: int, window: int,
+               fast_window: int = 0) -> Guard:
     """The guard's state after one more sample of the cost.
 
     Args:
@@ -202,26 +233,33 @@ def guard_step(guard: Guard, cost: float, samples: int, window: int) -> Guard:
         cost: I = ½ wᵀ K w at this sample.
         samples: Samples before this one since the start.
         window: Samples per window (:meth:`GaussNewtonGains.guard_window`).
+        fast_window: Samples per fast window (:meth:`GaussNewtonGains.guard_fast_window`);
+            0: no fast windows.
 
     Returns:
         The next state. At the end of each window its mean of I is compared with the previous
         window's: a growth past :data:`GUARD_GROWTH` is a rise, anything else resets the count.
         The guard trips (until a re-arm, :func:`handback_step`) after :data:`GUARD_RISES`
         rises in a row that end above every earlier window's mean: a cost that grows
-        persistently past the start's transient.
+        persistently past the start's transient. The fast windows run the same rule on their
+        own time scale (a burst that outgrows the long windows) from the end of the first long
+        window on (the start's transient is the long windows' to judge), with their own record,
+        started at the long windows' level; the guard trips on either. The second entry of a
+        tripping state is the tripping window's mean (:func:`tripped_guard`).
     """
-    total, previous, record, rises, tripped = guard
-    if tripped:
+    if guard[-1]:
         return guard
-    total += cost
-    if (samples + 1) % window:
-        return total, previous, record, rises, False
-    mean = total / window
-    rises = rises + 1 if previous > 0.0 and mean > GUARD_GROWTH * previous else 0
-    if record < 0.0:  # re-armed: on probation at the re-arming level (the record is not kept)
-        return 0.0, mean, record, rises, bool(rises >= GUARD_RISES
-                                              or mean > GUARD_RETRIP * -record)
-    return 0.0, mean, max(record, mean), rises, rises >= GUARD_RISES and mean > record
+    total, previous, record, rises, trip = _window_step(*guard[:4], cost, samples, window)
+    f_total, f_previous, f_record, f_rises, f_trip = guard[4], guard[5], guard[6], guard[7], None
+    if fast_window > 0 and samples >= window:  # after the first long window (the start's)
+        if samples == window:  # the fast windows start at the long windows' level
+            f_record = abs(record)
+        f_total, f_previous, f_record, f_rises, f_trip = _window_step(
+            f_total, f_previous, f_record, f_rises, cost, samples - window, fast_window)
+    if f_trip and not trip:  # tripped on the fast windows: their mean is the level
+        previous = f_previous
+    return (total, previous, record, rises, f_total, f_previous, f_record, f_rises,
+            bool(trip or f_trip))
 
 
 def rearmed_level(guard: Guard) -> float | None:
@@ -232,7 +270,7 @@ def rearmed_level(guard: Guard) -> float | None:
 def tripped_guard(guard: Guard) -> Guard:
     """The state of a guard that has just tripped (:data:`GUARD_TRIPPED`'s layout), from the
     tripping state of :func:`guard_step` (whose second entry is the tripping window's mean)."""
-    return 1.0, guard[1], 0.0, 0, True
+    return 1.0, guard[1], 0.0, 0, 0.0, 0.0, 0.0, 0, True
 
 
 def handback_step(guard: Guard, cost: float, window: int, saturated: bool = False,
@@ -255,12 +293,12 @@ def handback_step(guard: Guard, cost: float, window: int, saturated: bool = Fals
         (:data:`GUARD_OFF` with that mean as its previous window and −mean as its record: it
         also trips above :data:`GUARD_RETRIP` times that mean, :func:`guard_step`) and True.
     """
-    share, tripping, total, count, _ = guard
+    share, tripping, total, count = guard[:4]
     after = GUARD_REARM if after is None else after
     total, count = (-np.inf if saturated else total + cost), count + 1  # −∞: a void window
     if count % window:
-        return (share, tripping, total, count, True), False
+        return (share, tripping, total, count, 0.0, 0.0, 0.0, 0, True), False
     mean = total / window
     if count >= after * window and mean > tripping:
-        return (0.0, mean, -mean, 0, False), True
-    return (share, tripping, 0.0, count, True), False
+        return (0.0, mean, -mean, 0, 0.0, 0.0, 0.0, 0, False), True
+    return (share, tripping, 0.0, count, 0.0, 0.0, 0.0, 0, True), False

@@ -150,10 +150,11 @@ class CompiledRun:
         optimal = isinstance(controller, OnlineOptimalController)
         params = controller.params if isinstance(controller, OnlineOptimalController) else None
         window = params.guard_window if params is not None and params.guarded else 0
+        fast = params.guard_fast_window if params is not None and params.guarded else 0
         model, frame, axes = logger
         self.loop = module.ClosedLoop(native, plant._native, model, int(frame),
                                       [int(a) for a in axes], float(self.dt),
-                                      float(max_velocity), int(window),
+                                      float(max_velocity), int(window), int(fast),
                                       float(updates.GUARD_GROWTH), int(updates.GUARD_RISES))
         self.optimal, self.m, self.n = optimal, controller.m, controller.n
         self.previous = np.zeros(native.state_size)
@@ -198,10 +199,10 @@ class CompiledRun:
         return position.reshape(-1), velocity.reshape(-1)
 
     def _load(self) -> tuple[np.ndarray, int, np.ndarray]:
-        """The controller's state: (packed, samples, guard as 5 floats)."""
+        """The controller's state: (packed, samples, guard as 9 floats)."""
         ctrl = self.controller
         if not self.optimal:
-            return np.array(ctrl.z, dtype=float), 0, np.zeros(5)
+            return np.array(ctrl.z, dtype=float), 0, np.zeros(len(updates.GUARD_OFF))
         ctrl._compiled._check_rest()  # (a rest posture moved by reset or set_rest)
         packed = ctrl._packed
         if packed is None:
@@ -225,7 +226,8 @@ class CompiledRun:
                                            saturated, 0.0)
             return
         as_guard = (float(guard[0]), float(guard[1]), float(guard[2]), int(guard[3]),
-                    bool(guard[4]))
+                    float(guard[4]), float(guard[5]), float(guard[6]), int(guard[7]),
+                    bool(guard[8]))
         ctrl._signals = ControlSignals(e, edot, force, tau_task, tau_o, tau, saturated, cost)
         ctrl._gradient = sig[3 * m + 3 * n + 1:].copy()
         ctrl._packed, ctrl._samples, ctrl._guard, ctrl._state = state, samples, as_guard, None

@@ -64,15 +64,17 @@ void need(const char *name, std::size_t got, long want) {
 
 class ClosedLoop {
 public:
-  // guard: window (samples; <= 0: no guard), growth, rises (ocr.control.constants).
+  // guard: window (samples; <= 0: no guard), fast window (samples; <= 0: none), growth, rises
+  // (ocr.control.constants).
   ClosedLoop(nb::object period, nb::object plant, nb::object log_model, long frame_id,
-             std::vector<int> axes, double dt, double max_velocity, long window, double growth,
-             long rises)
+             std::vector<int> axes, double dt, double max_velocity, long window,
+             long fast_window, double growth, long rises)
       : period_obj_(period), plant_obj_(plant), log_obj_(log_model),
         period_(nb::cast<ControlPeriod &>(period)), plant_(nb::cast<PlantRK4 &>(plant)),
         log_model_(model_from_python(log_model)), log_data_(log_model_),
         frame_(static_cast<pinocchio::FrameIndex>(frame_id)), axes_(axes), dt_(dt),
-        max_velocity_(max_velocity), window_(window), growth_(growth), rises_(rises) {
+        max_velocity_(max_velocity), window_(window), fast_window_(fast_window),
+        growth_(growth), rises_(rises) {
     nq_ = plant_.nq();
     n_ = plant_.nv();
     m_ = static_cast<long>(axes_.size());
@@ -129,7 +131,7 @@ public:
     qv_ = Eigen::VectorXd::Zero(nq_);
   }
 
-  // Samples k0..k1 of a run of `steps`; q, v, state, guard (5) are read and updated in place,
+  // Samples k0..k1 of a run of `steps`; q, v, state, guard (9) are read and updated in place,
   // previous (state_size) and last_signals (signal_size) receive the state and the signals of
   // the last sample run; the logs are the flattened (K, .) arrays of ocr.sim.simulate.
   std::pair<int, long> run(long k0, long k1, long steps, long samples, Vec q, Vec v, Vec state,
@@ -143,7 +145,7 @@ public:
     check_size("v", v.shape(0), n);
     check_size("state", state.shape(0), state_size_);
     check_size("previous", previous.shape(0), state_size_);
-    check_size("guard", guard.shape(0), 5);
+    check_size("guard", guard.shape(0), 9);
     check_size("last_signals", last_signals.shape(0), signal_size_);
     if (k0 < 0 || k1 < k0 || k1 > steps) throw nb::value_error("bad sample range");
     const long vs = value_size_, rs = rate_size_, xs = x_size_;
@@ -183,10 +185,11 @@ public:
                           next_.data(), sig_.data(), sat_.get()))
         return {1, k};
       const double cost = sg[3 * m + 3 * n];
-      double gn[5] = {g[0], g[1], g[2], g[3], g[4]};
+      double gn[9];
+      std::copy(g, g + 9, gn);
       if (window_ > 0) {
         guard_step(gn, cost, samples);
-        if (gn[4] != 0.0 || !all_finite(next_.data(), S)) return {1, k};
+        if (gn[8] != 0.0 || !all_finite(next_.data(), S)) return {1, k};
       }
       t_log.data()[k] = static_cast<double>(k) * dt_;
       std::copy(qp, qp + nq, q_log.data() + k * nq);
@@ -213,7 +216,7 @@ public:
       cost_log.data()[k] = cost;
       std::copy(st, st + S, previous.data());
       std::copy(next_.begin(), next_.end(), st);
-      std::copy(gn, gn + 5, g);
+      std::copy(gn, gn + 9, g);
       std::copy(sig_.begin(), sig_.end(), last_signals.data());
       if (encoded) {  // the previous measurement, for the next sample (or the Python loop)
         measured.data()[0] = 1.0;
@@ -256,19 +259,34 @@ private:
       for (long j = 0; j < n; ++j) vm_[j] = vm_[j] + vn[j];
   }
 
-  // ocr.control.updates.guard_step: (total, previous, record, rises, tripped) in place.
+  // ocr.control.updates.guard_step: (total, previous, record, rises; the same for the fast
+  // windows; tripped) in place. (A guard on probation never runs here: after its first trip
+  // the run goes on in the Python loop.)
   void guard_step(double *g, double cost, long samples) const {
-    if (g[4] != 0.0) return;
+    if (g[8] != 0.0) return;
+    const bool trip = window_step(g, cost, samples, window_);
+    bool fast = false;
+    if (fast_window_ > 0 && samples >= window_) {  // after the first long window (the start's)
+      if (samples == window_) g[6] = std::abs(g[2]);  // the fast windows start at its level
+      fast = window_step(g + 4, cost, samples - window_, fast_window_);
+    }
+    if (fast && !trip) g[1] = g[5];  // the tripping window's mean (ocr.control.updates)
+    g[8] = trip || fast ? 1.0 : 0.0;
+  }
+
+  // One sample of one time scale's windows (updates._window_step, the watching rule): (total,
+  // previous, record, rises) in place; whether a window ends here and trips.
+  bool window_step(double *g, double cost, long samples, long window) const {
     g[0] += cost;
-    if ((samples + 1) % window_) return;
-    const double mean = g[0] / static_cast<double>(window_);
+    if ((samples + 1) % window) return false;
+    const double mean = g[0] / static_cast<double>(window);
     const double rises = g[1] > 0.0 && mean > growth_ * g[1] ? g[3] + 1.0 : 0.0;
     const bool tripped = rises >= static_cast<double>(rises_) && mean > g[2];
     g[0] = 0.0;
     g[2] = std::max(g[2], mean);
     g[1] = mean;
     g[3] = rises;
-    g[4] = tripped ? 1.0 : 0.0;
+    return tripped;
   }
 
   // ocr.sim.simulate._state_ok.
@@ -287,7 +305,7 @@ private:
   pinocchio::FrameIndex frame_;
   std::vector<int> axes_;
   double dt_, max_velocity_;
-  long window_;
+  long window_, fast_window_;
   double growth_;
   long rises_;
   long nq_ = 0, n_ = 0, m_ = 0, state_size_ = 0, signal_size_ = 0;
@@ -324,10 +342,10 @@ void register_run(nb::module_ &m) {
   nb::class_<ControlPeriod>(m, "ControlPeriod", "The base of the compiled control periods.");
   nb::class_<ClosedLoop>(m, "ClosedLoop")
       .def(nb::init<nb::object, nb::object, nb::object, long, std::vector<int>, double, double,
-                    long, double, long>(),
+                    long, long, double, long>(),
            nb::arg("period"), nb::arg("plant"), nb::arg("log_model"), nb::arg("frame_id"),
            nb::arg("axes"), nb::arg("dt"), nb::arg("max_velocity"), nb::arg("guard_window"),
-           nb::arg("guard_growth"), nb::arg("guard_rises"))
+           nb::arg("guard_fast_window"), nb::arg("guard_growth"), nb::arg("guard_rises"))
       .def("run", &ClosedLoop::run, nb::arg("k0"), nb::arg("k1"), nb::arg("steps"),
            nb::arg("samples"), nb::arg("q"), nb::arg("v"), nb::arg("state"),
            nb::arg("previous"), nb::arg("guard"), nb::arg("last_signals"), nb::arg("x_d"),
