@@ -35,7 +35,7 @@ from typing import Any
 import tomllib
 from contest import PLANTS, REPO, _rows, worst, worst_of
 
-from ocr.exceptions import ConfigError
+from ocr.exceptions import ConfigError, OcrError
 from ocr.experiments.presets import default_config
 from ocr.experiments.toml_writer import dumps_toml
 from ocr.robots import ROBOTS, RobotRef
@@ -315,17 +315,32 @@ def main(argv: list[str] | None = None) -> int:
         names = (pose_arms(args.count, args.min_joints, args.offset) if args.task == "pose"
                  else arms(args.count, args.bundled, args.start))
         if not study.exists():
-            study.write_text(study_text(names, args.duration, args.controllers.split(","),
-                                        args.plants.split(","), settings),
-                             encoding="utf-8")
+            text = study_text(names, args.duration, args.controllers.split(","),
+                              args.plants.split(","), settings)
+            try:  # a bad --set is refused before the study file is written
+                if settings:
+                    parse_study(text, source="--set").runs()
+            except OcrError as exc:
+                print(f"family_contest: {exc}", file=sys.stderr)
+                return 2
+            study.write_text(text, encoding="utf-8")
         try:
             run_study(parse_study(study.read_text(encoding="utf-8"), source=str(study)),
                       out / "study", workers=args.workers, progress=not args.quiet)
+        except OcrError as exc:
+            print(f"family_contest: {exc}", file=sys.stderr)
+            return 2
         except KeyboardInterrupt:
             print("interrupted: the rows so far are kept; rerun the same command to resume",
                   file=sys.stderr)
             return 130
-        print(summary(_rows(out / "study" / "results.csv")))
+        rows = _rows(out / "study" / "results.csv")
+        print(summary(rows))
+        failed = [r for r in rows if r.get("status") == "error"]
+        if failed:  # a run that could not be built (e.g. a --set value its gains refuse)
+            print(f"family_contest: {len(failed)} runs failed; the first: {failed[0]['message']}",
+                  file=sys.stderr)
+            return 1
         return 0
     report([Path(p) / "study" for p in args.out.split(",")])
     return 0

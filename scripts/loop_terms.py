@@ -135,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.forces:
                 tau_n = (work.null.evaluate(q, v, ks.J, ks.H)[0] if work.null is not None
                          else np.zeros(n))
-                lam = np.linalg.inv(ks.J @ mass_inv @ ks.J.T)
+                lam = np.linalg.pinv(ks.J @ mass_inv @ ks.J.T)  # (finite at a singularity)
                 damping = -p.joint_damping * v if p.damped else np.zeros(n)
                 print(f"       self-motion stiffness: {_self_motion_stiffness(ks.J, full_q):+.3g}"
                       f", without H F_o {_self_motion_stiffness(ks.J, full_q - geo_o):+.3g}"

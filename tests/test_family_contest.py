@@ -53,3 +53,26 @@ def test_a_malformed_setting_is_one_line_and_exit_code_2():
     assert done.returncode == 2, done.stdout + done.stderr
     assert done.stderr.count("\n") == 1 and "KEY=VALUE" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_an_unknown_setting_is_refused_before_the_study_is_written(tmp_path):
+    out = tmp_path / "family"
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "family_contest.py"),
+                           "--start", "11", "--count", "1", "--duration", "0.1",
+                           "--controllers", "pid+g+oc", "--plants", "nominal", "--quiet",
+                           "--set", "nonsense=1", "--out", str(out)],
+                          capture_output=True, text=True)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "unknown key 'nonsense'" in done.stderr and "Traceback" not in done.stderr
+    assert not (out / "study.toml").exists()  # a rerun would have reused it
+
+
+def test_a_setting_the_gains_refuse_fails_the_command_in_one_line(tmp_path):
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "family_contest.py"),
+                           "--start", "11", "--count", "1", "--duration", "0.1",
+                           "--controllers", "pid+g+oc", "--plants", "nominal", "--quiet",
+                           "--set", "guard_window=0", "--workers", "1",
+                           "--out", str(tmp_path / "family")], capture_output=True, text=True)
+    assert done.returncode == 1, done.stdout + done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.startswith("family_contest:")]
+    assert len(lines) == 1 and "guard_window must be positive" in lines[0], done.stderr

@@ -126,6 +126,18 @@ def test_a_task_with_rotational_axes_keeps_the_diagonal_pd_and_the_run_warns():
         warn_sampled_loop(robot, "pid+g+oc", 625.0 * lam, 50.0 * lam, 1e-3, q, task=task)
 
 
+def _study(tmp_path, controller, duration, cases):
+    """A study file of one controller over ``cases`` (label: the robot table as TOML)."""
+    first = next(iter(cases.values())).split('"')[1]
+    lines = ['name = "scripts"', "[base.experiment]", f"duration = {duration}", "[base.robot]",
+             f'name = "{first}"', "[grid]", f'controller = ["{controller}"]']
+    for label, robot in cases.items():
+        lines += ["[[grid.case]]", f'label = "{label}"', f"robot = {robot}"]
+    study = tmp_path / "study.toml"
+    study.write_text("\n".join(lines) + "\n")
+    return study
+
+
 def _script(name, *args, code=0):
     """scripts/NAME run with ``args`` in a subprocess; its exit code must be ``code``."""
     import subprocess
@@ -143,24 +155,10 @@ def test_the_survey_script_names_the_cases_where_auto_chooses_the_full_matrix(tm
     """scripts/pd_shape_survey.py on a study of random-382 (position and pose) and panda: auto
     is full on random-382's position case only; ``--unstable`` also names the pose case of an
     arm whose diagonal pose PD is unstable as sampled (random-4)."""
-    study = tmp_path / "study.toml"
-    study.write_text('''name = "survey"
-[base.experiment]
-duration = 0.1
-[base.robot]
-name = "panda"
-[grid]
-controller = ["pid"]
-[[grid.case]]
-label = "random-382"
-robot = {name = "random-382"}
-[[grid.case]]
-label = "panda"
-robot = {name = "panda"}
-[[grid.case]]
-label = "random-4-pose"
-robot = {name = "random-4", task = "pose", axes = "x y z rx ry rz"}
-''')
+    study = _study(tmp_path, "pid", 0.1, {"random-382": '{name = "random-382"}',
+                                           "panda": '{name = "panda"}',
+                                           "random-4-pose": '{name = "random-4", task = "pose", '
+                                                            'axes = "x y z rx ry rz"}'})
     out = _script("pd_shape_survey.py", study).stdout
     assert out.strip().endswith("3 cases, full-matrix PD on 1: random-382"), out
     out = _script("pd_shape_survey.py", "--unstable", study).stdout
@@ -172,18 +170,7 @@ def test_the_loop_terms_script_prints_the_growth_rate_with_each_term_removed(tmp
     """scripts/loop_terms.py (docs/comparison.md, random-263-zero) on a short planar-3dof run:
     one row per time, with |F_o| and four rates; a stable loop at rest is not growing; a case
     that is not in the study is a one-line error with exit code 2."""
-    study = tmp_path / "study.toml"
-    study.write_text('''name = "terms"
-[base.experiment]
-duration = 0.2
-[base.robot]
-name = "planar-3dof"
-[grid]
-controller = ["pid+g+oc"]
-[[grid.case]]
-label = "planar"
-robot = {name = "planar-3dof"}
-''')
+    study = _study(tmp_path, "pid+g+oc", 0.2, {"planar": '{name = "planar-3dof"}'})
     done = _script("loop_terms.py", study, "planar", "default", "0.0", "0.1")
     rows = [line.split() for line in done.stdout.splitlines()[1:]]
     assert [r[0] for r in rows] == ["0.00", "0.10"], done.stdout

@@ -194,13 +194,15 @@ def clamp_task_force(force: np.ndarray, J: np.ndarray, bound: np.ndarray) -> np.
     return force / ratio if ratio > 1.0 else force
 
 
-GUARD_OFF = (0.0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0, False)
+_FAST_OFF = (0.0, 0.0, 0.0, 0)
+"""The fast windows' four entries of a guard that is not watching them (tripped, or fresh)."""
+GUARD_OFF = (0.0, 0.0, 0.0, 0, *_FAST_OFF, False)
 """The guard's state at the start of a run: (sum of I in the window, previous window's mean of
 I, highest window mean of I so far, consecutive rises; the same four for the fast windows;
 tripped). After a re-arm the third entry is instead −(the re-arming window's mean), negative:
 the level of the probation (:func:`handback_step`, :func:`rearmed_level`); a guard that never
 tripped has it ≥ 0."""
-GUARD_TRIPPED = (1.0, np.inf, 0.0, 0, 0.0, 0.0, 0.0, 0, True)
+GUARD_TRIPPED = (1.0, np.inf, 0.0, 0, *_FAST_OFF, True)
 """The guard's state when it trips on a step or sensitivities that are not finite: a tripped
 guard holds (share of the null-space torque still applied, fading from 1; the tripping
 window's mean of I, here infinite: never re-armed; sum of I in the current window since the
@@ -270,7 +272,7 @@ def rearmed_level(guard: Guard) -> float | None:
 def tripped_guard(guard: Guard) -> Guard:
     """The state of a guard that has just tripped (:data:`GUARD_TRIPPED`'s layout), from the
     tripping state of :func:`guard_step` (whose second entry is the tripping window's mean)."""
-    return 1.0, guard[1], 0.0, 0, 0.0, 0.0, 0.0, 0, True
+    return 1.0, guard[1], 0.0, 0, *_FAST_OFF, True
 
 
 def handback_step(guard: Guard, cost: float, window: int, saturated: bool = False,
@@ -297,8 +299,8 @@ def handback_step(guard: Guard, cost: float, window: int, saturated: bool = Fals
     after = GUARD_REARM if after is None else after
     total, count = (-np.inf if saturated else total + cost), count + 1  # −∞: a void window
     if count % window:
-        return (share, tripping, total, count, 0.0, 0.0, 0.0, 0, True), False
+        return (share, tripping, total, count, *_FAST_OFF, True), False
     mean = total / window
     if count >= after * window and mean > tripping:
-        return (0.0, mean, -mean, 0, 0.0, 0.0, 0.0, 0, False), True
-    return (share, tripping, 0.0, count, 0.0, 0.0, 0.0, 0, True), False
+        return (0.0, mean, -mean, 0, *_FAST_OFF, False), True
+    return (share, tripping, 0.0, count, *_FAST_OFF, True), False
